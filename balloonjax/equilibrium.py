@@ -1,0 +1,172 @@
+"""Static equilibrium: the windless closed form (MODEL.md §11) and Newton solves under steady wind.
+
+The Newton solve uses optimistix (implicit-function-theorem adjoint), so the equilibrium is a
+differentiable function of the parameters without unrolling the iterations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from balloonjax import balloon, cable, dynamics, wind
+from balloonjax.constants import G_M_S2
+from balloonjax.params import CableParams, Params, net_lift_n
+
+NEWTON_TOL = 1e-13  # step tolerance (relative + absolute), near float64 resolution of 1 km
+
+
+def windless_pitch_rad(p: Params):
+    """theta0 from the moment balance about O with a vertical cable at R_T (MODEL.md §11).
+
+    M(theta) = cos(theta) A - sin(theta) B = 0 with dM/dtheta < 0 (stable): theta0 = atan2(A, B).
+    """
+    b = p.balloon
+    w = b.mass_kg * G_M_S2
+    lift = (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * G_M_S2 * b.volume_m3
+    down = lift - w  # cable pull + top half-segment weight, both at R_T
+    r_g, r_b, r_t = (jnp.asarray(v) for v in (b.r_g_m, b.r_b_m, b.r_t_m))
+    a = -w * r_g[0] + lift * r_b[0] - down * r_t[0]
+    bb = -w * r_g[1] + lift * r_b[1] - down * r_t[1]
+    return jnp.arctan2(a, bb)
+
+
+def windless_tensions_n(p: Params) -> jnp.ndarray:
+    """Segment tensions 1..n of the vertical windless cable: T_n = N - m_top g, T_j = T_{j+1} - m g."""
+    c = p.cable
+    m = cable.node_mass_kg(c)
+    top = net_lift_n(p.balloon) - 0.5 * m * G_M_S2
+    below = jnp.arange(c.n_segments - 1, -1, -1)  # segments above segment j, j = 1..n
+    return top - below * m * G_M_S2
+
+
+def windless_state(p: Params) -> dynamics.State:
+    """Exact windless static equilibrium (cable vertical, theta0, stretched lengths l_u(1 + T/EA))."""
+    c = p.cable
+    tension = windless_tensions_n(p)
+    seg = cable.unstretched_segment_m(c) * (1.0 + tension / c.ea_n)
+    heights = jnp.cumsum(seg)
+    theta0 = windless_pitch_rad(p)
+    knot = jnp.array([0.0, heights[-1]])
+    pos_o = knot - balloon.rotation(theta0) @ jnp.asarray(p.balloon.r_t_m)
+    nodes = jnp.stack([jnp.zeros(c.n_segments - 1), heights[:-1]], axis=-1)
+    return dynamics.State(pos_m=pos_o, pitch_rad=theta0, vel_body_m_s=jnp.zeros(2),
+                          rate_rad_s=jnp.zeros(()), node_pos_m=nodes, node_vel_m_s=jnp.zeros_like(nodes))
+
+
+def _pack(y: dynamics.State) -> jnp.ndarray:
+    return jnp.concatenate([y.pos_m, y.pitch_rad[None], y.node_pos_m.ravel()])
+
+
+def _unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
+    nodes = z[3:].reshape(n_free, 2)
+    return dynamics.State(pos_m=z[:2], pitch_rad=z[2], vel_body_m_s=jnp.zeros(2),
+                          rate_rad_s=jnp.zeros(()), node_pos_m=nodes, node_vel_m_s=jnp.zeros_like(nodes))
+
+
+def force_residual(m: dynamics.Model, y: dynamics.State, t) -> jnp.ndarray:
+    """Generalised forces at rest: M (du, dv, domega) [N, N, N m] and m_i a_i [N] (zero at equilibrium)."""
+    dy = dynamics.rhs(t, y, m)
+    body = m.mass.mass_matrix @ jnp.concatenate([dy.vel_body_m_s, dy.rate_rad_s[None]])
+    nodes = cable.node_mass_kg(m.params.cable) * dy.node_vel_m_s.ravel()
+    return jnp.concatenate([body, nodes])
+
+
+def relative_residual(p: Params, y: dynamics.State, t=None) -> jnp.ndarray:
+    """max |force residual| / net lift (moment row divided by the hull length too)."""
+    m = dynamics.prepare(p)
+    t = wind.steady_time_s(p.wind) if t is None else t
+    r = force_residual(m, y, t)
+    scale = jnp.concatenate([jnp.ones(2), jnp.asarray(p.balloon.length_m)[None],
+                             jnp.ones(r.shape[0] - 3)])
+    return jnp.max(jnp.abs(r / scale)) / net_lift_n(p.balloon)
+
+
+def _newton(p: Params, guess: dynamics.State, max_steps: int) -> dynamics.State:
+    n_free = p.cable.n_segments - 1
+    t = wind.steady_time_s(p.wind)
+
+    def fn(z, params):
+        return force_residual(dynamics.prepare(params), _unpack(z, n_free), t)
+
+    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), _pack(guess), args=p,
+                         max_steps=max_steps, throw=False)
+    return _unpack(sol.value, n_free)
+
+
+def _scaled_wind(p: Params, fraction) -> Params:
+    w = p.wind
+    return p.replace(wind=dataclasses.replace(w, speed_m_s=fraction * w.speed_m_s,
+                                              vertical_m_s=fraction * w.vertical_m_s))
+
+
+def steady_state(p: Params, *, continuation_steps: int = 8, max_steps: int = 40):
+    """Static equilibrium under the scenario's final (steady) wind, by Newton (optimistix).
+
+    Continuation in wind magnitude (``continuation_steps`` fractions, under stop_gradient, one
+    ``lax.scan``) gives the final solve a good guess; the last solve uses the full params, so
+    gradients flow through the implicit function theorem. Traceable (jit/vmap it outside).
+    Returns (State, relative residual): converged when the residual is <= RESIDUAL_OK.
+    """
+    p_const = jax.lax.stop_gradient(p)
+    y0 = jax.lax.stop_gradient(windless_state(p))
+    fractions = jnp.arange(1, continuation_steps) / continuation_steps
+
+    def step(y, frac):
+        return _newton(_scaled_wind(p_const, frac), y, max_steps), None
+
+    y, _ = jax.lax.scan(step, y0, fractions)
+    y = _newton(p, jax.lax.stop_gradient(y), max_steps)
+    return y, relative_residual(p, y)
+
+
+RESIDUAL_OK = 1e-9  # relative force residual accepted as an equilibrium (issue requirement)
+
+
+def polished_windless_state(p: Params, max_steps: int = 8) -> dynamics.State:
+    """Windless closed form refined by Newton to round-off (the start of every simulation)."""
+    calm = dataclasses.replace(p.wind, speed_m_s=0.0 * p.wind.speed_m_s,
+                               vertical_m_s=0.0 * p.wind.vertical_m_s)
+    return _newton(p.replace(wind=calm), windless_state(p), max_steps)
+
+
+def cable_under_top_force(c: CableParams, top_force_n, *, max_steps: int = 100) -> jnp.ndarray:
+    """Static lumped cable (no aero) with the winch at the origin and a force on the top node.
+
+    The top node carries its half-segment weight; returns node positions (n+1, 2) [m]. Used to
+    check the lumped model against the elastic catenary (MODEL.md §13).
+    """
+    n = c.n_segments
+    l_u = cable.unstretched_segment_m(c)
+    f = jnp.asarray(top_force_n)
+    direction = f / jnp.linalg.norm(f)
+    s = jnp.arange(1, n + 1)[:, None] * l_u * (1.0 + jnp.linalg.norm(f) / c.ea_n)
+    guess = (s * direction).ravel()
+
+    def fn(z, _):
+        pos = jnp.concatenate([jnp.zeros((1, 2)), z.reshape(n, 2)])
+        _, unit, strain, rate = cable.segment_geometry(pos, jnp.zeros_like(pos), l_u)
+        tension = cable.segment_tension(c, strain, rate)
+        zero_aero = jnp.zeros((n, 2))
+        inner = cable.node_accelerations(c, tension, unit, zero_aero) * cable.node_mass_kg(c)
+        top = -tension[-1] * unit[-1] + f - jnp.array([0.0, 0.5 * cable.node_mass_kg(c) * G_M_S2])
+        return jnp.concatenate([inner.ravel(), top])
+
+    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), guess,
+                         max_steps=max_steps, throw=False)
+    return jnp.concatenate([jnp.zeros((1, 2)), sol.value.reshape(n, 2)])
+
+
+def irvine_top_position_m(c: CableParams, top_force_n) -> jnp.ndarray:
+    """Elastic catenary (Irvine) end position for force (H, V) on the top, winch at origin (MODEL.md §13)."""
+    h, v = top_force_n[0], top_force_n[1]
+    w = c.mass_per_length_kg_m * G_M_S2
+    l0, ea = c.length_m, c.ea_n
+    v0 = v - w * l0
+    x = h * l0 / ea + (h / w) * (jnp.arcsinh((v0 + w * l0) / h) - jnp.arcsinh(v0 / h))
+    y = (v0 * l0 + w * l0**2 / 2) / ea + (h / w) * (jnp.sqrt(1 + ((v0 + w * l0) / h) ** 2)
+                                                  - jnp.sqrt(1 + (v0 / h) ** 2))
+    return jnp.stack([x, y])

@@ -1,0 +1,388 @@
+"""Frozen parameter pytrees and the paper's two presets (Tables 3 and 4).
+
+Every value the paper gives is carried exactly; every value it omits is marked
+``ASSUMPTION`` with its source (``MODEL.md`` section) and is a field the user can
+override with :func:`dataclasses.replace` or the ``overrides`` of the presets.
+
+Invalid concrete values raise :class:`ParameterError` at construction, naming the
+field. Values that are JAX tracers (inside ``jit``/``vmap``/``grad``) are not checked:
+the boundary already did.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import numpy as np
+
+from balloonjax.constants import G_M_S2
+
+__all__ = [
+    "ParameterError",
+    "BalloonParams",
+    "CableParams",
+    "AeroParams",
+    "WindParams",
+    "Options",
+    "Params",
+    "scaled_system",
+    "full_system",
+    "windless_cable_length_m",
+    "N_POLY",
+]
+
+N_POLY = 8  # polynomial coefficient slots a0..a7 (Table 1 has at most 8)
+
+# Table 1 (paper): polynomial coefficients, variable = angle of attack in degrees (MODEL.md §3).
+TABLE1_CL = (-0.01738, 0.02925, 4.082e-5, -2.148e-6, -2.507e-9, 5.951e-11, 3.765e-14, -6.211e-16)
+TABLE1_CD = (-0.02959, 3.02e-4, 1.169e-4, 1.041e-7, -7.532e-9, -4.566e-12, 1.236e-13, 0.0)
+TABLE1_CM = (7.619e-3, -4.99e-3, -2.246e-5, -3.623e-7, 8.454e-10, 1.641e-11, 0.0, 0.0)
+
+
+class ParameterError(ValueError):
+    """A parameter value is outside what the model allows; the message names the field."""
+
+
+def _is_concrete(value: Any) -> bool:
+    if isinstance(value, (jax.core.Tracer, bool, np.bool_)):
+        return False
+    return isinstance(value, (int, float, np.floating, np.integer, np.ndarray, jax.Array))
+
+
+def _check(cls_name: str, name: str, value: Any, ok, allowed: str) -> None:
+    """Raise ParameterError unless ``ok(value)`` holds for a concrete ``value``."""
+    if not _is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{cls_name}.{name} = {_fmt(value)}: must be finite")
+    if not np.all(ok(arr)):
+        raise ParameterError(f"{cls_name}.{name} = {_fmt(value)}: must be {allowed}")
+
+
+def _fmt(value: Any) -> str:
+    arr = np.asarray(value)
+    return repr(float(arr)) if arr.ndim == 0 else np.array2string(arr, precision=6)
+
+
+def _pytree(cls=None, *, meta: tuple[str, ...] = ()):
+    """Frozen dataclass registered as a pytree; ``meta`` fields are static.
+
+    JAX rebuilds instances (tree_map, grad cotangents, vmap) without calling ``__init__``, so the
+    validation in ``__post_init__`` runs only when a user constructs or ``replace``s a value.
+    """
+
+    def wrap(c):
+        c = dataclasses.dataclass(frozen=True)(c)
+        names = [f.name for f in dataclasses.fields(c)]
+        data = [n for n in names if n not in meta]
+
+        def flatten_with_keys(obj):
+            return ([(jax.tree_util.GetAttrKey(n), getattr(obj, n)) for n in data],
+                    tuple(getattr(obj, n) for n in meta))
+
+        def flatten(obj):
+            return [getattr(obj, n) for n in data], tuple(getattr(obj, n) for n in meta)
+
+        def unflatten(aux, children):
+            obj = object.__new__(c)
+            for n, v in zip(data, children, strict=True):
+                object.__setattr__(obj, n, v)
+            for n, v in zip(meta, aux, strict=True):
+                object.__setattr__(obj, n, v)
+            return obj
+
+        jax.tree_util.register_pytree_with_keys(c, flatten_with_keys, unflatten, flatten)
+        return c
+
+    return wrap if cls is None else wrap(cls)
+
+
+def _positive(x):
+    return x > 0
+
+
+def _nonneg(x):
+    return x >= 0
+
+
+@_pytree
+class BalloonParams:
+    """Rigid balloon (paper Sec. 2.1, Tables 3-4). Body axes: x_b to the nose, y_b up (MODEL.md §1).
+
+    Vectors are body-axis positions relative to the body centre O, shape (2,) [m].
+    """
+
+    volume_m3: Any
+    length_m: Any
+    mass_kg: Any  # m_ball: skin + payload, without the lifting gas
+    r_g_m: Any  # centre of mass of m_ball
+    r_b_m: Any  # centre of buoyancy
+    r_t_m: Any  # main tether point P (sign-fixed, MODEL.md §1)
+    rho_air_kg_m3: Any
+    rho_gas_kg_m3: Any
+    # ASSUMPTION (MODEL.md §3): reference area S = V_b^(2/3).
+    ref_area_m2: Any
+    # ASSUMPTION (MODEL.md §6): envelope share of m_ball (thin shell at O), rest a payload point mass.
+    envelope_mass_fraction: Any = 0.5
+    # ASSUMPTION (MODEL.md §6): gas moves rigidly with the hull (1.0); ideal-fluid value ~0.67.
+    gas_inertia_factor: Any = 1.0
+    # ASSUMPTION (MODEL.md §4): inverted-Y tail, fin root/tip radius, chord, axial station.
+    fin_root_m: Any = 3.40
+    fin_tip_m: Any = 8.50
+    fin_chord_m: Any = 7.00
+    fin_x_m: Any = -13.7
+    # ASSUMPTION (MODEL.md §5): scale on the strip-theory fin added mass.
+    fin_added_mass_scale: Any = 1.0
+    # ASSUMPTION (MODEL.md §7): branch-cable attachment points P1 (head), P2 (tail).
+    r_p1_m: Any = None
+    r_p2_m: Any = None
+
+    def __post_init__(self):
+        n = "BalloonParams"
+        if (self.r_p1_m is None or self.r_p2_m is None) and _is_concrete(self.volume_m3):
+            p1, p2 = _branch_points(float(self.volume_m3), float(self.length_m))
+            object.__setattr__(self, "r_p1_m", np.array(p1) if self.r_p1_m is None else self.r_p1_m)
+            object.__setattr__(self, "r_p2_m", np.array(p2) if self.r_p2_m is None else self.r_p2_m)
+        for f in ("volume_m3", "length_m", "mass_kg", "rho_air_kg_m3", "ref_area_m2", "fin_chord_m",
+                  "fin_tip_m"):
+            _check(n, f, getattr(self, f), _positive, "> 0")
+        for f in ("rho_gas_kg_m3", "gas_inertia_factor", "fin_added_mass_scale", "fin_root_m"):
+            _check(n, f, getattr(self, f), _nonneg, ">= 0")
+        _check(n, "envelope_mass_fraction", self.envelope_mass_fraction,
+               lambda x: (x >= 0) & (x < 1), "in [0, 1)")
+        for f in ("r_g_m", "r_b_m", "r_t_m", "r_p1_m", "r_p2_m", "fin_x_m"):
+            _check(n, f, getattr(self, f), lambda x: np.ones_like(x, bool), "finite")
+        if _is_concrete(self.rho_gas_kg_m3) and _is_concrete(self.rho_air_kg_m3):
+            if np.any(np.asarray(self.rho_gas_kg_m3) >= np.asarray(self.rho_air_kg_m3)):
+                raise ParameterError(
+                    f"{n}.rho_gas_kg_m3 = {_fmt(self.rho_gas_kg_m3)}: must be < rho_air_kg_m3 "
+                    f"= {_fmt(self.rho_air_kg_m3)} (gas heavier than air gives no lift)")
+        if _is_concrete(self.fin_root_m) and _is_concrete(self.fin_tip_m):
+            if np.any(np.asarray(self.fin_root_m) >= np.asarray(self.fin_tip_m)):
+                raise ParameterError(f"{n}.fin_root_m = {_fmt(self.fin_root_m)}: must be < fin_tip_m")
+        if _is_concrete(self.volume_m3) and _is_concrete(self.length_m):
+            a = np.asarray(self.length_m) / 2
+            if np.any(3 * np.asarray(self.volume_m3) / (4 * np.pi * a) >= a**2):
+                raise ParameterError(
+                    f"{n}.volume_m3 = {_fmt(self.volume_m3)}: must be below a sphere of diameter "
+                    f"length_m (the hull is a prolate spheroid, MODEL.md §5)")
+
+
+@_pytree(meta=("n_segments",))
+class CableParams:
+    """Lumped-mass main tether (paper Sec. 2.2): unstretched length, linear density, diameter, E."""
+
+    length_m: Any
+    mass_per_length_kg_m: Any
+    diameter_m: Any
+    youngs_modulus_pa: Any
+    # ASSUMPTION (MODEL.md §8): stiffness-proportional damping, ratio on the highest axial mode.
+    damping_ratio: Any = 0.1
+    n_segments: int = 20
+
+    def __post_init__(self):
+        n = "CableParams"
+        for f in ("length_m", "mass_per_length_kg_m", "diameter_m", "youngs_modulus_pa"):
+            _check(n, f, getattr(self, f), _positive, "> 0")
+        _check(n, "damping_ratio", self.damping_ratio, _nonneg, ">= 0")
+        seg = self.n_segments
+        if not isinstance(seg, (int, np.integer)) or isinstance(seg, bool) or seg < 1:
+            raise ParameterError(f"CableParams.n_segments = {seg!r}: must be an integer >= 1")
+
+    @property
+    def ea_n(self):
+        """Axial stiffness EA [N], A = pi d^2 / 4."""
+        return self.youngs_modulus_pa * math.pi * self.diameter_m**2 / 4
+
+
+@_pytree
+class AeroParams:
+    """Balloon and cable aerodynamics (eqs 12-15, 24).
+
+    ``cl``, ``cd``, ``cm``: Table 1 coefficients a0..a7, shape (8,), variable alpha in degrees,
+    body-axis normal/axial force reading (MODEL.md §3). ``*_scale`` multiply the coefficient.
+    """
+
+    cl: Any = TABLE1_CL
+    cd: Any = TABLE1_CD
+    cm: Any = TABLE1_CM
+    cl_scale: Any = 1.0
+    cd_scale: Any = 1.0
+    cm_scale: Any = 1.0
+    rate_factor: Any = 1.8  # eq 15's factor 1.8 (MODEL.md §4)
+    # ASSUMPTION (MODEL.md §4): tail lift-curve slope [1/rad], Helmbold for AR ~ 1.26.
+    tail_lift_slope_rad: Any = 1.82
+    cable_normal_cd: Any = 1.1  # eq 24 C_Dbasic
+    cable_friction_cd: Any = 0.022  # eq 24 C_Df
+
+    def __post_init__(self):
+        n = "AeroParams"
+        for f in ("cl", "cd", "cm"):
+            v = getattr(self, f)
+            if _is_concrete(v) and np.shape(v)[-1:] != (N_POLY,):
+                raise ParameterError(f"{n}.{f}: must have {N_POLY} coefficients a0..a7, got {np.shape(v)}")
+            _check(n, f, v, lambda x: np.ones_like(x, bool), "finite")
+        for f in ("rate_factor", "tail_lift_slope_rad", "cable_normal_cd", "cable_friction_cd"):
+            _check(n, f, getattr(self, f), _nonneg, ">= 0")
+        for f in ("cl_scale", "cd_scale", "cm_scale"):
+            _check(n, f, getattr(self, f), lambda x: np.ones_like(x, bool), "finite")
+
+
+@_pytree(meta=("smooth_ramp",))
+class WindParams:
+    """One wind scenario (MODEL.md §10): W(t) = (-speed r(t), vertical r(t)), x upwind.
+
+    speed_m_s >= 0 blows toward -x (downwind); vertical_m_s > 0 updraft, < 0 downdraft.
+    r(t) = clip((t - start_s)/ramp_s, 0, 1), or a C1 smoothstep when ``smooth_ramp``.
+    ``shear_exponent`` > 0 gives W_x(y) = W_x (max(y, 1)/ref_height_m)^p (0: uniform, the paper).
+    """
+
+    speed_m_s: Any = 0.0
+    vertical_m_s: Any = 0.0
+    start_s: Any = 10.0
+    ramp_s: Any = 10.0
+    shear_exponent: Any = 0.0
+    ref_height_m: Any = 1000.0
+    smooth_ramp: bool = False
+
+    def __post_init__(self):
+        n = "WindParams"
+        _check(n, "speed_m_s", self.speed_m_s, _nonneg, ">= 0 (direction is fixed: toward -x)")
+        _check(n, "vertical_m_s", self.vertical_m_s, lambda x: np.ones_like(x, bool), "finite")
+        _check(n, "start_s", self.start_s, _nonneg, ">= 0")
+        _check(n, "ramp_s", self.ramp_s, _positive, "> 0")
+        _check(n, "shear_exponent", self.shear_exponent, _nonneg, ">= 0")
+        _check(n, "ref_height_m", self.ref_height_m, _positive, "> 0")
+
+
+@_pytree(meta=("rotation_switching", "smooth_switch", "added_mass", "froude_krylov",
+               "smooth_tension"))
+class Options:
+    """Static model switches (they set the traced program, not differentiable values).
+
+    rotation_switching: pivot P/P1/P2 by beta (paper Sec. 2); off = knot always at R_T.
+    smooth_switch: sigmoid blend of the pivots over ``switch_width_rad`` (for gradients, MODEL.md §7).
+    added_mass: include eqs 18-20. froude_krylov: add rho_A V_b dW/dt (off, paper omits it).
+    smooth_tension: softplus tension law for gradients near slack (MODEL.md §8).
+    """
+
+    switch_width_rad: Any = math.radians(1.0)
+    rotation_switching: bool = True
+    smooth_switch: bool = False
+    added_mass: bool = True
+    froude_krylov: bool = False
+    smooth_tension: bool = False
+
+    def __post_init__(self):
+        _check("Options", "switch_width_rad", self.switch_width_rad, _positive, "> 0")
+
+
+@_pytree
+class Params:
+    """Everything one scenario needs: the system, its aerodynamics, its wind, the switches."""
+
+    balloon: BalloonParams
+    cable: CableParams
+    aero: AeroParams = AeroParams()
+    wind: WindParams = WindParams()
+    options: Options = Options()
+
+    def replace(self, **changes) -> Params:
+        """Copy with top-level fields replaced (validation runs again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _branch_points(volume_m3: float, length_m: float) -> tuple[tuple, tuple]:
+    """ASSUMPTION (MODEL.md §7): P1/P2 on the lower hull at x_b = +-a/2."""
+    a = length_m / 2
+    b = math.sqrt(3 * volume_m3 / (4 * math.pi * a))
+    y = -b * math.sqrt(3) / 2
+    return (a / 2, y), (-a / 2, y)
+
+
+def _apply_overrides(obj, overrides: dict[str, Any] | None, where: str):
+    if not overrides:
+        return obj
+    names = {f.name for f in dataclasses.fields(obj)}
+    bad = sorted(set(overrides) - names)
+    if bad:
+        raise ParameterError(f"{where}: unknown field(s) {bad}; allowed: {sorted(names)}")
+    return dataclasses.replace(obj, **overrides)
+
+
+def _balloon(volume, length, mass, r_g, r_b, r_t, rho_a, fin_scale_len, overrides):
+    p1, p2 = _branch_points(volume, length)
+    k = fin_scale_len / 36.0  # fin geometry scaled with hull length (MODEL.md §4)
+    b = BalloonParams(
+        volume_m3=volume, length_m=length, mass_kg=mass, r_g_m=np.array(r_g), r_b_m=np.array(r_b),
+        r_t_m=np.array(r_t), rho_air_kg_m3=rho_a, rho_gas_kg_m3=0.229,
+        ref_area_m2=volume ** (2.0 / 3.0),
+        fin_root_m=3.40 * k, fin_tip_m=8.50 * k, fin_chord_m=7.00 * k, fin_x_m=-13.7 * k,
+        r_p1_m=np.array(p1), r_p2_m=np.array(p2),
+    )
+    return _apply_overrides(b, overrides, "balloon")
+
+
+def scaled_system(cable_length_m: float = 10.0, n_segments: int = 5, *, balloon: dict | None = None,
+                  cable: dict | None = None, aero: dict | None = None,
+                  wind: dict | None = None) -> Params:
+    """Table 3: the scaled oscillation-test system (indoor, no wind by default).
+
+    R_T printed as (-1.085, +1.12) is sign-fixed to (+1.085, -1.12) (MODEL.md §1: the printed value
+    puts the knot above the envelope and has no stable trim).
+    """
+    b = _balloon(9.4, 5.6, 5.614, (-0.613, -0.367), (0.0, 0.0), (1.085, -1.12), 1.204, 5.6, balloon)
+    c = _apply_overrides(CableParams(length_m=cable_length_m, mass_per_length_kg_m=5.9e-3,
+                                     diameter_m=3e-3, youngs_modulus_pa=100e9, n_segments=n_segments),
+                         cable, "cable")
+    return Params(balloon=b, cable=c, aero=_apply_overrides(AeroParams(), aero, "aero"),
+                  wind=_apply_overrides(WindParams(speed_m_s=0.0), wind, "wind"))
+
+
+def full_system(n_segments: int = 20, *, knot_height_m: float = 1000.0, balloon: dict | None = None,
+                cable: dict | None = None, aero: dict | None = None,
+                wind: dict | None = None) -> Params:
+    """Table 4: the full system stationed at 1 km.
+
+    R_T printed as (1.956, +12.22) is sign-fixed to (1.956, -12.22) (MODEL.md §1). The cable's
+    unstretched length defaults to the value that puts the windless knot at ``knot_height_m``
+    (MODEL.md §11: 998.3455 m for 1 km); a ``cable={"length_m": ...}`` override wins.
+    """
+    b = _balloon(2439.0, 36.0, 643.4, (-2.754, -3.08), (0.4, 0.973), (1.956, -12.22), 1.112, 36.0,
+                 balloon)
+    c = CableParams(length_m=1000.0, mass_per_length_kg_m=0.095, diameter_m=10.5e-3,
+                    youngs_modulus_pa=100e9, n_segments=n_segments)
+    c = _apply_overrides(c, {k: v for k, v in (cable or {}).items() if k != "length_m"}, "cable")
+    if cable and "length_m" in cable:
+        c = dataclasses.replace(c, length_m=cable["length_m"])
+    else:
+        c = dataclasses.replace(c, length_m=windless_cable_length_m(b, c, knot_height_m))
+    return Params(balloon=b, cable=c, aero=_apply_overrides(AeroParams(), aero, "aero"),
+                  wind=_apply_overrides(WindParams(), wind, "wind"))
+
+
+def net_lift_n(b: BalloonParams):
+    """Buoyancy minus balloon weight, (rho_A - rho_b) g V_b - m_ball g [N] (eqs 6, 8)."""
+    return (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * G_M_S2 * b.volume_m3 - b.mass_kg * G_M_S2
+
+
+def windless_cable_length_m(b: BalloonParams, c: CableParams, knot_height_m: float) -> float:
+    """Unstretched L0 whose windless stretched length is ``knot_height_m`` (MODEL.md §11).
+
+    Sum of stretched segment lengths = L0 + L0 (N - rho_c g L0 / 2) / EA, for any n (the top
+    half-segment carried by the balloon and the per-node weights add up to exactly this), so L0
+    is the smaller root of a quadratic.
+    """
+    nl = float(net_lift_n(b))
+    ea = float(c.ea_n)
+    w = float(c.mass_per_length_kg_m) * G_M_S2
+    qa, qb = w / (2 * ea), 1 + nl / ea
+    if nl - w * knot_height_m <= 0:
+        raise ParameterError(
+            f"knot_height_m = {knot_height_m}: net lift {nl:.1f} N cannot hold "
+            f"{w * knot_height_m:.1f} N of cable")
+    return float((qb - math.sqrt(qb * qb - 4 * qa * knot_height_m)) / (2 * qa))

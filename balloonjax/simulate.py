@@ -1,0 +1,204 @@
+"""One scenario: equilibrium start, RK4 in ``lax.scan``, decimated history and running summaries.
+
+:func:`simulate` is traceable in ``params`` (the sweep vmaps it over winds, sensitivity
+differentiates it); :func:`run` is the eager, validated Python entry point for one scenario.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from balloonjax import cable, dynamics, equilibrium, integrate
+from balloonjax.params import Params, net_lift_n
+
+
+class SimulationError(ValueError):
+    """A simulation request the integrator cannot honour (unstable dt, non-float64 state, ...)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Integration settings (all static: they set shapes and trip counts).
+
+    dt_s: RK4 step [s]; duration_s: simulated time [s]; output_dt_s: history stride [s]
+    (rounded to a whole number of steps); unroll: ``lax.scan`` unroll of the inner loop.
+    """
+
+    dt_s: float = 2.5e-3
+    duration_s: float = 300.0
+    output_dt_s: float = 0.1
+    unroll: int = 1
+
+    def __post_init__(self):
+        for name in ("dt_s", "duration_s", "output_dt_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise SimulationError(f"SimConfig.{name} = {v!r}: must be a finite number > 0")
+        if self.output_dt_s < self.dt_s:
+            raise SimulationError(f"SimConfig.output_dt_s = {self.output_dt_s}: must be >= dt_s = {self.dt_s}")
+        if not (isinstance(self.unroll, int) and self.unroll >= 1):
+            raise SimulationError(f"SimConfig.unroll = {self.unroll!r}: must be an integer >= 1")
+
+    @property
+    def save_every(self) -> int:
+        return max(1, round(self.output_dt_s / self.dt_s))
+
+    @property
+    def n_saves(self) -> int:
+        return max(1, math.ceil(self.duration_s / (self.save_every * self.dt_s) - 1e-9))
+
+    @property
+    def n_steps(self) -> int:
+        return self.n_saves * self.save_every
+
+    def times_s(self) -> np.ndarray:
+        return np.arange(self.n_saves + 1) * self.save_every * self.dt_s
+
+
+def _register(cls, data):
+    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls),
+                                            data_fields=data, meta_fields=[])
+
+
+class Summary:
+    """Running per-step reductions (MODEL.md §13 terms). Offsets are of the knot from its windless
+    position, downwind positive (x_downwind = -x). first_*_s = inf when it never happened."""
+
+    max_main_tension_n: jnp.ndarray
+    max_anchor_tension_n: jnp.ndarray
+    max_offset_m: jnp.ndarray  # largest downwind offset
+    min_offset_m: jnp.ndarray  # most upwind (negative) offset
+    min_knot_height_m: jnp.ndarray
+    min_clearance_m: jnp.ndarray  # lowest cable node / knot / hull bottom
+    max_pitch_excursion_rad: jnp.ndarray
+    max_abs_rate_rad_s: jnp.ndarray
+    any_slack: jnp.ndarray
+    any_p1: jnp.ndarray
+    any_p2: jnp.ndarray
+    first_nonfinite_s: jnp.ndarray
+    first_runaway_s: jnp.ndarray
+
+
+SUMMARY_FIELDS = ["max_main_tension_n", "max_anchor_tension_n", "max_offset_m", "min_offset_m",
+                  "min_knot_height_m", "min_clearance_m", "max_pitch_excursion_rad",
+                  "max_abs_rate_rad_s", "any_slack", "any_p1", "any_p2", "first_nonfinite_s",
+                  "first_runaway_s"]
+Summary = _register(Summary, SUMMARY_FIELDS)
+
+RUNAWAY_TENSION_FACTOR = 50.0  # runaway: main-node tension above 50x net lift ...
+RUNAWAY_POSITION_FACTOR = 5.0  # ... or the knot farther than 5 cable lengths from the winch
+
+
+def _initial_summary() -> Summary:
+    inf = jnp.asarray(jnp.inf)
+    false = jnp.asarray(False)
+    return Summary(-inf, -inf, -inf, inf, inf, inf, -inf, -inf, false, false, false, inf, inf)
+
+
+def _monitor(theta0, x0, tension_bound, distance_bound):
+    """Build monitor(acc, t, diag) -> acc for integrate.rk4_scan (closes over reference values)."""
+
+    def monitor(s: Summary, t, d: dynamics.Diagnostics) -> Summary:
+        offset = -(d.knot_pos_m[0] - x0)
+        finite = jnp.isfinite(d.main_tension_n) & jnp.all(jnp.isfinite(d.knot_pos_m)) & jnp.isfinite(
+            d.pitch_rad)
+        runaway = (d.main_tension_n > tension_bound) | (jnp.sum(d.knot_pos_m**2) > distance_bound**2)
+        # NaN never wins a max/min: keep the finite history's extremes
+        def mx(a, b):
+            return jnp.where(finite, jnp.maximum(a, b), a)
+
+        def mn(a, b):
+            return jnp.where(finite, jnp.minimum(a, b), a)
+
+        return Summary(
+            max_main_tension_n=mx(s.max_main_tension_n, d.main_tension_n),
+            max_anchor_tension_n=mx(s.max_anchor_tension_n, d.anchor_tension_n),
+            max_offset_m=mx(s.max_offset_m, offset),
+            min_offset_m=mn(s.min_offset_m, offset),
+            min_knot_height_m=mn(s.min_knot_height_m, d.knot_pos_m[1]),
+            min_clearance_m=mn(s.min_clearance_m, d.min_height_m),
+            max_pitch_excursion_rad=mx(s.max_pitch_excursion_rad, jnp.abs(d.pitch_rad - theta0)),
+            max_abs_rate_rad_s=mx(s.max_abs_rate_rad_s, jnp.abs(d.rate_rad_s)),
+            any_slack=s.any_slack | (finite & (d.min_tension_n <= 0.0)),
+            any_p1=s.any_p1 | (finite & (d.pivot == 1.0)),
+            any_p2=s.any_p2 | (finite & (d.pivot == 2.0)),
+            first_nonfinite_s=jnp.where(~finite, jnp.minimum(s.first_nonfinite_s, t), s.first_nonfinite_s),
+            first_runaway_s=jnp.where(finite & runaway, jnp.minimum(s.first_runaway_s, t),
+                                      s.first_runaway_s),
+        )
+
+    return monitor
+
+
+def check_step(p: Params, cfg: SimConfig) -> None:
+    """Pre-flight: refuse a dt beyond RK4's stability limit for the cable's highest axial mode."""
+    try:
+        limit = cable.max_stable_dt_s(p.cable)
+    except TypeError:  # traced cable params: checked by the caller that built them
+        return
+    if cfg.dt_s > limit:
+        raise SimulationError(
+            f"dt_s = {cfg.dt_s:g} s exceeds the RK4 stability limit {limit:.4g} s for the highest "
+            f"axial cable mode ({cable.highest_axial_mode_rad_s(p.cable):.4g} rad/s, n_segments = "
+            f"{p.cable.n_segments}); use dt_s <= {limit:.4g} (about a third of it is advised)")
+
+
+def check_float64(y: dynamics.State) -> None:
+    for leaf in jax.tree_util.tree_leaves(y):
+        if jnp.asarray(leaf).dtype != jnp.float64:
+            raise SimulationError(f"initial state has dtype {jnp.asarray(leaf).dtype}; float64 is required "
+                                  "(cable strain ~1e-3 is below float32 resolution)")
+
+
+def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, checkpoint: bool = False):
+    """Integrate one scenario from ``y0`` (default: the polished windless equilibrium).
+
+    Traceable in ``p``. Returns (final State, Summary, frames: Diagnostics stacked over
+    cfg.times_s()).
+    """
+    model = dynamics.prepare(p)
+    if y0 is None:
+        y0 = equilibrium.polished_windless_state(p)
+    d0 = dynamics.rhs_with_aux(0.0, y0, model)[1]
+    monitor = _monitor(d0.pitch_rad, d0.knot_pos_m[0], RUNAWAY_TENSION_FACTOR * net_lift_n(p.balloon),
+                       RUNAWAY_POSITION_FACTOR * p.cable.length_m)
+    return integrate.rk4_scan(dynamics.rhs_with_aux, y0, model, dt=cfg.dt_s, n_saves=cfg.n_saves,
+                              save_every=cfg.save_every, monitor=monitor, acc0=_initial_summary(),
+                              unroll=cfg.unroll, checkpoint=checkpoint)
+
+
+def run(p: Params, cfg: SimConfig, y0: dynamics.State | None = None) -> dict[str, np.ndarray]:
+    """Validated eager entry point: one scenario -> dict of NumPy arrays (time history + summary).
+
+    Keys: time_s, main_tension_n, anchor_tension_n, pitch_rad, rate_rad_s, knot_x_downwind_m,
+    knot_y_m, wind_x_m_s, wind_y_m_s, beta_rad, pivot, min_tension_n, and summary_<field>.
+    """
+    check_step(p, cfg)
+    if y0 is not None:
+        check_float64(y0)
+    _, summary, frames = _simulate_jit(p, cfg, y0)
+    out = {
+        "time_s": cfg.times_s(),
+        "main_tension_n": frames.main_tension_n,
+        "anchor_tension_n": frames.anchor_tension_n,
+        "pitch_rad": frames.pitch_rad,
+        "rate_rad_s": frames.rate_rad_s,
+        "knot_x_downwind_m": -frames.knot_pos_m[:, 0],
+        "knot_y_m": frames.knot_pos_m[:, 1],
+        "wind_x_m_s": -frames.wind_m_s[:, 0],  # downwind-positive horizontal wind, as the paper plots it
+        "wind_y_m_s": frames.wind_m_s[:, 1],
+        "beta_rad": frames.beta_rad,
+        "pivot": frames.pivot,
+        "min_tension_n": frames.min_tension_n,
+    }
+    out = {k: np.asarray(v) for k, v in out.items()}
+    out.update({f"summary_{k}": np.asarray(getattr(summary, k)) for k in SUMMARY_FIELDS})
+    return out
+
+
+_simulate_jit = jax.jit(simulate, static_argnums=(1,))
