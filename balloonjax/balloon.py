@@ -22,10 +22,29 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(64)
 PIVOT_P, PIVOT_P1, PIVOT_P2 = 0, 1, 2
 
 
-def rotation(theta_rad) -> jnp.ndarray:
-    """R(theta) = L'^T: body -> inertial components (eq 1 transposed; CCW theta)."""
-    c, s = jnp.cos(theta_rad), jnp.sin(theta_rad)
-    return jnp.array([[c, -s], [s, c]])
+class Rotation:
+    """R(theta) = L'^T (eq 1 transposed; CCW theta), applied elementwise (no dot ops: on CPU a
+    2x2 ``dot`` is a separate kernel call, elementwise math fuses)."""
+
+    def __init__(self, theta_rad):
+        self.c, self.s = jnp.cos(theta_rad), jnp.sin(theta_rad)
+
+    def apply(self, v):
+        """Body -> inertial components of v (..., 2)."""
+        return jnp.stack([self.c * v[..., 0] - self.s * v[..., 1], self.s * v[..., 0] + self.c * v[..., 1]], -1)
+
+    def inv(self, v):
+        """Inertial -> body components (L' v, eq 1) of v (..., 2)."""
+        return jnp.stack([self.c * v[..., 0] + self.s * v[..., 1], -self.s * v[..., 0] + self.c * v[..., 1]], -1)
+
+
+def rotation(theta_rad) -> Rotation:
+    return Rotation(theta_rad)
+
+
+def matvec(a, x):
+    """a @ x for a small dense matrix, as a fusable elementwise product and row sum."""
+    return jnp.sum(a * x[None, :], axis=-1)
 
 
 def cross2(a, b):
@@ -82,7 +101,13 @@ def mass_properties(b: BalloonParams, c: CableParams, opts: Options) -> MassProp
         [0.0, m_t + added[1], first[0]],
         [-first[1], first[0], i_o + added[2]],
     ])
-    return MassProperties(m_t, first, i_o, added, mm, jnp.linalg.inv(mm), m_top, b.mass_kg + m_top)
+    return MassProperties(m_t, first, i_o, added, mm, _inverse3(mm), m_top, b.mass_kg + m_top)
+
+
+def _inverse3(a):
+    """Closed-form 3x3 inverse (adjugate / determinant): fusable and batchable, unlike LAPACK calls."""
+    cof = jnp.stack([jnp.cross(a[1], a[2]), jnp.cross(a[2], a[0]), jnp.cross(a[0], a[1])])
+    return cof.T / jnp.dot(a[0], cof[0])
 
 
 def knot_position(b: BalloonParams, opts: Options, node_body_m) -> tuple:
@@ -134,8 +159,7 @@ def static_loads(b: BalloonParams, mp: MassProperties, theta_rad) -> tuple:
 
     eqs 6-9 with the gas weight inside the net buoyancy (MODEL.md §2).
     """
-    lt = rotation(theta_rad).T
-    down = lt @ jnp.array([0.0, -G_M_S2])  # body components of g
+    down = rotation(theta_rad).inv(jnp.array([0.0, -G_M_S2]))  # body components of g
     g_ball = b.mass_kg * down
     g_top = mp.m_top_kg * down
     buoy = -(b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3 * down

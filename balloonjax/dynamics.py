@@ -89,18 +89,17 @@ def prepare(p: Params) -> Model:
 
 def _knot_kinematics(p: Params, y: State, rot, last_pos, last_vel):
     """Knot K (eliminated node n, eq 29): inertial position and velocity, plus pivot data."""
-    lt = rot.T
-    v_o = rot @ y.vel_body_m_s
-    node_body = lt @ (last_pos - y.pos_m)
+    v_o = rot.apply(y.vel_body_m_s)
+    node_body = rot.inv(last_pos - y.pos_m)
     omega = y.rate_rad_s
-    node_body_dot = lt @ (last_vel - v_o) - omega * jnp.array([-node_body[1], node_body[0]])
+    node_body_dot = rot.inv(last_vel - v_o) - omega * jnp.array([-node_body[1], node_body[0]])
 
     def k_of(x):
         return balloon.knot_position(p.balloon, p.options, x)
 
     (k, pivot, beta), (k_dot, _, _) = jax.jvp(k_of, (node_body,), (node_body_dot,))
-    x_k = y.pos_m + rot @ k
-    v_k = rot @ (y.vel_body_m_s + omega * jnp.array([-k[1], k[0]]) + k_dot)
+    x_k = y.pos_m + rot.apply(k)
+    v_k = rot.apply(y.vel_body_m_s + omega * jnp.array([-k[1], k[0]]) + k_dot)
     return k, x_k, v_k, pivot, beta
 
 
@@ -108,14 +107,13 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable_inertial, knot_body, r
     """Body-axis (du/dt, dv/dt, domega/dt) from the MODEL.md §2 mass-matrix form of eq 30."""
     p, mp = m.params, m.mass
     b, w = p.balloon, p.wind
-    lt = rot.T
     height = y.pos_m[1:2]
-    w_b = lt @ wind.velocity(w, t, height)[0]
-    a_w = lt @ wind.acceleration(w, t, height)[0]
+    w_b = rot.inv(wind.velocity(w, t, height)[0])
+    a_w = rot.inv(wind.acceleration(w, t, height)[0])
     rel = y.vel_body_m_s - w_b
     f_aero, m_aero = aero.steady_and_rate_loads(b, p.aero, rel, y.rate_rad_s)
     f_static, m_static = balloon.static_loads(b, mp, y.pitch_rad)
-    f_c = lt @ f_cable_inertial
+    f_c = rot.inv(f_cable_inertial)
     force = f_static + f_aero + f_c
     moment = m_static + m_aero + balloon.cross2(knot_body, f_c)
     if p.options.froude_krylov:
@@ -129,7 +127,7 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable_inertial, knot_body, r
         force[1] - mp.m_t_kg * om * u + om * om * cy - max_ * om * rel[0] + may * (-om * w_b[0] + a_w[1]),
         moment - cx * om * u - cy * om * v,
     ])
-    return mp.mass_matrix_inv @ rhs, w_b
+    return balloon.matvec(mp.mass_matrix_inv, rhs), w_b
 
 
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
@@ -152,7 +150,7 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     f_knot = cable.knot_force_n(tension, unit, f_aero)
     body_acc, w_b = _balloon_accelerations(m, y, t, f_knot, knot_body, rot)
     dy = State(
-        pos_m=rot @ y.vel_body_m_s,
+        pos_m=rot.apply(y.vel_body_m_s),
         pitch_rad=y.rate_rad_s,
         vel_body_m_s=body_acc[:2],
         rate_rad_s=body_acc[2],
@@ -173,7 +171,7 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
         pivot=pivot,
         min_tension_n=jnp.min(tension),
         min_height_m=lowest,
-        wind_m_s=rot @ w_b,
+        wind_m_s=rot.apply(w_b),
     )
     return dy, diag
 
@@ -182,8 +180,8 @@ def node_positions(p: Params, y: State) -> jnp.ndarray:
     """All cable node positions, winch (origin) to knot K: (n+1, 2) [m]."""
     rot = balloon.rotation(y.pitch_rad)
     last = y.node_pos_m[-1] if y.node_pos_m.shape[0] else jnp.zeros(2)
-    knot_body, _, _ = balloon.knot_position(p.balloon, p.options, rot.T @ (last - y.pos_m))
-    return jnp.concatenate([jnp.zeros((1, 2)), y.node_pos_m, (y.pos_m + rot @ knot_body)[None]])
+    knot_body, _, _ = balloon.knot_position(p.balloon, p.options, rot.inv(last - y.pos_m))
+    return jnp.concatenate([jnp.zeros((1, 2)), y.node_pos_m, (y.pos_m + rot.apply(knot_body))[None]])
 
 
 def rhs(t, y: State, m: Model) -> State:
@@ -206,7 +204,7 @@ def mechanical_energy_j(m: Model, y: State) -> jnp.ndarray:
     rot = balloon.rotation(y.pitch_rad)
 
     def height(r):
-        return y.pos_m[1] + (rot @ jnp.asarray(r))[1]
+        return y.pos_m[1] + rot.apply(jnp.asarray(r))[1]
 
     lift = (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3 * G_M_S2
     pe = (b.mass_kg * G_M_S2 * height(b.r_g_m) + mp.m_top_kg * G_M_S2 * height(b.r_t_m)

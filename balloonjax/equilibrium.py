@@ -51,7 +51,7 @@ def windless_state(p: Params) -> dynamics.State:
     heights = jnp.cumsum(seg)
     theta0 = windless_pitch_rad(p)
     knot = jnp.array([0.0, heights[-1]])
-    pos_o = knot - balloon.rotation(theta0) @ jnp.asarray(p.balloon.r_t_m)
+    pos_o = knot - balloon.rotation(theta0).apply(jnp.asarray(p.balloon.r_t_m))
     nodes = jnp.stack([jnp.zeros(c.n_segments - 1), heights[:-1]], axis=-1)
     return dynamics.State(pos_m=pos_o, pitch_rad=theta0, vel_body_m_s=jnp.zeros(2),
                           rate_rad_s=jnp.zeros(()), node_pos_m=nodes, node_vel_m_s=jnp.zeros_like(nodes))
@@ -70,7 +70,7 @@ def _unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
 def force_residual(m: dynamics.Model, y: dynamics.State, t) -> jnp.ndarray:
     """Generalised forces at rest: M (du, dv, domega) [N, N, N m] and m_i a_i [N] (zero at equilibrium)."""
     dy = dynamics.rhs(t, y, m)
-    body = m.mass.mass_matrix @ jnp.concatenate([dy.vel_body_m_s, dy.rate_rad_s[None]])
+    body = balloon.matvec(m.mass.mass_matrix, jnp.concatenate([dy.vel_body_m_s, dy.rate_rad_s[None]]))
     nodes = cable.node_mass_kg(m.params.cable) * dy.node_vel_m_s.ravel()
     return jnp.concatenate([body, nodes])
 

@@ -49,7 +49,7 @@ class ParameterError(ValueError):
 def _is_concrete(value: Any) -> bool:
     if isinstance(value, (jax.core.Tracer, bool, np.bool_)):
         return False
-    return isinstance(value, (int, float, np.floating, np.integer, np.ndarray, jax.Array))
+    return isinstance(value, (int, float, tuple, list, np.floating, np.integer, np.ndarray, jax.Array))
 
 
 def _check(cls_name: str, name: str, value: Any, ok, allowed: str) -> None:
@@ -225,6 +225,8 @@ class AeroParams:
             v = getattr(self, f)
             if _is_concrete(v) and np.shape(v)[-1:] != (N_POLY,):
                 raise ParameterError(f"{n}.{f}: must have {N_POLY} coefficients a0..a7, got {np.shape(v)}")
+            if isinstance(v, (tuple, list)):
+                object.__setattr__(self, f, np.asarray(v, dtype=float))
             _check(n, f, v, lambda x: np.ones_like(x, bool), "finite")
         for f in ("rate_factor", "tail_lift_slope_rad", "cable_normal_cd", "cable_friction_cd"):
             _check(n, f, getattr(self, f), _nonneg, ">= 0")

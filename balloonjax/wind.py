@@ -14,7 +14,8 @@ from balloonjax.params import WindParams
 def ramp(w: WindParams, t_s) -> tuple:
     """Ramp r(t) and dr/dt [1/s]: linear clip((t - t0)/t_r, 0, 1) or C1 smoothstep 3s^2 - 2s^3."""
     s = jnp.clip((t_s - w.start_s) / w.ramp_s, 0.0, 1.0)
-    inside = (s > 0.0) & (s < 1.0)
+    # right-continuous slope: a step starting exactly at a corner sees the piece it enters
+    inside = (t_s >= w.start_s) & (t_s < w.start_s + w.ramp_s)
     if w.smooth_ramp:
         return s * s * (3.0 - 2.0 * s), jnp.where(inside, 6.0 * s * (1.0 - s) / w.ramp_s, 0.0)
     return s, jnp.where(inside, 1.0 / w.ramp_s, 0.0)

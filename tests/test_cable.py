@@ -1,0 +1,83 @@
+"""Lumped-mass cable: eq 22 tension with slack, eq 24 cross-flow aero, stability limit, Irvine catenary."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import balloonjax as bj
+from balloonjax import cable, equilibrium
+
+
+def test_slack_segment_carries_exactly_zero_tension(full20):
+    c = full20.cable
+    strain = jnp.array([-1e-4, 0.0, 1e-3, 1e-3])
+    rate = jnp.array([5.0, 5.0, 0.0, -1e3])  # last: damping would pull below zero
+    t = cable.segment_tension(c, strain, rate)
+    assert float(t[0]) == 0.0 and float(t[1]) == 0.0  # slack: no tension, no damping pull
+    assert float(t[2]) == pytest.approx(c.ea_n * 1e-3, rel=1e-14)
+    assert float(t[3]) == 0.0  # eq 22: never compressive
+
+
+def test_strain_formula_is_cancellation_free():
+    l_u = 49.9
+    eps = 1.234567e-6
+    pos = jnp.array([[0.0, 0.0], [0.0, l_u * (1 + eps)]])
+    _, _, strain, _ = cable.segment_geometry(pos, jnp.zeros_like(pos), l_u)
+    assert float(strain[0]) == pytest.approx(eps, rel=1e-9)
+
+
+def test_damping_matches_model_note(full20):
+    # MODEL.md §8: eta = 4527 N s for n = 20 with l_u = 49.917 m
+    assert float(cable.damping_n_s(full20.cable)) == pytest.approx(4527.4, abs=0.5)
+
+
+def test_stability_limit_matches_model_note(full20):
+    # MODEL.md §12: omega_max = 382 rad/s, dt_max = 7.33 ms for T4 n = 20
+    assert cable.highest_axial_mode_rad_s(full20.cable) == pytest.approx(382.5, abs=0.5)
+    assert cable.max_stable_dt_s(full20.cable) == pytest.approx(7.33e-3, rel=2e-3)
+
+
+@pytest.mark.parametrize("alpha_deg", [0.0, 17.0, 45.0, 90.0, 135.0, 180.0, 250.0])
+def test_cross_flow_force_equals_eq24(full20, alpha_deg):
+    # segment along +y; air-relative velocity at angle alpha to the tangent
+    aero = full20.aero
+    a = np.deg2rad(alpha_deg)
+    speed, rho, length = 12.0, 1.112, 30.0
+    unit = jnp.array([[0.0, 1.0]])
+    v = speed * jnp.array([np.sin(a), np.cos(a)])  # angle to the tangent (0, 1) is alpha
+    vel = jnp.stack([v, v])
+    f = cable.segment_aero(aero, full20.cable, rho, vel, jnp.zeros((1, 2)), jnp.array([length]), unit)[0]
+    qd = 0.5 * rho * full20.cable.diameter_m * length * speed**2
+    vhat = np.asarray(v) / speed
+    drag = -float(jnp.dot(f, vhat)) / qd
+    lift = abs(float(f[0] * vhat[1] - f[1] * vhat[0])) / qd
+    s, c = abs(np.sin(a)), np.cos(a)
+    assert drag == pytest.approx(0.022 + 1.1 * s**3, abs=1e-12)
+    assert lift == pytest.approx(abs(1.1 * s**2 * c), abs=1e-12)
+    # the normal force points along the normal part of -V (lift sign follows the tangent)
+    assert float(f[0]) * np.sin(a) <= 1e-12
+
+
+def test_static_cable_matches_elastic_catenary():
+    # MODEL.md §13: lumped top position converges to Irvine's closed form, error O(1/n^2)
+    base = bj.full_system(10).cable
+    force = jnp.array([2000.0, 14000.0])
+    errs = []
+    for n in (10, 20, 40):
+        c = dataclasses.replace(base, n_segments=n)
+        top = equilibrium.cable_under_top_force(c, force)[-1]
+        errs.append(float(jnp.linalg.norm(top - equilibrium.irvine_top_position_m(c, force))))
+    assert errs[-1] < 1e-3 * base.length_m  # within 0.1 % of the cable length at n = 40
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[0] / errs[1] == pytest.approx(4.0, rel=0.15)  # second order in 1/n
+
+
+def test_elastic_energy_is_potential_of_tension(full20):
+    c = full20.cable
+    strain = jnp.array([1e-3, 2e-4, -1e-4])
+    g = jax.grad(lambda e: cable.elastic_energy_j(c, e))(strain)
+    np.testing.assert_allclose(g / cable.unstretched_segment_m(c), cable.segment_tension(
+        dataclasses.replace(c, damping_ratio=0.0), strain, jnp.zeros(3)), rtol=1e-12)

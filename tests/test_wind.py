@@ -1,0 +1,45 @@
+"""Wind ramps: shape, analytic acceleration, sign conventions (MODEL.md §10)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import balloonjax as bj
+from balloonjax import wind
+
+
+def test_ramp_values_and_directions():
+    w = bj.WindParams(speed_m_s=10.0, vertical_m_s=-3.0, start_s=10.0, ramp_s=10.0)
+    for t, r in [(0.0, 0.0), (10.0, 0.0), (15.0, 0.5), (20.0, 1.0), (300.0, 1.0)]:
+        v = wind.velocity(w, t, 500.0)
+        np.testing.assert_allclose(v, [-10.0 * r, -3.0 * r], atol=1e-15)  # x upwind: wind blows to -x
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_acceleration_is_time_derivative(smooth):
+    w = bj.WindParams(speed_m_s=8.0, vertical_m_s=2.0, smooth_ramp=smooth)
+    for t in (3.0, 11.0, 14.5, 19.0, 25.0):
+        fd = (wind.velocity(w, t + 1e-6, 100.0) - wind.velocity(w, t - 1e-6, 100.0)) / 2e-6
+        np.testing.assert_allclose(wind.acceleration(w, t, 100.0), fd, atol=1e-7)
+
+
+def test_smooth_ramp_is_c1_at_corners():
+    w = bj.WindParams(speed_m_s=1.0, smooth_ramp=True)
+    for corner in (10.0, 20.0):
+        for t in (corner - 1e-9, corner + 1e-9):
+            assert np.all(np.abs(wind.acceleration(w, t, 0.0)) < 1e-6)
+
+
+def test_uniform_by_default_and_power_law_shear():
+    w = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0)
+    v = wind.velocity(w, 5.0, jnp.array([1.0, 100.0, 1000.0]))
+    np.testing.assert_allclose(v[:, 0], -10.0)
+    ws = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0, shear_exponent=1 / 7, ref_height_m=1000.0)
+    vs = wind.velocity(ws, 5.0, jnp.array([10.0, 1000.0]))
+    np.testing.assert_allclose(vs[:, 0], [-10.0 * 0.01 ** (1 / 7), -10.0])
+
+
+def test_wind_is_differentiable_in_amplitude():
+    g = jax.grad(lambda a: wind.velocity(bj.WindParams(speed_m_s=a), 15.0, 0.0)[0])(5.0)
+    assert float(g) == pytest.approx(-0.5)
