@@ -170,3 +170,15 @@ def irvine_top_position_m(c: CableParams, top_force_n) -> jnp.ndarray:
     y = (v0 * l0 + w * l0**2 / 2) / ea + (h / w) * (jnp.sqrt(1 + ((v0 + w * l0) / h) ** 2)
                                                   - jnp.sqrt(1 + (v0 / h) ** 2))
     return jnp.stack([x, y])
+
+
+def released_state(p: Params, release_deg: float) -> dynamics.State:
+    """Swing-test start (paper Sec. 3.1, MODEL.md §11): the windless cable, straight and rotated by
+    ``release_deg`` from vertical toward the tail (-x), balloon at its trim pitch, all at rest."""
+    y = windless_state(p)
+    phi = jnp.deg2rad(release_deg)
+    direction = jnp.stack([-jnp.sin(phi), jnp.cos(phi)])
+    heights = jnp.cumsum(cable.unstretched_segment_m(p.cable) * (1.0 + windless_tensions_n(p) / p.cable.ea_n))
+    knot = heights[-1] * direction
+    pos_o = knot - balloon.rotation(y.pitch_rad).apply(jnp.asarray(p.balloon.r_t_m))
+    return y.replace(node_pos_m=heights[:-1, None] * direction, pos_m=pos_o)

@@ -1,0 +1,142 @@
+"""Coupled RHS + RK4: rest stays at rest, energy conservation, observed order 4, jit/eager and
+vmap/loop equality, float64 throughout, dt pre-flight check."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import balloonjax as bj
+from balloonjax import dynamics, equilibrium, integrate
+from balloonjax import simulate as sm
+
+
+def test_equilibrium_stays_put_without_wind(full20):
+    # started at the static equilibrium with no wind, nothing moves (< 1e-5 m over 60 s)
+    y0 = equilibrium.polished_windless_state(full20)
+    cfg = sm.SimConfig(dt_s=2.5e-3, duration_s=60.0, output_dt_s=1.0)
+    yf, summary, frames = jax.jit(sm.simulate, static_argnums=1)(full20, cfg, y0)
+    drift = max(float(jnp.max(jnp.abs(yf.node_pos_m - y0.node_pos_m))),
+                float(jnp.max(jnp.abs(yf.pos_m - y0.pos_m))))
+    assert drift < 1e-5
+    assert float(jnp.max(jnp.abs(frames.knot_pos_m[:, 0]))) < 1e-5
+
+
+def _conservative(p):
+    """Cable damping, aerodynamics, added mass and wind off (MODEL.md energy invariant)."""
+    zero_aero = bj.AeroParams(cl_scale=0.0, cd_scale=0.0, cm_scale=0.0, rate_factor=0.0,
+                              cable_normal_cd=0.0, cable_friction_cd=0.0)
+    return p.replace(aero=zero_aero, cable=dataclasses.replace(p.cable, damping_ratio=0.0),
+                     options=bj.Options(added_mass=False), wind=bj.WindParams())
+
+
+@jax.jit
+def _energy_drift(p, y0, dt, n_steps):
+    """Max |E(t) - E(0)| over n_steps of RK4 (dt, n_steps traced: one compile for all dts)."""
+    m = dynamics.prepare(p)
+    e0 = dynamics.mechanical_energy_j(m, y0)
+
+    def body(k, carry):
+        y, dev = carry
+        y, _ = integrate.rk4_step(dynamics.rhs_with_aux, k * dt, y, m, dt)
+        return y, jnp.maximum(dev, jnp.abs(dynamics.mechanical_energy_j(m, y) - e0))
+
+    _, dev = jax.lax.fori_loop(0, n_steps, body, (y0, jnp.zeros(())))
+    released = e0 - dynamics.mechanical_energy_j(m, equilibrium.polished_windless_state(p))
+    return dev / released, released
+
+
+def test_energy_is_conserved_without_dissipation(full10):
+    # released from the (smooth) 8 m/s steady-wind shape, everything dissipative off
+    y0, resid = jax.jit(equilibrium.steady_state)(full10.replace(wind=bj.WindParams(speed_m_s=8.0)))
+    assert float(resid) < 1e-9
+    p = _conservative(full10)
+    drift, released = _energy_drift(p, y0, 2.5e-3, 40_000)  # 100 s at the default dt
+    drift_fine, _ = _energy_drift(p, y0, 1.25e-3, 80_000)
+    assert released > 1e3  # a real swing: kJ of potential energy released
+    assert drift < 1e-5
+    assert drift_fine < drift
+
+
+def test_rk4_observed_order_on_coupled_system():
+    # 2 segments keep the stability limit (73 ms) above dts that show truncation error; wind and
+    # updraft ramp from t = 0 on a piece with no corner inside the span (MODEL.md §10).
+    p = bj.full_system(2).replace(wind=bj.WindParams(speed_m_s=15.0, vertical_m_s=3.0, start_s=0.0,
+                                                     ramp_s=100.0))
+    dts = (0.064, 0.032, 0.016, 0.008)
+    duration = 16.0
+
+    @jax.jit
+    def knot(dt, n_steps):  # traced dt and step count: one compile for every dt
+        m = dynamics.prepare(p)
+
+        def body(k, y):
+            return integrate.rk4_step(dynamics.rhs_with_aux, k * dt, y, m, dt)[0]
+
+        y = jax.lax.fori_loop(0, n_steps, body, equilibrium.polished_windless_state(p))
+        return dynamics.node_positions(p, y)[-1]
+
+    def at_end(dt):
+        return np.asarray(knot(dt, round(duration / dt)))
+
+    ref = at_end(dts[0] / 16)
+    errs = np.array([np.linalg.norm(at_end(dt) - ref) for dt in dts])
+    usable = errs > 1e-10  # round-off floor of 1 km positions is ~1e-12 m
+    slopes = np.log2(errs[:-1] / errs[1:])[usable[1:]]
+    assert len(slopes) >= 2
+    assert np.all(np.abs(slopes - 4.0) < 0.3), slopes
+
+
+def _short_cfg():
+    return sm.SimConfig(dt_s=5e-3, duration_s=20.0, output_dt_s=1.0)
+
+
+def test_jit_equals_eager(full10):
+    p = full10.replace(wind=bj.WindParams(speed_m_s=12.0, start_s=0.0, ramp_s=0.5))
+    y0 = equilibrium.windless_state(p)
+    m = dynamics.prepare(p)
+    y = y0
+    for k in range(3):
+        y, _ = integrate.rk4_step(dynamics.rhs_with_aux, 0.1 * k, y, m, 0.1)
+    with jax.disable_jit():
+        y_eager = y0
+        for k in range(3):
+            y_eager, _ = integrate.rk4_step(dynamics.rhs_with_aux, 0.1 * k, y_eager, m, 0.1)
+    y_jit = jax.jit(lambda y: integrate.rk4_step(dynamics.rhs_with_aux, 0.0, y, m, 0.1)[0])(y0)
+    y_one = integrate.rk4_step(dynamics.rhs_with_aux, 0.0, y0, m, 0.1)[0]
+    for a, b in zip(jax.tree_util.tree_leaves(y), jax.tree_util.tree_leaves(y_eager), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    for a, b in zip(jax.tree_util.tree_leaves(y_jit), jax.tree_util.tree_leaves(y_one), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+
+
+def test_vmap_equals_loop_and_float64(full10):
+    cfg = _short_cfg()
+    y0 = equilibrium.polished_windless_state(full10)
+    winds = [(4.0, 0.0, 5.0), (12.0, 0.0, 2.0), (6.0, -3.0, 4.0)]
+
+    def one(u, w, ramp):
+        p = full10.replace(wind=bj.WindParams(speed_m_s=u, vertical_m_s=w, start_s=2.0, ramp_s=ramp))
+        return sm.simulate(p, cfg, y0)
+
+    batched = jax.jit(jax.vmap(one))(*map(jnp.array, zip(*winds, strict=True)))
+    single = jax.jit(one)
+    for i, w in enumerate(winds):
+        ref = single(*w)
+        for a, b in zip(jax.tree_util.tree_leaves(ref), jax.tree_util.tree_leaves(batched), strict=True):
+            assert b.dtype in (jnp.float64, jnp.bool_), b.dtype
+            np.testing.assert_allclose(b[i], a, rtol=1e-10, atol=1e-10 * max(1.0, float(jnp.max(jnp.abs(a)))))
+
+
+def test_dt_beyond_stability_limit_is_refused(full20):
+    with pytest.raises(sm.SimulationError, match="stability limit"):
+        sm.run(full20, sm.SimConfig(dt_s=0.01, duration_s=1.0))
+
+
+def test_float32_state_is_refused(full10):
+    y0 = equilibrium.windless_state(full10)
+    y32 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), y0)
+    with pytest.raises(sm.SimulationError, match="float64"):
+        sm.run(full10, _short_cfg(), y32)
