@@ -388,3 +388,17 @@ def windless_cable_length_m(b: BalloonParams, c: CableParams, knot_height_m: flo
             f"knot_height_m = {knot_height_m}: net lift {nl:.1f} N cannot hold "
             f"{w * knot_height_m:.1f} N of cable")
     return float((qb - math.sqrt(qb * qb - 4 * qa * knot_height_m)) / (2 * qa))
+
+
+PRESETS = {"full": full_system, "scaled": scaled_system}
+DEFAULT_SEGMENTS = {"full": 20, "scaled": 5}
+
+
+def preset(name: str, n_segments: int | None = None, **overrides) -> Params:
+    """Build a named preset ("full": Table 4, "scaled": Table 3) with optional section overrides."""
+    if name not in PRESETS:
+        raise ParameterError(f"system = {name!r}: must be one of {sorted(PRESETS)}")
+    n = DEFAULT_SEGMENTS[name] if n_segments is None else n_segments
+    if name == "scaled":
+        return scaled_system(n_segments=n, **overrides)
+    return full_system(n, **overrides)

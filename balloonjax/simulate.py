@@ -202,3 +202,21 @@ def run(p: Params, cfg: SimConfig, y0: dynamics.State | None = None) -> dict[str
 
 
 _simulate_jit = jax.jit(simulate, static_argnums=(1,))
+
+
+DEFAULT_DT_S = {"full": 2.5e-3, "scaled": 80e-6}  # ~1/3 of the axial limit (MODEL.md §12)
+
+
+def scenario(system: str = "full", *, wind_m_s: float = 10.0, vertical_m_s: float = 0.0,
+             start_s: float = 10.0, ramp_s: float = 10.0, duration_s: float = 300.0,
+             n_segments: int | None = None, dt_s: float | None = None, output_dt_s: float = 0.1,
+             params: Params | None = None) -> dict[str, np.ndarray]:
+    """One wind scenario on a preset, from its windless equilibrium: the Python twin of
+    ``balloonjax simulate``. Returns the time-history arrays of :func:`run`."""
+    from balloonjax.params import WindParams, preset
+
+    base = params if params is not None else preset(system, n_segments)
+    p = base.replace(wind=WindParams(speed_m_s=float(wind_m_s), vertical_m_s=float(vertical_m_s),
+                                     start_s=float(start_s), ramp_s=float(ramp_s)))
+    dt = dt_s if dt_s is not None else DEFAULT_DT_S.get(system, 2.5e-3)
+    return run(p, SimConfig(dt_s=dt, duration_s=duration_s, output_dt_s=output_dt_s))
