@@ -213,7 +213,7 @@ def _overrides(src: _Src, key: str, table: Any, cls) -> dict:
 
 def _build_params(src: _Src, sys_t: dict) -> tuple[str, Any]:
     preset = sys_t["preset"]
-    if preset not in P.PRESETS:
+    if not isinstance(preset, str) or preset not in P.PRESETS:
         close = difflib.get_close_matches(str(preset), sorted(P.PRESETS), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         src.fail("system.preset", preset, f"must be one of {sorted(P.PRESETS)}{hint}")

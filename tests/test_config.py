@@ -1,0 +1,207 @@
+"""Sweep-file validation: every malformed input gives one line naming the file, the key, the value
+and what is allowed; property tests of the loader (hypothesis)."""
+
+import copy
+import math
+import subprocess
+import sys
+import tomllib
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from balloonjax import config
+
+BASE = {
+    "system": {"preset": "full", "segments": 10},
+    "integration": {"dt_s": 5e-3, "duration_s": 120.0, "output_dt_s": 0.5},
+    "wind": {"speed_m_s": [2.0, 10.0], "ramp_s": 10.0, "vertical_m_s": [0.0], "start_s": 10.0},
+    "risk": {"breaking_load_n": 60000.0},
+    "output": {"dir": "runs/x"},
+}
+
+
+def dump_toml(d: dict) -> str:
+    """Minimal TOML writer for the sweep schema (tables of scalars, lists, inline tables)."""
+
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v) if not (isinstance(v, float) and math.isinf(v)) else ("inf" if v > 0 else "-inf")
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
+        raise TypeError(v)
+
+    out = []
+    for sec, table in d.items():
+        out.append(f"[{sec}]")
+        subs = {k: v for k, v in table.items() if isinstance(v, dict) and sec == "system"}
+        for k, v in table.items():
+            if k not in subs:
+                out.append(f"{k} = {val(v)}")
+        for k, v in subs.items():
+            out.append(f"[{sec}.{k}]")
+            out += [f"{kk} = {val(vv)}" for kk, vv in v.items()]
+    return "\n".join(out) + "\n"
+
+
+def mutate(path, value):
+    d = copy.deepcopy(BASE)
+    *head, last = path
+    t = d
+    for k in head:
+        t = t.setdefault(k, {})
+    if value is DELETE:
+        t.pop(last, None)
+    else:
+        t[last] = value
+    return d
+
+
+DELETE = object()
+
+CASES = [
+    # (mutation path, value, substrings the message must contain)
+    (("system", "preset"), "fulll", ["system.preset", "did you mean 'full'"]),
+    (("system", "preset"), DELETE, ["system.preset", "missing"]),
+    (("system", "segments"), 0, ["system.segments", ">= 1"]),
+    (("system", "segments"), 2.5, ["system.segments", "integer"]),
+    (("system", "segmnets"), 10, ["system.segmnets", "did you mean 'segments'"]),
+    (("system", "balloon"), {"mass_kg": -1.0}, ["mass_kg", "> 0"]),
+    (("system", "balloon"), {"rho_gas_kg_m3": 1.5}, ["rho_gas_kg_m3", "gas heavier than air"]),
+    (("system", "balloon"), {"mass_kg": 5000.0}, ["net lift", "cannot"]),
+    (("system", "balloon"), {"volume": 10.0}, ["system.balloon.volume", "did you mean 'volume_m3'"]),
+    (("system", "cable"), {"length_m": -3.0}, ["length_m", "> 0"]),
+    (("system", "cable"), {"diameter_m": "thick"}, ["system.cable.diameter_m", "number"]),
+    (("system", "options"), {"rotation_switching": 1}, ["rotation_switching", "true or false"]),
+    (("system", "knot_height_m"), -10.0, ["knot_height_m", "> 0"]),
+    (("integration", "dt_s"), -1e-3, ["integration.dt_s", "> 0"]),
+    (("integration", "dt_s"), 0.05, ["integration.dt_s", "stability limit"]),
+    (("integration", "dt_s"), "fast", ["integration.dt_s", "number"]),
+    (("integration", "duration_s"), -5.0, ["integration.duration_s", "> 0"]),
+    (("integration", "duration_s"), float("inf"), ["integration.duration_s", "finite"]),
+    (("integration", "output_dt_s"), 1e-4, ["integration.output_dt_s", ">= dt_s"]),
+    (("integration", "unroll"), 0, ["integration.unroll", ">= 1"]),
+    (("integration", "method"), "rk45", ["integration.method", "unknown key"]),
+    (("wind", "speed_m_s"), [], ["wind.speed_m_s", "empty axis"]),
+    (("wind", "speed_m_s"), DELETE, ["wind.speed_m_s", "missing"]),
+    (("wind", "speed_m_s"), [-2.0], ["wind.speed_m_s[0]", ">= 0"]),
+    (("wind", "speed_m_s"), [1.0, 1.0], ["wind.speed_m_s", "distinct"]),
+    (("wind", "speed_m_s"), {"start": 0.0, "stop": 5.0}, ["wind.speed_m_s.num", "missing"]),
+    (("wind", "speed_m_s"), {"start": 0.0, "stop": 5.0, "num": 0}, ["wind.speed_m_s.num", ">= 1"]),
+    (("wind", "speed_m_s"), {"start": 0, "stop": 5, "num": 3, "step": 1}, ["wind.speed_m_s.step", "unknown"]),
+    (("wind", "speed_m_s"), "strong", ["wind.speed_m_s", "list of numbers"]),
+    (("wind", "ramp_s"), [0.0], ["wind.ramp_s[0]", "> 0"]),
+    (("wind", "ramp_rate_m_s2"), [1.0], ["wind.ramp_rate_m_s2", "not both"]),
+    (("wind", "start_s"), 500.0, ["wind.start_s", "duration_s"]),
+    (("wind", "vertical_m_s"), [True], ["wind.vertical_m_s[0]", "number"]),
+    (("wind", "speed_m_s"), {"start": 0, "stop": 5, "num": 2_000_000}, ["num", "<= 1000000"]),
+    (("metrics", "steady_window_s"), 1e4, ["metrics.steady_window_s", "<="]),
+    (("metrics", "settle_band"), 2.0, ["metrics.settle_band", "<= 1"]),
+    (("risk", "safety_factor"), 0.5, ["risk.safety_factor", ">= 1"]),
+    (("risk", "breaking_load"), 1.0, ["risk.breaking_load", "did you mean 'breaking_load_n'"]),
+    (("risk", "caution_fraction"), 1.5, ["risk.caution_fraction", "<= 1"]),
+    (("output", "dir"), "", ["output.dir", "non-empty"]),
+    (("output", "history_scenarios"), [[1.0, 2.0]], ["output.history_scenarios[0]", "[speed_m_s, ramp, vertical_m_s]"]),
+    (("run", "chunk_size"), -3, ["run.chunk_size", ">= 1"]),
+    (("wnd",), {}, ["wnd", "did you mean 'wind'"]),
+]
+
+
+@pytest.mark.parametrize("path, value, expect", CASES, ids=[".".join(c[0]) for c in CASES])
+def test_malformed_config_one_line_message(path, value, expect):
+    with pytest.raises(config.ConfigError) as e:
+        config.parse(mutate(path, value), "bad.toml")
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("bad.toml: ")
+    for s in expect:
+        assert s in msg, (s, msg)
+
+
+def test_toml_syntax_and_missing_file(tmp_path):
+    f = tmp_path / "broken.toml"
+    f.write_text("[system\npreset = 'full'\n")
+    with pytest.raises(config.ConfigError, match=r"broken.toml: TOML syntax error"):
+        config.load(f)
+    with pytest.raises(config.ConfigError, match="file not found"):
+        config.load(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize("args, expect", [
+    (["sweep", "MISSING.toml"], "MISSING.toml: file not found"),
+    (["simulate", "--wind", "abc", "--out", "x"], "--wind = 'abc': must be a number"),
+    (["simulate", "--segments", "0", "--out", "x"], "--segments = '0': must be an integer >= 1"),
+    (["simulate", "--out", "/proc/forbidden/dir"], "not writable"),
+    (["simulate", "--dt", "0.05", "--out", "{tmp}"], "stability limit"),
+])
+def test_cli_errors_are_one_line_without_traceback(tmp_path, args, expect):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    r = subprocess.run([sys.executable, "-m", "balloonjax.cli", *args], capture_output=True, text=True,
+                       timeout=120, stdin=subprocess.DEVNULL)
+    assert r.returncode == 2
+    err = r.stderr.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1 and expect in err, err
+
+
+def test_cli_unwritable_sweep_output(tmp_path):
+    f = tmp_path / "ok.toml"
+    f.write_text(dump_toml(BASE))
+    r = subprocess.run([sys.executable, "-m", "balloonjax.cli", "sweep", str(f), "--out", "/proc/no/such"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "not writable" in r.stderr and "Traceback" not in r.stderr
+
+
+# ---- property tests ---------------------------------------------------------------------------
+
+axis = st.one_of(
+    st.lists(st.floats(0.0, 30.0, allow_nan=False), min_size=1, max_size=4, unique=True),
+    st.builds(lambda a, b, n: {"start": a, "stop": a + b, "num": n}, st.floats(0.0, 10.0),
+              st.floats(0.5, 10.0), st.integers(1, 5)),
+)
+valid = st.fixed_dictionaries({
+    "system": st.fixed_dictionaries({"preset": st.just("full"), "segments": st.integers(2, 30)}),
+    "integration": st.fixed_dictionaries({"dt_s": st.floats(1e-4, 2e-3), "duration_s": st.floats(60.0, 900.0),
+                                          "output_dt_s": st.floats(0.1, 5.0)}),
+    "wind": st.fixed_dictionaries({"speed_m_s": axis, "ramp_s": st.floats(0.5, 60.0),
+                                   "vertical_m_s": st.lists(st.floats(-8, 8), min_size=1, max_size=3, unique=True),
+                                   "start_s": st.floats(0.0, 30.0)}),
+    "risk": st.fixed_dictionaries({"max_offset_m": st.floats(1.0, 1000.0), "safety_factor": st.floats(1.0, 5.0)}),
+})
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(valid)
+def test_valid_configs_round_trip_through_toml(d):
+    a = config.parse(d, "gen.toml")
+    text = dump_toml(d)
+    b = config.parse(tomllib.loads(text), "gen.toml")
+    assert a.config_hash() == b.config_hash()
+    assert a.axes == b.axes and a.risk == b.risk and a.n_scenarios == b.n_scenarios
+
+
+junk = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+                 st.text(max_size=5), st.lists(st.floats(allow_nan=True), max_size=3),
+                 st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+paths = st.sampled_from([("system", "preset"), ("system", "segments"), ("integration", "dt_s"),
+                         ("integration", "duration_s"), ("integration", "output_dt_s"), ("wind", "speed_m_s"),
+                         ("wind", "ramp_s"), ("wind", "vertical_m_s"), ("wind", "start_s"),
+                         ("risk", "breaking_load_n"), ("risk", "caution_fraction"), ("output", "dir"),
+                         ("run", "chunk_size"), ("metrics", "settle_band"), ("system", "balloon")])
+
+
+@settings(max_examples=150, deadline=None)
+@given(paths, junk)
+def test_mutated_configs_load_or_fail_cleanly(path, value):
+    d = mutate(path, value)
+    if value is None:
+        d = mutate(path, DELETE)
+    try:
+        config.parse(d, "mut.toml")
+    except config.ConfigError as e:
+        assert "\n" not in str(e) and str(e).startswith("mut.toml: ")
