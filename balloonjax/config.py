@@ -51,6 +51,15 @@ class RiskLimits:
 
 
 @dataclasses.dataclass(frozen=True)
+class SensitivityConfig:
+    """[sensitivity]: parameters to differentiate, winds for the tornado plots, smoothing."""
+
+    params: tuple[str, ...]
+    tornado_speeds_m_s: tuple[float, ...]
+    smooth: bool
+
+
+@dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """A validated sweep: system, integration settings, grid axes, metrics and risk settings."""
 
@@ -74,6 +83,7 @@ class SweepConfig:
     chunk_size: int | None
     memory_budget_mb: float
     history_scenarios: tuple[tuple[float, float, float], ...]
+    sensitivity: SensitivityConfig | None = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -114,6 +124,7 @@ _SECTIONS = {
     "risk": {f.name for f in dataclasses.fields(RiskLimits)},
     "output": {"dir", "history_scenarios"},
     "run": {"chunk_size", "memory_budget_mb"},
+    "sensitivity": {"params", "tornado_speeds_m_s", "smooth"},
 }
 _REQUIRED = {"system": {"preset"}, "wind": {"speed_m_s"}}
 
@@ -331,11 +342,33 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     chunk = rn.get("chunk_size")
     chunk = None if chunk is None or chunk == 0 else _integer(src, "run.chunk_size", chunk, 1)
     budget = _number(src, "run.memory_budget_mb", rn.get("memory_budget_mb", 2048.0), minimum=1.0)
+    sens = _sensitivity(src, data["sensitivity"], speed) if "sensitivity" in data else None
+    if sens is not None and sens.smooth:
+        p = p.replace(options=dataclasses.replace(p.options, smooth_switch=True, smooth_tension=True))
     return SweepConfig(source=source, text=text, system=system, params=p, dt_s=dt, duration_s=duration,
                        output_dt_s=out_dt, unroll=unroll, axes=axes, ramp_is_rate=is_rate, start_s=start,
                        smooth_ramp=smooth, shear_exponent=shear, steady_window_s=window, settle_band=band,
                        risk=risk, out_dir=out_dir, chunk_size=chunk, memory_budget_mb=budget,
-                       history_scenarios=tuple(hs))
+                       history_scenarios=tuple(hs), sensitivity=sens)
+
+
+def _sensitivity(src: _Src, t: dict, speeds: tuple[float, ...]) -> SensitivityConfig:
+    from balloonjax.sensitivity import SENS_PARAMS
+
+    names = t.get("params", list(SENS_PARAMS))
+    if not isinstance(names, list) or not names:
+        src.fail("sensitivity.params", names, "must be a non-empty list of parameter names")
+    for i, n in enumerate(names):
+        if n not in SENS_PARAMS:
+            close = difflib.get_close_matches(str(n), SENS_PARAMS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            src.fail(f"sensitivity.params[{i}]", n, f"unknown parameter (allowed: {', '.join(SENS_PARAMS)}){hint}")
+    tornado = _axis(src, "sensitivity.tornado_speeds_m_s", t.get("tornado_speeds_m_s", [speeds[-1]]), minimum=0.0)
+    for i, v in enumerate(tornado):
+        if v not in speeds:
+            src.fail(f"sensitivity.tornado_speeds_m_s[{i}]", v, f"must be one of wind.speed_m_s {list(speeds)}")
+    return SensitivityConfig(params=tuple(names), tornado_speeds_m_s=tornado,
+                             smooth=_bool(src, "sensitivity.smooth", t.get("smooth", False)))
 
 
 def load(path: str | Path) -> SweepConfig:

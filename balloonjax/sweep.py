@@ -148,11 +148,16 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
     return 8 * (frames + 64 * state)
 
 
+MAX_AUTO_CHUNK = 128  # beyond ~64-128 scenarios a CPU batch gains no throughput (benchmarks/)
+
+
 def chunk_size(cfg: SweepConfig) -> int:
+    """Scenarios per compiled call: the override, else what fits the memory budget, at most
+    MAX_AUTO_CHUNK (several chunks also give progress updates and resumable checkpoints)."""
     if cfg.chunk_size is not None:
         return min(cfg.chunk_size, cfg.n_scenarios)
     fit = int(cfg.memory_budget_mb * 2**20 // bytes_per_scenario(cfg))
-    return max(1, min(cfg.n_scenarios, fit, 4096))
+    return max(1, min(cfg.n_scenarios, fit, MAX_AUTO_CHUNK))
 
 
 # ---- chunk store (atomic, resumable) --------------------------------------------------------
