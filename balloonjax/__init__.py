@@ -5,7 +5,13 @@ Model: "Analysis of Wind Field Response Characteristics of Tethered Balloon Syst
 enables float64 in JAX: cable strain is ~1e-3 and float32 cannot resolve it.
 """
 
-import jax
+import os
+
+# A failed linear solve inside one scenario's Newton iteration must give NaN (flagged in the
+# results), not abort the whole batch: equinox/lineax runtime checks return NaN instead of raising.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

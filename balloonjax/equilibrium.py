@@ -57,11 +57,12 @@ def windless_state(p: Params) -> dynamics.State:
                           rate_rad_s=jnp.zeros(()), node_pos_m=nodes, node_vel_m_s=jnp.zeros_like(nodes))
 
 
-def _pack(y: dynamics.State) -> jnp.ndarray:
+def pack(y: dynamics.State) -> jnp.ndarray:
+    """Static unknowns (x_O, y_O, theta, free node positions) as one vector (2n + 1,)."""
     return jnp.concatenate([y.pos_m, y.pitch_rad[None], y.node_pos_m.ravel()])
 
 
-def _unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
+def unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
     nodes = z[3:].reshape(n_free, 2)
     return dynamics.State(pos_m=z[:2], pitch_rad=z[2], vel_body_m_s=jnp.zeros(2),
                           rate_rad_s=jnp.zeros(()), node_pos_m=nodes, node_vel_m_s=jnp.zeros_like(nodes))
@@ -90,11 +91,11 @@ def _newton(p: Params, guess: dynamics.State, max_steps: int) -> dynamics.State:
     t = wind.steady_time_s(p.wind)
 
     def fn(z, params):
-        return force_residual(dynamics.prepare(params), _unpack(z, n_free), t)
+        return force_residual(dynamics.prepare(params), unpack(z, n_free), t)
 
-    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), _pack(guess), args=p,
+    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), pack(guess), args=p,
                          max_steps=max_steps, throw=False)
-    return _unpack(sol.value, n_free)
+    return unpack(sol.value, n_free)
 
 
 def _scaled_wind(p: Params, fraction) -> Params:

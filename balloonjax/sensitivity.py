@@ -99,20 +99,44 @@ def steady_outputs(p: Params) -> tuple[jnp.ndarray, jnp.ndarray]:
 def steady_jacobian(p: Params, names: Sequence[str]) -> dict[str, jnp.ndarray]:
     """Implicit-function gradients d outputs / d params at the steady state (traceable, vmappable).
 
-    Returns outputs (4,), jacobian (4, P), elasticity (4, P) = (c / y) dy/dc, residual, finite flag.
+    The equilibrium z*(c) solves R(z, c) = 0 (equilibrium.force_residual), so
+    dz/dc = -(dR/dz)^-1 dR/dc and d out/dc = d out/dz dz/dc + d out/dc|_z: one dense solve, no
+    unrolled Newton. A scenario whose solve failed is evaluated at a safe point and flagged
+    (finite = False, gradients NaN), so it cannot contaminate the rest of a vmapped batch.
+    Returns outputs (4,), jacobian (4, P), elasticity (4, P) = (c / y) dy/dc, residual, finite.
     """
     c0 = get_values(p, names)
+    y, resid = equilibrium.steady_state(jax.lax.stop_gradient(p))
+    z = equilibrium.pack(y)
+    ok = jnp.all(jnp.isfinite(z)) & (resid <= equilibrium.RESIDUAL_OK)
+    z = jnp.where(ok, z, equilibrium.pack(equilibrium.windless_state(p)))
+    n_free = p.cable.n_segments - 1
+    t = wind.steady_time_s(p.wind)
 
-    def f(c):
-        out, resid = steady_outputs(with_values(p, names, c))
-        return out, (out, resid)
+    def residual(zz, c):
+        q = with_values(p, names, c)
+        return equilibrium.force_residual(dynamics.prepare(q), equilibrium.unpack(zz, n_free), t)
 
-    jac, (out, resid) = jax.jacfwd(f, has_aux=True)(c0)
+    def outputs(zz, c):
+        return _outputs(with_values(p, names, c), equilibrium.unpack(zz, n_free))
+
+    dz = -jnp.linalg.solve(jax.jacfwd(residual, 0)(z, c0), jax.jacfwd(residual, 1)(z, c0))
+    out = outputs(z, c0)
+    jac = jax.jacfwd(outputs, 0)(z, c0) @ dz + jax.jacfwd(outputs, 1)(z, c0)
+    nan = jnp.nan
+    out, jac = jnp.where(ok, out, nan), jnp.where(ok, jac, nan)
     # elasticity is defined for nonzero outputs; the windless offset is 0 -> report 0, not inf
-    safe = jnp.where(jnp.abs(out) > 1e-9, out, 1.0)
-    elast = jnp.where(jnp.abs(out[:, None]) > 1e-9, jac * c0[None, :] / safe[:, None], 0.0)
-    finite = jnp.all(jnp.isfinite(jac)) & (resid <= equilibrium.RESIDUAL_OK)
+    nonzero = jnp.abs(out[:, None]) > 1e-9
+    elast = jnp.where(nonzero, jac * c0[None, :] / jnp.where(nonzero, out[:, None], 1.0), 0.0)
+    elast = jnp.where(ok, elast, nan)
+    finite = ok & jnp.all(jnp.isfinite(jac))
     return {"outputs": out, "jacobian": jac, "elasticity": elast, "residual": resid, "finite": finite}
+
+
+def steady_jacobian_autodiff(p: Params, names: Sequence[str]) -> jnp.ndarray:
+    """Same Jacobian by forward-mode AD through optimistix's implicit adjoint (cross-check)."""
+    c0 = get_values(p, names)
+    return jax.jacfwd(lambda c: steady_outputs(with_values(p, names, c))[0])(c0)
 
 
 def grid_jacobians(p: Params, names: Sequence[str], speeds, verticals) -> dict[str, np.ndarray]:
