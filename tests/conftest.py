@@ -1,8 +1,13 @@
 """Shared fixtures. Importing balloonjax enables float64 (jax_enable_x64)."""
 
 import os
+import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# one persistent XLA cache for this test session and the CLI subprocesses it starts (the resume
+# tests run the same sweep three times): compile once, reuse the executable
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="balloonjax-xla-"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -6,6 +6,7 @@ import balloonjax as bj
 from balloonjax import simulate as sm
 
 
+@pytest.mark.slow
 def test_segments_20_and_40_agree_on_peaks():
     # anchor tension is independent of n (MODEL.md §13); the main-node tension is not (m_top)
     out = {}

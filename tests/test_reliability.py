@@ -77,7 +77,8 @@ def _chunks(out):
     return sorted(d.glob("chunk_*.npz")) if d.exists() else []
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, pytest.param(signal.SIGINT, marks=pytest.mark.slow),
+                                 pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
 def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
     toml = tmp_path / "mini.toml"
     toml.write_text(MINI.format(duration=60.0))
@@ -90,7 +91,7 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
     assert proc.poll() is None, "sweep finished before it could be interrupted"
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=300)
-    if sig == signal.SIGINT:
+    if sig in (signal.SIGINT, signal.SIGTERM):
         assert proc.returncode == 130 and "resume" in err + _  # clean stop, says how to resume
     done = {p.name: (p.stat().st_mtime_ns, p.stat().st_ino) for p in _chunks(out)}
     assert 2 <= len(done) < 6

@@ -62,6 +62,7 @@ def test_elasticity_definition(implicit, windy):
     np.testing.assert_allclose(e, np.asarray(implicit["jacobian"])[0] * c0 / float(implicit["outputs"][0]))
 
 
+@pytest.mark.slow
 def test_scan_path_gradient_agrees_at_late_time():
     # reverse mode through 300 s of damped RK4 (checkpointed blocks), started at the steady state
     p = bj.full_system(5).replace(wind=bj.WindParams(speed_m_s=15.0))
