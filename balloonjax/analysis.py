@@ -46,8 +46,7 @@ def settling_time_s(t: np.ndarray, x: np.ndarray, steady: float, band: float = 0
     return float(t[np.where(outside)[0][-1]]) if np.any(outside) else 0.0
 
 
-def dominant_period_s(t: np.ndarray, x: np.ndarray, *, max_freq_hz: float = 1.0,
-                      min_freq_hz: float = 0.02) -> float:
+def dominant_period_s(t: np.ndarray, x: np.ndarray, *, max_freq_hz: float = 1.0, min_freq_hz: float = 0.02) -> float:
     """Period of the strongest spectral line in [min_freq, max_freq] (Hann window, 16x zero-pad) [s]."""
     x = np.asarray(x, dtype=float) - np.mean(x)
     dt = float(t[1] - t[0])

@@ -62,10 +62,20 @@ def shell_gyration_m2(b: BalloonParams):
     return jnp.sum(w * da * (x * x + 0.5 * r * r)) / jnp.sum(w * da)
 
 
-@functools.partial(jax.tree_util.register_dataclass,
-                   data_fields=["m_t_kg", "first_moment_kg_m", "inertia_o_kg_m2", "added_kg",
-                                "mass_matrix", "mass_matrix_inv", "m_top_kg", "weight_kg"],
-                   meta_fields=[])
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=[
+        "m_t_kg",
+        "first_moment_kg_m",
+        "inertia_o_kg_m2",
+        "added_kg",
+        "mass_matrix",
+        "mass_matrix_inv",
+        "m_top_kg",
+        "weight_kg",
+    ],
+    meta_fields=[],
+)
 @dataclasses.dataclass(frozen=True)
 class MassProperties:
     """Rigid-body mass data about O in body axes (MODEL.md §2): m_t, c, I_O, added masses, M, M^-1.
@@ -96,11 +106,13 @@ def mass_properties(b: BalloonParams, c: CableParams, opts: Options) -> MassProp
     i_he = b.gas_inertia_factor * m_he * (a * a + bb * bb) / 5.0
     i_o = i_ball + i_he + m_top * jnp.sum(r_t * r_t)
     added = aero.added_mass(b) if opts.added_mass else jnp.zeros(3)
-    mm = jnp.array([
-        [m_t + added[0], 0.0, -first[1]],
-        [0.0, m_t + added[1], first[0]],
-        [-first[1], first[0], i_o + added[2]],
-    ])
+    mm = jnp.array(
+        [
+            [m_t + added[0], 0.0, -first[1]],
+            [0.0, m_t + added[1], first[0]],
+            [-first[1], first[0], i_o + added[2]],
+        ]
+    )
     return MassProperties(m_t, first, i_o, added, mm, _inverse3(mm), m_top, b.mass_kg + m_top)
 
 
@@ -164,6 +176,7 @@ def static_loads(b: BalloonParams, mp: MassProperties, theta_rad) -> tuple:
     g_top = mp.m_top_kg * down
     buoy = -(b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3 * down
     force = g_ball + g_top + buoy
-    moment = (cross2(jnp.asarray(b.r_g_m), g_ball) + cross2(jnp.asarray(b.r_t_m), g_top)
-              + cross2(jnp.asarray(b.r_b_m), buoy))
+    moment = (
+        cross2(jnp.asarray(b.r_g_m), g_ball) + cross2(jnp.asarray(b.r_t_m), g_top) + cross2(jnp.asarray(b.r_b_m), buoy)
+    )
     return force, moment

@@ -44,23 +44,28 @@ def max_stable_dt_s(c: CableParams) -> float:
 
 
 def safe_norm(v: jnp.ndarray, eps: float) -> jnp.ndarray:
-    """sqrt(v.v + eps^2) along the last axis: smooth, never zero, gradient finite."""
-    return jnp.sqrt(jnp.sum(v * v, axis=-1) + eps * eps)
+    """sqrt(v.v + eps^2) over the component axis 0 of v (2, ...): smooth, never zero."""
+    return jnp.sqrt(v[0] * v[0] + v[1] * v[1] + eps * eps)
+
+
+# Layout: node arrays are component-major, pos_m[0] = x, pos_m[1] = y, shape (2, n+1). XLA on CPU
+# vectorises rows of one component far better than (n, 2) pairs (5.7x on the cable terms at a
+# batch of 256, benchmarks/README.md); dynamics transposes once per RHS call.
 
 
 def segment_geometry(pos_m: jnp.ndarray, vel_m_s: jnp.ndarray, l_u_m) -> tuple:
-    """Length [m], unit tangent, strain and strain rate [1/s] of each segment.
+    """Length [m], unit tangent (2, n), strain and strain rate [1/s] of each segment.
 
-    pos_m, vel_m_s: (n+1, 2) node positions/velocities, winch first, knot last.
+    pos_m, vel_m_s: (2, n+1) node positions/velocities, winch first, knot last.
     Strain (l^2 - l_u^2) / (l_u (l + l_u)) avoids cancellation at strain ~1e-3..1e-5.
     """
-    d = pos_m[1:] - pos_m[:-1]
-    dv = vel_m_s[1:] - vel_m_s[:-1]
-    l2 = jnp.sum(d * d, axis=-1)
+    d = pos_m[:, 1:] - pos_m[:, :-1]
+    dv = vel_m_s[:, 1:] - vel_m_s[:, :-1]
+    l2 = d[0] * d[0] + d[1] * d[1]
     length = jnp.sqrt(jnp.maximum(l2, 1e-300))
-    unit = d / length[:, None]
+    unit = d / length
     strain = (l2 - l_u_m**2) / (l_u_m * (length + l_u_m))
-    strain_rate = jnp.sum(unit * dv, axis=-1) / l_u_m
+    strain_rate = (unit[0] * dv[0] + unit[1] * dv[1]) / l_u_m
     return length, unit, strain, strain_rate
 
 
@@ -78,38 +83,38 @@ def segment_tension(c: CableParams, strain, strain_rate, smooth: bool = False):
 
 
 def segment_aero(aero: AeroParams, c: CableParams, rho_air, vel_m_s, wind_mid_m_s, length_m, unit):
-    """eqs 23-27 in cross-flow vector form (MODEL.md §8): force on each segment [N], (n, 2).
+    """eqs 23-27 in cross-flow vector form (MODEL.md §8): force on each segment [N], (2, n).
 
-    F = -1/2 rho d l [C_n |V_n| V_n + C_f |V| V], V = midpoint velocity - wind, V_n its part normal
-    to the segment. Equals eq 24's C_D = 0.022 + 1.1 sin^3, C_L = 1.1 sin^2 cos with the lift sign
-    following the tangent.
+    F = -1/2 rho d l [C_n |V_n| V_n + C_f |V| V], V = midpoint velocity - wind (2, n), V_n its part
+    normal to the segment. Equals eq 24's C_D = 0.022 + 1.1 sin^3, C_L = 1.1 sin^2 cos with the
+    lift sign following the tangent.
     """
-    v_rel = 0.5 * (vel_m_s[1:] + vel_m_s[:-1]) - wind_mid_m_s
-    v_t = jnp.sum(v_rel * unit, axis=-1, keepdims=True) * unit
+    v_rel = 0.5 * (vel_m_s[:, 1:] + vel_m_s[:, :-1]) - wind_mid_m_s
+    v_t = (v_rel[0] * unit[0] + v_rel[1] * unit[1]) * unit
     v_n = v_rel - v_t
     k = -0.5 * rho_air * c.diameter_m * length_m
-    normal = aero.cable_normal_cd * safe_norm(v_n, _EPS_V)[:, None] * v_n
-    friction = aero.cable_friction_cd * safe_norm(v_rel, _EPS_V)[:, None] * v_rel
-    return k[:, None] * (normal + friction)
+    normal = aero.cable_normal_cd * safe_norm(v_n, _EPS_V) * v_n
+    friction = aero.cable_friction_cd * safe_norm(v_rel, _EPS_V) * v_rel
+    return k * (normal + friction)
 
 
 def node_accelerations(c: CableParams, tension_n, unit, f_aero_n) -> jnp.ndarray:
-    """eq 28 for free nodes 1..n-1: m a = T_{i+1} e_{i+1} - T_i e_i - m g j + (F_i + F_{i+1})/2."""
-    pull = tension_n[:, None] * unit
-    f = pull[1:] - pull[:-1] + 0.5 * (f_aero_n[1:] + f_aero_n[:-1])
-    m = node_mass_kg(c)
-    return f / m + jnp.array([0.0, -G_M_S2])
+    """eq 28 for free nodes 1..n-1, (2, n-1): m a = T_{i+1} e_{i+1} - T_i e_i - m g j + (F_i + F_{i+1})/2."""
+    pull = tension_n * unit
+    f = pull[:, 1:] - pull[:, :-1] + 0.5 * (f_aero_n[:, 1:] + f_aero_n[:, :-1])
+    a = f / node_mass_kg(c)
+    return jnp.stack([a[0], a[1] - G_M_S2])
 
 
 def knot_force_n(tension_n, unit, f_aero_n) -> jnp.ndarray:
-    """Force of the cable on the balloon at the knot (eq 29): -T_n e_n + F_n / 2 (inertial) [N]."""
-    return -tension_n[-1] * unit[-1] + 0.5 * f_aero_n[-1]
+    """Force of the cable on the balloon at the knot (eq 29): -T_n e_n + F_n / 2 (inertial) [N], (2,)."""
+    return -tension_n[-1] * unit[:, -1] + 0.5 * f_aero_n[:, -1]
 
 
 def winch_force_n(c: CableParams, tension_n, unit, f_aero_n) -> jnp.ndarray:
-    """Force the cable exerts on the winch [N]: T_1 e_1 + F_1/2 - (m/2) g j (bottom half-segment)."""
+    """Force the cable exerts on the winch [N], (2,): T_1 e_1 + F_1/2 - (m/2) g j (bottom half-segment)."""
     half_weight = 0.5 * node_mass_kg(c) * G_M_S2
-    return tension_n[0] * unit[0] + 0.5 * f_aero_n[0] - jnp.array([0.0, half_weight])
+    return tension_n[0] * unit[:, 0] + 0.5 * f_aero_n[:, 0] - jnp.array([0.0, half_weight])
 
 
 def elastic_energy_j(c: CableParams, strain) -> jnp.ndarray:

@@ -25,6 +25,7 @@ def _positive(name):
         if not np.isfinite(v) or v <= 0:
             raise argparse.ArgumentTypeError(f"{name} = {text!r}: must be a finite number > 0")
         return v
+
     return parse
 
 
@@ -38,6 +39,7 @@ def _finite(name, minimum=None):
             bound = "" if minimum is None else f" >= {minimum:g}"
             raise argparse.ArgumentTypeError(f"{name} = {text!r}: must be a finite number{bound}")
         return v
+
     return parse
 
 
@@ -66,8 +68,12 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="one wind scenario: time history CSV + Figure-10 style PNG")
     s.add_argument("--system", choices=["full", "scaled"], default="full", help="Table 4 (full) or Table 3 (scaled)")
     s.add_argument("--wind", type=_finite("--wind", 0.0), default=10.0, help="horizontal wind amplitude [m/s]")
-    s.add_argument("--updraft", type=_finite("--updraft"), default=0.0,
-                   help="vertical wind amplitude [m/s], > 0 updraft, < 0 downdraft")
+    s.add_argument(
+        "--updraft",
+        type=_finite("--updraft"),
+        default=0.0,
+        help="vertical wind amplitude [m/s], > 0 updraft, < 0 downdraft",
+    )
     s.add_argument("--start", type=_finite("--start", 0.0), default=10.0, help="ramp start time [s]")
     s.add_argument("--ramp", type=_positive("--ramp"), default=10.0, help="ramp duration [s]")
     s.add_argument("--duration", type=_positive("--duration"), default=300.0, help="simulated time [s]")
@@ -79,7 +85,9 @@ def _parser() -> argparse.ArgumentParser:
     w = sub.add_parser("sweep", help="a wind-field grid from a sweep TOML file")
     w.add_argument("config", type=Path, help="sweep file (sweeps/*.toml)")
     w.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
-    w.add_argument("--chunk-size", type=int, default=None, help="scenarios per compiled call (default: from memory budget)")
+    w.add_argument(
+        "--chunk-size", type=int, default=None, help="scenarios per compiled call (default: from memory budget)"
+    )
     w.add_argument("--overwrite", action="store_true", help="replace results of a different config in --out")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -94,17 +102,27 @@ def _cmd_simulate(args) -> int:
     from balloonjax import simulate as sm
 
     out = io.ensure_dir(args.out)
-    hist = sm.scenario(args.system, wind_m_s=args.wind, vertical_m_s=args.updraft, start_s=args.start,
-                       ramp_s=args.ramp, duration_s=args.duration, n_segments=args.segments, dt_s=args.dt,
-                       output_dt_s=args.output_dt)
+    hist = sm.scenario(
+        args.system,
+        wind_m_s=args.wind,
+        vertical_m_s=args.updraft,
+        start_s=args.start,
+        ramp_s=args.ramp,
+        duration_s=args.duration,
+        n_segments=args.segments,
+        dt_s=args.dt,
+        output_dt_s=args.output_dt,
+    )
     io.write_history_csv(out / "history.csv", hist)
     label = f"{args.system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
     plots.time_histories([(label, hist)], out / "history.png", title=label)
     summary = {k.removeprefix("summary_"): float(v) for k, v in hist.items() if k.startswith("summary_")}
     io.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     status = "ok" if not np.isfinite(summary["first_nonfinite_s"]) else "nan"
-    print(f"{label}: peak main-node tension {summary['max_main_tension_n']:.1f} N, peak offset "
-          f"{summary['max_offset_m']:.1f} m, status {status} -> {out}")
+    print(
+        f"{label}: peak main-node tension {summary['max_main_tension_n']:.1f} N, peak offset "
+        f"{summary['max_offset_m']:.1f} m, status {status} -> {out}"
+    )
     return 0
 
 

@@ -97,8 +97,7 @@ class SweepConfig:
         """Hash of everything that changes the simulated chunks (not risk thresholds, plots, paths or
         chunking: changing those reuses finished chunks)."""
         d = dataclasses.asdict(self)
-        for k in ("source", "text", "out_dir", "chunk_size", "memory_budget_mb", "params", "risk",
-                  "history_scenarios"):
+        for k in ("source", "text", "out_dir", "chunk_size", "memory_budget_mb", "params", "risk", "history_scenarios"):
             d.pop(k)
         d["params"] = _params_fingerprint(self.params)
         blob = json.dumps(d, sort_keys=True, default=str).encode()
@@ -118,8 +117,7 @@ def _params_fingerprint(p) -> str:
 _SECTIONS = {
     "system": {"preset", "segments", "knot_height_m", "balloon", "cable", "aero", "options"},
     "integration": {"dt_s", "duration_s", "output_dt_s", "unroll"},
-    "wind": {"speed_m_s", "ramp_s", "ramp_rate_m_s2", "vertical_m_s", "start_s", "smooth_ramp",
-             "shear_exponent"},
+    "wind": {"speed_m_s", "ramp_s", "ramp_rate_m_s2", "vertical_m_s", "start_s", "smooth_ramp", "shear_exponent"},
     "metrics": {"steady_window_s", "settle_band"},
     "risk": {f.name for f in dataclasses.fields(RiskLimits)},
     "output": {"dir", "history_scenarios"},
@@ -150,8 +148,9 @@ def _check_keys(src: _Src, table: dict, allowed: set[str], where: str) -> None:
             src.fail(f"{where}{k}", table[k], f"unknown key (allowed: {', '.join(sorted(allowed))}){hint}")
 
 
-def _number(src: _Src, key: str, v: Any, *, minimum: float | None = None, strict: bool = False,
-            maximum: float | None = None) -> float:
+def _number(
+    src: _Src, key: str, v: Any, *, minimum: float | None = None, strict: bool = False, maximum: float | None = None
+) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         src.fail(key, v, "must be a number")
     v = float(v)
@@ -229,9 +228,11 @@ def _build_params(src: _Src, sys_t: dict) -> tuple[str, Any]:
         hint = f"; did you mean {close[0]!r}?" if close else ""
         src.fail("system.preset", preset, f"must be one of {sorted(P.PRESETS)}{hint}")
     seg = _integer(src, "system.segments", sys_t.get("segments", P.DEFAULT_SEGMENTS[preset]), 1)
-    kw = {name: _overrides(src, f"system.{name}", sys_t[name], cls)
-          for name, cls in (("balloon", P.BalloonParams), ("cable", P.CableParams), ("aero", P.AeroParams))
-          if name in sys_t}
+    kw = {
+        name: _overrides(src, f"system.{name}", sys_t[name], cls)
+        for name, cls in (("balloon", P.BalloonParams), ("cable", P.CableParams), ("aero", P.AeroParams))
+        if name in sys_t
+    }
     opts = _overrides(src, "system.options", sys_t["options"], P.Options) if "options" in sys_t else {}
     try:
         if preset == "full":
@@ -240,15 +241,17 @@ def _build_params(src: _Src, sys_t: dict) -> tuple[str, Any]:
         else:
             if "knot_height_m" in sys_t:
                 src.fail("system.knot_height_m", sys_t["knot_height_m"], "only for preset 'full'")
-            p = P.scaled_system(n_segments=seg, **{k: v for k, v in kw.items() if k != "cable"},
-                                cable=kw.get("cable"))
+            p = P.scaled_system(n_segments=seg, **{k: v for k, v in kw.items() if k != "cable"}, cable=kw.get("cable"))
         if opts:
             p = p.replace(options=dataclasses.replace(p.options, **opts))
     except P.ParameterError as e:
         raise ConfigError(f"{src.source}: [system] {e}") from None
     if float(P.net_lift_n(p.balloon)) <= 0:
-        src.fail("system.balloon", "net lift", f"net lift {float(P.net_lift_n(p.balloon)):.1f} N <= 0: "
-                 "the balloon cannot fly without wind")
+        src.fail(
+            "system.balloon",
+            "net lift",
+            f"net lift {float(P.net_lift_n(p.balloon)):.1f} N <= 0: the balloon cannot fly without wind",
+        )
     return preset, p
 
 
@@ -275,8 +278,12 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     dt = _number(src, "integration.dt_s", it.get("dt_s", DEFAULT_DT_S[system]), minimum=0, strict=True)
     limit = C.max_stable_dt_s(p.cable)
     if dt > limit:
-        src.fail("integration.dt_s", dt, f"exceeds the RK4 stability limit {limit:.4g} s of the highest axial "
-                 f"cable mode (n_segments = {p.cable.n_segments}); use <= {limit:.4g}")
+        src.fail(
+            "integration.dt_s",
+            dt,
+            f"exceeds the RK4 stability limit {limit:.4g} s of the highest axial "
+            f"cable mode (n_segments = {p.cable.n_segments}); use <= {limit:.4g}",
+        )
     duration = _number(src, "integration.duration_s", it.get("duration_s", 300.0), minimum=0, strict=True)
     out_dt = _number(src, "integration.output_dt_s", it.get("output_dt_s", 0.5), minimum=0, strict=True)
     if out_dt < dt:
@@ -292,16 +299,22 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if "ramp_s" in w and "ramp_rate_m_s2" in w:
         src.fail("wind.ramp_rate_m_s2", w["ramp_rate_m_s2"], "give either ramp_s or ramp_rate_m_s2, not both")
     is_rate = "ramp_rate_m_s2" in w
-    ramp = (_axis(src, "wind.ramp_rate_m_s2", w["ramp_rate_m_s2"], minimum=0.0, strict=True) if is_rate
-            else _axis(src, "wind.ramp_s", w.get("ramp_s", 10.0), minimum=0.0, strict=True))
+    ramp = (
+        _axis(src, "wind.ramp_rate_m_s2", w["ramp_rate_m_s2"], minimum=0.0, strict=True)
+        if is_rate
+        else _axis(src, "wind.ramp_s", w.get("ramp_s", 10.0), minimum=0.0, strict=True)
+    )
     vertical = _axis(src, "wind.vertical_m_s", w.get("vertical_m_s", 0.0), minimum=None)
     start = _number(src, "wind.start_s", w.get("start_s", 10.0), minimum=0.0)
     if start >= duration:
         src.fail("wind.start_s", start, f"must be < integration.duration_s = {duration:g}")
     smooth = _bool(src, "wind.smooth_ramp", w.get("smooth_ramp", False))
     shear = _number(src, "wind.shear_exponent", w.get("shear_exponent", 0.0), minimum=0.0)
-    axes = (Axis("speed_m_s", speed), Axis("ramp_rate_m_s2" if is_rate else "ramp_s", ramp),
-            Axis("vertical_m_s", vertical))
+    axes = (
+        Axis("speed_m_s", speed),
+        Axis("ramp_rate_m_s2" if is_rate else "ramp_s", ramp),
+        Axis("vertical_m_s", vertical),
+    )
     n = int(np.prod([len(a.values) for a in axes]))
     if n > MAX_SCENARIOS:
         src.fail("wind", f"{n} scenarios", f"grid too large: must be <= {MAX_SCENARIOS} scenarios")
@@ -313,13 +326,16 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     band = _number(src, "metrics.settle_band", m.get("settle_band", 0.02), minimum=0, strict=True, maximum=1.0)
 
     r = data.get("risk", {})
+    bounds = {
+        "breaking_load_n": {"minimum": 0, "strict": True},
+        "safety_factor": {"minimum": 1.0},
+        "min_clearance_m": {"minimum": 0, "strict": True},
+        "max_offset_m": {"minimum": 0, "strict": True},
+        "max_pitch_excursion_deg": {"minimum": 0, "strict": True, "maximum": 180},
+        "caution_fraction": {"minimum": 0, "strict": True, "maximum": 1.0},
+    }
     risk = RiskLimits(
-        breaking_load_n=_number(src, "risk.breaking_load_n", r.get("breaking_load_n", RiskLimits.breaking_load_n), minimum=0, strict=True),
-        safety_factor=_number(src, "risk.safety_factor", r.get("safety_factor", RiskLimits.safety_factor), minimum=1.0),
-        min_clearance_m=_number(src, "risk.min_clearance_m", r.get("min_clearance_m", RiskLimits.min_clearance_m), minimum=0, strict=True),
-        max_offset_m=_number(src, "risk.max_offset_m", r.get("max_offset_m", RiskLimits.max_offset_m), minimum=0, strict=True),
-        max_pitch_excursion_deg=_number(src, "risk.max_pitch_excursion_deg", r.get("max_pitch_excursion_deg", RiskLimits.max_pitch_excursion_deg), minimum=0, strict=True, maximum=180),
-        caution_fraction=_number(src, "risk.caution_fraction", r.get("caution_fraction", RiskLimits.caution_fraction), minimum=0, strict=True, maximum=1.0),
+        **{k: _number(src, f"risk.{k}", r.get(k, getattr(RiskLimits, k)), **b) for k, b in bounds.items()}
     )
 
     o = data.get("output", {})
@@ -345,11 +361,29 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     sens = _sensitivity(src, data["sensitivity"], speed) if "sensitivity" in data else None
     if sens is not None and sens.smooth:
         p = p.replace(options=dataclasses.replace(p.options, smooth_switch=True, smooth_tension=True))
-    return SweepConfig(source=source, text=text, system=system, params=p, dt_s=dt, duration_s=duration,
-                       output_dt_s=out_dt, unroll=unroll, axes=axes, ramp_is_rate=is_rate, start_s=start,
-                       smooth_ramp=smooth, shear_exponent=shear, steady_window_s=window, settle_band=band,
-                       risk=risk, out_dir=out_dir, chunk_size=chunk, memory_budget_mb=budget,
-                       history_scenarios=tuple(hs), sensitivity=sens)
+    return SweepConfig(
+        source=source,
+        text=text,
+        system=system,
+        params=p,
+        dt_s=dt,
+        duration_s=duration,
+        output_dt_s=out_dt,
+        unroll=unroll,
+        axes=axes,
+        ramp_is_rate=is_rate,
+        start_s=start,
+        smooth_ramp=smooth,
+        shear_exponent=shear,
+        steady_window_s=window,
+        settle_band=band,
+        risk=risk,
+        out_dir=out_dir,
+        chunk_size=chunk,
+        memory_budget_mb=budget,
+        history_scenarios=tuple(hs),
+        sensitivity=sens,
+    )
 
 
 def _sensitivity(src: _Src, t: dict, speeds: tuple[float, ...]) -> SensitivityConfig:
@@ -367,8 +401,9 @@ def _sensitivity(src: _Src, t: dict, speeds: tuple[float, ...]) -> SensitivityCo
     for i, v in enumerate(tornado):
         if v not in speeds:
             src.fail(f"sensitivity.tornado_speeds_m_s[{i}]", v, f"must be one of wind.speed_m_s {list(speeds)}")
-    return SensitivityConfig(params=tuple(names), tornado_speeds_m_s=tornado,
-                             smooth=_bool(src, "sensitivity.smooth", t.get("smooth", False)))
+    return SensitivityConfig(
+        params=tuple(names), tornado_speeds_m_s=tornado, smooth=_bool(src, "sensitivity.smooth", t.get("smooth", False))
+    )
 
 
 def load(path: str | Path) -> SweepConfig:

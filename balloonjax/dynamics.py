@@ -18,8 +18,7 @@ from balloonjax.params import Params
 
 
 def _register(cls, data):
-    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls),
-                                            data_fields=data, meta_fields=[])
+    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls), data_fields=data, meta_fields=[])
 
 
 class State:
@@ -41,8 +40,7 @@ class State:
         return dataclasses.replace(self, **kw)
 
 
-State = _register(State, ["pos_m", "pitch_rad", "vel_body_m_s", "rate_rad_s", "node_pos_m",
-                          "node_vel_m_s"])
+State = _register(State, ["pos_m", "pitch_rad", "vel_body_m_s", "rate_rad_s", "node_pos_m", "node_vel_m_s"])
 
 
 class Diagnostics:
@@ -67,9 +65,22 @@ class Diagnostics:
     wind_m_s: jnp.ndarray
 
 
-Diagnostics = _register(Diagnostics, ["main_tension_n", "anchor_tension_n", "anchor_force_n",
-                                      "knot_pos_m", "pitch_rad", "rate_rad_s", "beta_rad", "pivot",
-                                      "min_tension_n", "min_height_m", "wind_m_s"])
+Diagnostics = _register(
+    Diagnostics,
+    [
+        "main_tension_n",
+        "anchor_tension_n",
+        "anchor_force_n",
+        "knot_pos_m",
+        "pitch_rad",
+        "rate_rad_s",
+        "beta_rad",
+        "pivot",
+        "min_tension_n",
+        "min_height_m",
+        "wind_m_s",
+    ],
+)
 
 
 class Model:
@@ -122,11 +133,13 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable_inertial, knot_body, r
     om = y.rate_rad_s
     cx, cy = mp.first_moment_kg_m[0], mp.first_moment_kg_m[1]
     max_, may = mp.added_kg[0], mp.added_kg[1]
-    rhs = jnp.stack([
-        force[0] + mp.m_t_kg * om * v + om * om * cx + may * om * rel[1] + max_ * (om * w_b[1] + a_w[0]),
-        force[1] - mp.m_t_kg * om * u + om * om * cy - max_ * om * rel[0] + may * (-om * w_b[0] + a_w[1]),
-        moment - cx * om * u - cy * om * v,
-    ])
+    rhs = jnp.stack(
+        [
+            force[0] + mp.m_t_kg * om * v + om * om * cx + may * om * rel[1] + max_ * (om * w_b[1] + a_w[0]),
+            force[1] - mp.m_t_kg * om * u + om * om * cy - max_ * om * rel[0] + may * (-om * w_b[0] + a_w[1]),
+            moment - cx * om * u - cy * om * v,
+        ]
+    )
     return balloon.matvec(mp.mass_matrix_inv, rhs), w_b
 
 
@@ -139,14 +152,15 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     pos_free = jnp.concatenate([zero, y.node_pos_m])
     vel_free = jnp.concatenate([zero, y.node_vel_m_s])
     knot_body, x_k, v_k, pivot, beta = _knot_kinematics(p, y, rot, pos_free[-1], vel_free[-1])
-    pos = jnp.concatenate([pos_free, x_k[None]])
-    vel = jnp.concatenate([vel_free, v_k[None]])
+    pos = jnp.concatenate([pos_free, x_k[None]]).T  # (2, n+1): component-major for the cable
+    vel = jnp.concatenate([vel_free, v_k[None]]).T
     length, unit, strain, strain_rate = cable.segment_geometry(pos, vel, cable.unstretched_segment_m(c))
     tension = cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension)
-    mid_height = 0.5 * (pos[1:, 1] + pos[:-1, 1])
-    f_aero = cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, vel,
-                                wind.velocity(p.wind, t, mid_height), length, unit)
-    node_acc = cable.node_accelerations(c, tension, unit, f_aero)
+    mid_height = 0.5 * (pos[1, 1:] + pos[1, :-1])
+    f_aero = cable.segment_aero(
+        p.aero, c, p.balloon.rho_air_kg_m3, vel, wind.velocity(p.wind, t, mid_height).T, length, unit
+    )
+    node_acc = cable.node_accelerations(c, tension, unit, f_aero).T
     f_knot = cable.knot_force_n(tension, unit, f_aero)
     body_acc, w_b = _balloon_accelerations(m, y, t, f_knot, knot_body, rot)
     dy = State(
@@ -159,7 +173,7 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     )
     anchor = cable.winch_force_n(c, tension, unit, f_aero)
     _, semi_b = aero.semi_axes_m(p.balloon)
-    lowest = jnp.minimum(jnp.min(pos[1:, 1]), y.pos_m[1] - semi_b)
+    lowest = jnp.minimum(jnp.min(pos[1, 1:]), y.pos_m[1] - semi_b)
     diag = Diagnostics(
         main_tension_n=tension[-1],
         anchor_tension_n=jnp.sqrt(jnp.sum(anchor * anchor)),
@@ -207,10 +221,14 @@ def mechanical_energy_j(m: Model, y: State) -> jnp.ndarray:
         return y.pos_m[1] + rot.apply(jnp.asarray(r))[1]
 
     lift = (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3 * G_M_S2
-    pe = (b.mass_kg * G_M_S2 * height(b.r_g_m) + mp.m_top_kg * G_M_S2 * height(b.r_t_m)
-          - lift * height(b.r_b_m) + cable.node_mass_kg(c) * G_M_S2 * jnp.sum(y.node_pos_m[:, 1]))
+    pe = (
+        b.mass_kg * G_M_S2 * height(b.r_g_m)
+        + mp.m_top_kg * G_M_S2 * height(b.r_t_m)
+        - lift * height(b.r_b_m)
+        + cable.node_mass_kg(c) * G_M_S2 * jnp.sum(y.node_pos_m[:, 1])
+    )
     pos = node_positions(p, y)
-    _, _, strain, _ = cable.segment_geometry(pos, jnp.zeros_like(pos), cable.unstretched_segment_m(c))
+    _, _, strain, _ = cable.segment_geometry(pos.T, jnp.zeros_like(pos.T), cable.unstretched_segment_m(c))
     return ke_b + ke_c + pe + cable.elastic_energy_j(c, strain)
 
 

@@ -53,8 +53,14 @@ def windless_state(p: Params) -> dynamics.State:
     knot = jnp.array([0.0, heights[-1]])
     pos_o = knot - balloon.rotation(theta0).apply(jnp.asarray(p.balloon.r_t_m))
     nodes = jnp.stack([jnp.zeros(c.n_segments - 1), heights[:-1]], axis=-1)
-    return dynamics.State(pos_m=pos_o, pitch_rad=theta0, vel_body_m_s=jnp.zeros(2),
-                          rate_rad_s=jnp.zeros(()), node_pos_m=nodes, node_vel_m_s=jnp.zeros_like(nodes))
+    return dynamics.State(
+        pos_m=pos_o,
+        pitch_rad=theta0,
+        vel_body_m_s=jnp.zeros(2),
+        rate_rad_s=jnp.zeros(()),
+        node_pos_m=nodes,
+        node_vel_m_s=jnp.zeros_like(nodes),
+    )
 
 
 def pack(y: dynamics.State) -> jnp.ndarray:
@@ -64,8 +70,14 @@ def pack(y: dynamics.State) -> jnp.ndarray:
 
 def unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
     nodes = z[3:].reshape(n_free, 2)
-    return dynamics.State(pos_m=z[:2], pitch_rad=z[2], vel_body_m_s=jnp.zeros(2),
-                          rate_rad_s=jnp.zeros(()), node_pos_m=nodes, node_vel_m_s=jnp.zeros_like(nodes))
+    return dynamics.State(
+        pos_m=z[:2],
+        pitch_rad=z[2],
+        vel_body_m_s=jnp.zeros(2),
+        rate_rad_s=jnp.zeros(()),
+        node_pos_m=nodes,
+        node_vel_m_s=jnp.zeros_like(nodes),
+    )
 
 
 def force_residual(m: dynamics.Model, y: dynamics.State, t) -> jnp.ndarray:
@@ -81,8 +93,7 @@ def relative_residual(p: Params, y: dynamics.State, t=None) -> jnp.ndarray:
     m = dynamics.prepare(p)
     t = wind.steady_time_s(p.wind) if t is None else t
     r = force_residual(m, y, t)
-    scale = jnp.concatenate([jnp.ones(2), jnp.asarray(p.balloon.length_m)[None],
-                             jnp.ones(r.shape[0] - 3)])
+    scale = jnp.concatenate([jnp.ones(2), jnp.asarray(p.balloon.length_m)[None], jnp.ones(r.shape[0] - 3)])
     return jnp.max(jnp.abs(r / scale)) / net_lift_n(p.balloon)
 
 
@@ -93,15 +104,17 @@ def _newton(p: Params, guess: dynamics.State, max_steps: int) -> dynamics.State:
     def fn(z, params):
         return force_residual(dynamics.prepare(params), unpack(z, n_free), t)
 
-    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), pack(guess), args=p,
-                         max_steps=max_steps, throw=False)
+    sol = optx.root_find(
+        fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), pack(guess), args=p, max_steps=max_steps, throw=False
+    )
     return unpack(sol.value, n_free)
 
 
 def _scaled_wind(p: Params, fraction) -> Params:
     w = p.wind
-    return p.replace(wind=dataclasses.replace(w, speed_m_s=fraction * w.speed_m_s,
-                                              vertical_m_s=fraction * w.vertical_m_s))
+    return p.replace(
+        wind=dataclasses.replace(w, speed_m_s=fraction * w.speed_m_s, vertical_m_s=fraction * w.vertical_m_s)
+    )
 
 
 def steady_state(p: Params, *, continuation_steps: int = 8, max_steps: int = 40):
@@ -129,8 +142,7 @@ RESIDUAL_OK = 1e-9  # relative force residual accepted as an equilibrium (issue 
 
 def polished_windless_state(p: Params, max_steps: int = 8) -> dynamics.State:
     """Windless closed form refined by Newton to round-off (the start of every simulation)."""
-    calm = dataclasses.replace(p.wind, speed_m_s=0.0 * p.wind.speed_m_s,
-                               vertical_m_s=0.0 * p.wind.vertical_m_s)
+    calm = dataclasses.replace(p.wind, speed_m_s=0.0 * p.wind.speed_m_s, vertical_m_s=0.0 * p.wind.vertical_m_s)
     return _newton(p.replace(wind=calm), windless_state(p), max_steps)
 
 
@@ -148,16 +160,15 @@ def cable_under_top_force(c: CableParams, top_force_n, *, max_steps: int = 100) 
     guess = (s * direction).ravel()
 
     def fn(z, _):
-        pos = jnp.concatenate([jnp.zeros((1, 2)), z.reshape(n, 2)])
+        pos = jnp.concatenate([jnp.zeros((1, 2)), z.reshape(n, 2)]).T  # (2, n+1)
         _, unit, strain, rate = cable.segment_geometry(pos, jnp.zeros_like(pos), l_u)
         tension = cable.segment_tension(c, strain, rate)
-        zero_aero = jnp.zeros((n, 2))
-        inner = cable.node_accelerations(c, tension, unit, zero_aero) * cable.node_mass_kg(c)
-        top = -tension[-1] * unit[-1] + f - jnp.array([0.0, 0.5 * cable.node_mass_kg(c) * G_M_S2])
+        zero_aero = jnp.zeros((2, n))
+        inner = cable.node_accelerations(c, tension, unit, zero_aero).T * cable.node_mass_kg(c)
+        top = -tension[-1] * unit[:, -1] + f - jnp.array([0.0, 0.5 * cable.node_mass_kg(c) * G_M_S2])
         return jnp.concatenate([inner.ravel(), top])
 
-    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), guess,
-                         max_steps=max_steps, throw=False)
+    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), guess, max_steps=max_steps, throw=False)
     return jnp.concatenate([jnp.zeros((1, 2)), sol.value.reshape(n, 2)])
 
 
@@ -168,8 +179,9 @@ def irvine_top_position_m(c: CableParams, top_force_n) -> jnp.ndarray:
     l0, ea = c.length_m, c.ea_n
     v0 = v - w * l0
     x = h * l0 / ea + (h / w) * (jnp.arcsinh((v0 + w * l0) / h) - jnp.arcsinh(v0 / h))
-    y = (v0 * l0 + w * l0**2 / 2) / ea + (h / w) * (jnp.sqrt(1 + ((v0 + w * l0) / h) ** 2)
-                                                  - jnp.sqrt(1 + (v0 / h) ** 2))
+    y = (v0 * l0 + w * l0**2 / 2) / ea + (h / w) * (
+        jnp.sqrt(1 + ((v0 + w * l0) / h) ** 2) - jnp.sqrt(1 + (v0 / h) ** 2)
+    )
     return jnp.stack([x, y])
 
 

@@ -27,13 +27,25 @@ def rk4_step(f: Callable, t, y: Pytree, args: Pytree, dt) -> tuple[Pytree, Pytre
     k3, _ = f(t + 0.5 * dt, _axpy(0.5 * dt, k2, y), args)
     k4, _ = f(t + dt, _axpy(dt, k3, y), args)
     y_next = jax.tree_util.tree_map(
-        lambda yi, a, b, c, d: yi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), y, k1, k2, k3, k4)
+        lambda yi, a, b, c, d: yi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), y, k1, k2, k3, k4
+    )
     return y_next, aux
 
 
-def rk4_scan(f: Callable, y0: Pytree, args: Pytree, *, dt: float, n_saves: int, save_every: int,
-             monitor: Callable, acc0: Pytree, t0: float = 0.0, unroll: int = 1,
-             checkpoint: bool = False) -> tuple[Pytree, Pytree, Pytree]:
+def rk4_scan(
+    f: Callable,
+    y0: Pytree,
+    args: Pytree,
+    *,
+    dt: float,
+    n_saves: int,
+    save_every: int,
+    monitor: Callable,
+    acc0: Pytree,
+    t0: float = 0.0,
+    unroll: int = 1,
+    checkpoint: bool = False,
+) -> tuple[Pytree, Pytree, Pytree]:
     """Integrate n_saves * save_every RK4 steps from (t0, y0).
 
     f(t, y, args) -> (dy, aux); monitor(acc, t, aux) -> acc is applied at every step (and at the

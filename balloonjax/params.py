@@ -81,8 +81,10 @@ def _pytree(cls=None, *, meta: tuple[str, ...] = ()):
         data = [n for n in names if n not in meta]
 
         def flatten_with_keys(obj):
-            return ([(jax.tree_util.GetAttrKey(n), getattr(obj, n)) for n in data],
-                    tuple(getattr(obj, n) for n in meta))
+            return (
+                [(jax.tree_util.GetAttrKey(n), getattr(obj, n)) for n in data],
+                tuple(getattr(obj, n) for n in meta),
+            )
 
         def flatten(obj):
             return [getattr(obj, n) for n in data], tuple(getattr(obj, n) for n in meta)
@@ -147,20 +149,19 @@ class BalloonParams:
             p1, p2 = _branch_points(float(self.volume_m3), float(self.length_m))
             object.__setattr__(self, "r_p1_m", np.array(p1) if self.r_p1_m is None else self.r_p1_m)
             object.__setattr__(self, "r_p2_m", np.array(p2) if self.r_p2_m is None else self.r_p2_m)
-        for f in ("volume_m3", "length_m", "mass_kg", "rho_air_kg_m3", "ref_area_m2", "fin_chord_m",
-                  "fin_tip_m"):
+        for f in ("volume_m3", "length_m", "mass_kg", "rho_air_kg_m3", "ref_area_m2", "fin_chord_m", "fin_tip_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
         for f in ("rho_gas_kg_m3", "gas_inertia_factor", "fin_added_mass_scale", "fin_root_m"):
             _check(n, f, getattr(self, f), _nonneg, ">= 0")
-        _check(n, "envelope_mass_fraction", self.envelope_mass_fraction,
-               lambda x: (x >= 0) & (x < 1), "in [0, 1)")
+        _check(n, "envelope_mass_fraction", self.envelope_mass_fraction, lambda x: (x >= 0) & (x < 1), "in [0, 1)")
         for f in ("r_g_m", "r_b_m", "r_t_m", "r_p1_m", "r_p2_m", "fin_x_m"):
             _check(n, f, getattr(self, f), lambda x: np.ones_like(x, bool), "finite")
         if _is_concrete(self.rho_gas_kg_m3) and _is_concrete(self.rho_air_kg_m3):
             if np.any(np.asarray(self.rho_gas_kg_m3) >= np.asarray(self.rho_air_kg_m3)):
                 raise ParameterError(
                     f"{n}.rho_gas_kg_m3 = {_fmt(self.rho_gas_kg_m3)}: must be < rho_air_kg_m3 "
-                    f"= {_fmt(self.rho_air_kg_m3)} (gas heavier than air gives no lift)")
+                    f"= {_fmt(self.rho_air_kg_m3)} (gas heavier than air gives no lift)"
+                )
         if _is_concrete(self.fin_root_m) and _is_concrete(self.fin_tip_m):
             if np.any(np.asarray(self.fin_root_m) >= np.asarray(self.fin_tip_m)):
                 raise ParameterError(f"{n}.fin_root_m = {_fmt(self.fin_root_m)}: must be < fin_tip_m")
@@ -169,7 +170,8 @@ class BalloonParams:
             if np.any(3 * np.asarray(self.volume_m3) / (4 * np.pi * a) >= a**2):
                 raise ParameterError(
                     f"{n}.volume_m3 = {_fmt(self.volume_m3)}: must be below a sphere of diameter "
-                    f"length_m (the hull is a prolate spheroid, MODEL.md §5)")
+                    f"length_m (the hull is a prolate spheroid, MODEL.md §5)"
+                )
 
 
 @_pytree(meta=("n_segments",))
@@ -261,8 +263,7 @@ class WindParams:
         _check(n, "ref_height_m", self.ref_height_m, _positive, "> 0")
 
 
-@_pytree(meta=("rotation_switching", "smooth_switch", "added_mass", "froude_krylov",
-               "smooth_tension"))
+@_pytree(meta=("rotation_switching", "smooth_switch", "added_mass", "froude_krylov", "smooth_tension"))
 class Options:
     """Static model switches (they set the traced program, not differentiable values).
 
@@ -320,51 +321,89 @@ def _balloon(volume, length, mass, r_g, r_b, r_t, rho_a, fin_scale_len, override
     p1, p2 = _branch_points(volume, length)
     k = fin_scale_len / 36.0  # fin geometry scaled with hull length (MODEL.md §4)
     b = BalloonParams(
-        volume_m3=volume, length_m=length, mass_kg=mass, r_g_m=np.array(r_g), r_b_m=np.array(r_b),
-        r_t_m=np.array(r_t), rho_air_kg_m3=rho_a, rho_gas_kg_m3=0.229,
+        volume_m3=volume,
+        length_m=length,
+        mass_kg=mass,
+        r_g_m=np.array(r_g),
+        r_b_m=np.array(r_b),
+        r_t_m=np.array(r_t),
+        rho_air_kg_m3=rho_a,
+        rho_gas_kg_m3=0.229,
         ref_area_m2=volume ** (2.0 / 3.0),
-        fin_root_m=3.40 * k, fin_tip_m=8.50 * k, fin_chord_m=7.00 * k, fin_x_m=-13.7 * k,
-        r_p1_m=np.array(p1), r_p2_m=np.array(p2),
+        fin_root_m=3.40 * k,
+        fin_tip_m=8.50 * k,
+        fin_chord_m=7.00 * k,
+        fin_x_m=-13.7 * k,
+        r_p1_m=np.array(p1),
+        r_p2_m=np.array(p2),
     )
     return _apply_overrides(b, overrides, "balloon")
 
 
-def scaled_system(cable_length_m: float = 10.0, n_segments: int = 5, *, balloon: dict | None = None,
-                  cable: dict | None = None, aero: dict | None = None,
-                  wind: dict | None = None) -> Params:
+def scaled_system(
+    cable_length_m: float = 10.0,
+    n_segments: int = 5,
+    *,
+    balloon: dict | None = None,
+    cable: dict | None = None,
+    aero: dict | None = None,
+    wind: dict | None = None,
+) -> Params:
     """Table 3: the scaled oscillation-test system (indoor, no wind by default).
 
     R_T printed as (-1.085, +1.12) is sign-fixed to (+1.085, -1.12) (MODEL.md §1: the printed value
     puts the knot above the envelope and has no stable trim).
     """
     b = _balloon(9.4, 5.6, 5.614, (-0.613, -0.367), (0.0, 0.0), (1.085, -1.12), 1.204, 5.6, balloon)
-    c = _apply_overrides(CableParams(length_m=cable_length_m, mass_per_length_kg_m=5.9e-3,
-                                     diameter_m=3e-3, youngs_modulus_pa=100e9, n_segments=n_segments),
-                         cable, "cable")
-    return Params(balloon=b, cable=c, aero=_apply_overrides(AeroParams(), aero, "aero"),
-                  wind=_apply_overrides(WindParams(speed_m_s=0.0), wind, "wind"))
+    c = _apply_overrides(
+        CableParams(
+            length_m=cable_length_m,
+            mass_per_length_kg_m=5.9e-3,
+            diameter_m=3e-3,
+            youngs_modulus_pa=100e9,
+            n_segments=n_segments,
+        ),
+        cable,
+        "cable",
+    )
+    return Params(
+        balloon=b,
+        cable=c,
+        aero=_apply_overrides(AeroParams(), aero, "aero"),
+        wind=_apply_overrides(WindParams(speed_m_s=0.0), wind, "wind"),
+    )
 
 
-def full_system(n_segments: int = 20, *, knot_height_m: float = 1000.0, balloon: dict | None = None,
-                cable: dict | None = None, aero: dict | None = None,
-                wind: dict | None = None) -> Params:
+def full_system(
+    n_segments: int = 20,
+    *,
+    knot_height_m: float = 1000.0,
+    balloon: dict | None = None,
+    cable: dict | None = None,
+    aero: dict | None = None,
+    wind: dict | None = None,
+) -> Params:
     """Table 4: the full system stationed at 1 km.
 
     R_T printed as (1.956, +12.22) is sign-fixed to (1.956, -12.22) (MODEL.md §1). The cable's
     unstretched length defaults to the value that puts the windless knot at ``knot_height_m``
     (MODEL.md §11: 998.3455 m for 1 km); a ``cable={"length_m": ...}`` override wins.
     """
-    b = _balloon(2439.0, 36.0, 643.4, (-2.754, -3.08), (0.4, 0.973), (1.956, -12.22), 1.112, 36.0,
-                 balloon)
-    c = CableParams(length_m=1000.0, mass_per_length_kg_m=0.095, diameter_m=10.5e-3,
-                    youngs_modulus_pa=100e9, n_segments=n_segments)
+    b = _balloon(2439.0, 36.0, 643.4, (-2.754, -3.08), (0.4, 0.973), (1.956, -12.22), 1.112, 36.0, balloon)
+    c = CableParams(
+        length_m=1000.0, mass_per_length_kg_m=0.095, diameter_m=10.5e-3, youngs_modulus_pa=100e9, n_segments=n_segments
+    )
     c = _apply_overrides(c, {k: v for k, v in (cable or {}).items() if k != "length_m"}, "cable")
     if cable and "length_m" in cable:
         c = dataclasses.replace(c, length_m=cable["length_m"])
     else:
         c = dataclasses.replace(c, length_m=windless_cable_length_m(b, c, knot_height_m))
-    return Params(balloon=b, cable=c, aero=_apply_overrides(AeroParams(), aero, "aero"),
-                  wind=_apply_overrides(WindParams(), wind, "wind"))
+    return Params(
+        balloon=b,
+        cable=c,
+        aero=_apply_overrides(AeroParams(), aero, "aero"),
+        wind=_apply_overrides(WindParams(), wind, "wind"),
+    )
 
 
 def net_lift_n(b: BalloonParams):
@@ -385,8 +424,8 @@ def windless_cable_length_m(b: BalloonParams, c: CableParams, knot_height_m: flo
     qa, qb = w / (2 * ea), 1 + nl / ea
     if nl - w * knot_height_m <= 0:
         raise ParameterError(
-            f"knot_height_m = {knot_height_m}: net lift {nl:.1f} N cannot hold "
-            f"{w * knot_height_m:.1f} N of cable")
+            f"knot_height_m = {knot_height_m}: net lift {nl:.1f} N cannot hold {w * knot_height_m:.1f} N of cable"
+        )
     return float((qb - math.sqrt(qb * qb - 4 * qa * knot_height_m)) / (2 * qa))
 
 

@@ -48,8 +48,19 @@ def time_histories(runs: Sequence[tuple[str, Mapping[str, np.ndarray]]], path: P
     return _save(fig, path)
 
 
-def heatmap(values: np.ndarray, x: np.ndarray, y: np.ndarray, *, xlabel: str, ylabel: str, title: str,
-            cbar: str, path: Path, cmap: str = "viridis", categorical: Sequence[str] | None = None) -> Path:
+def heatmap(
+    values: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    xlabel: str,
+    ylabel: str,
+    title: str,
+    cbar: str,
+    path: Path,
+    cmap: str = "viridis",
+    categorical: Sequence[str] | None = None,
+) -> Path:
     """2-D map of a metric over two grid axes (values shape (len(y), len(x)))."""
     fig, ax = plt.subplots(figsize=(7, 4.8))
     xs, ys = np.arange(len(x)), np.arange(len(y))
@@ -90,8 +101,11 @@ def bars(labels: Sequence[str], values: np.ndarray, path: Path, *, xlabel: str, 
     """Horizontal bar chart sorted by |value| (tornado plot)."""
     order = np.argsort(np.abs(values))
     fig, ax = plt.subplots(figsize=(7, max(3, 0.3 * len(labels))))
-    ax.barh(np.asarray(labels)[order], np.asarray(values)[order],
-            color=["tab:red" if v > 0 else "tab:blue" for v in np.asarray(values)[order]])
+    ax.barh(
+        np.asarray(labels)[order],
+        np.asarray(values)[order],
+        color=["tab:red" if v > 0 else "tab:blue" for v in np.asarray(values)[order]],
+    )
     ax.axvline(0, color="k", lw=0.8)
     ax.set_xlabel(xlabel)
     ax.set_title(title)
@@ -99,8 +113,9 @@ def bars(labels: Sequence[str], values: np.ndarray, path: Path, *, xlabel: str, 
     return _save(fig, path)
 
 
-def curves(x: np.ndarray, series: Mapping[str, np.ndarray], path: Path, *, xlabel: str, ylabel: str,
-           title: str) -> Path:
+def curves(
+    x: np.ndarray, series: Mapping[str, np.ndarray], path: Path, *, xlabel: str, ylabel: str, title: str
+) -> Path:
     """Several labelled lines over one axis."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for label, y in series.items():

@@ -70,16 +70,36 @@ def _maps(ds: xr.Dataset, out: Path) -> list[Path]:
     for z in zvals:
         sub = ds.sel({zdim: z})
         suffix = f"_{zdim}_{z:g}" if len(ds[zdim]) > 1 else ""
-        for var, title, unit in (("peak_main_tension_n", "peak main-node tension", "N"),
-                                 ("peak_abs_offset_m", "peak |horizontal offset|", "m"),
-                                 ("steady_main_tension_n", "steady main-node tension", "N")):
-            paths.append(plots.heatmap(sub[var].transpose(ydim, speed).values, ds[speed].values, ds[ydim].values,
-                                       xlabel=speed, ylabel=ydim, title=f"{title} ({zdim}={z:g})", cbar=unit,
-                                       path=out / f"map_{var}{suffix}.png"))
-        paths.append(plots.heatmap(sub["risk_class"].transpose(ydim, speed).values, ds[speed].values,
-                                   ds[ydim].values, xlabel=speed, ylabel=ydim,
-                                   title=f"risk class ({zdim}={z:g})", cbar="", path=out / f"map_risk{suffix}.png",
-                                   categorical=risk.CLASSES))
+        for var, title, unit in (
+            ("peak_main_tension_n", "peak main-node tension", "N"),
+            ("peak_abs_offset_m", "peak |horizontal offset|", "m"),
+            ("steady_main_tension_n", "steady main-node tension", "N"),
+        ):
+            paths.append(
+                plots.heatmap(
+                    sub[var].transpose(ydim, speed).values,
+                    ds[speed].values,
+                    ds[ydim].values,
+                    xlabel=speed,
+                    ylabel=ydim,
+                    title=f"{title} ({zdim}={z:g})",
+                    cbar=unit,
+                    path=out / f"map_{var}{suffix}.png",
+                )
+            )
+        paths.append(
+            plots.heatmap(
+                sub["risk_class"].transpose(ydim, speed).values,
+                ds[speed].values,
+                ds[ydim].values,
+                xlabel=speed,
+                ylabel=ydim,
+                title=f"risk class ({zdim}={z:g})",
+                cbar="",
+                path=out / f"map_risk{suffix}.png",
+                categorical=risk.CLASSES,
+            )
+        )
     return paths
 
 
@@ -117,13 +137,21 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
         sel = {d: float(flat[d].values[i]) for d in ds["risk_class"].dims}
         c = int(flat["risk_class"].values[i])
         drv = risk.LIMITS[int(flat["driving_limit"].values[i])] if c != 3 else "-"
-        lines.append(f"| {_label(ds, sel)} | {risk.CLASSES[c]} | {drv} | {flat['peak_main_tension_n'].values[i]:.0f} | "
-                     f"{flat['steady_main_tension_n'].values[i]:.0f} | {flat['peak_abs_offset_m'].values[i]:.1f} | "
-                     f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} |")
+        lines.append(
+            f"| {_label(ds, sel)} | {risk.CLASSES[c]} | {drv} | {flat['peak_main_tension_n'].values[i]:.0f} | "
+            f"{flat['steady_main_tension_n'].values[i]:.0f} | {flat['peak_abs_offset_m'].values[i]:.1f} | "
+            f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} |"
+        )
     dims = list(ds["risk_class"].dims)
-    lines += ["", "## Safe envelope", "",
-              f"Largest {dims[0]} such that it and every smaller value are safe:", "",
-              f"| {dims[1]} | {dims[2]} | largest safe {dims[0]} |", "|---|---|---|"]
+    lines += [
+        "",
+        "## Safe envelope",
+        "",
+        f"Largest {dims[0]} such that it and every smaller value are safe:",
+        "",
+        f"| {dims[1]} | {dims[2]} | largest safe {dims[0]} |",
+        "|---|---|---|",
+    ]
     for r, v, best in risk.safe_envelope(ds):
         lines.append(f"| {r:g} | {v:g} | {'none' if best is None else f'{best:g}'} |")
     bad = flat.where(flat["status"] != 0, drop=True)
@@ -140,15 +168,22 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
 def write_all(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     """Write every output of a sweep into ``out``; returns the paths."""
     out = io.ensure_dir(out)
-    paths = [write_netcdf(ds, out / "results.nc"),
-             io.atomic_write_text(out / "risk_table.csv", risk_table_csv(ds)),
-             io.atomic_write_text(out / "summary.md", summary_markdown(cfg, ds))]
+    paths = [
+        write_netcdf(ds, out / "results.nc"),
+        io.atomic_write_text(out / "risk_table.csv", risk_table_csv(ds)),
+        io.atomic_write_text(out / "summary.md", summary_markdown(cfg, ds)),
+    ]
     if cfg.text:
         paths.append(io.atomic_write_text(out / "sweep.toml", cfg.text))
     paths += _maps(ds, out)
     sels = _scenario_sels(ds, cfg)
-    paths.append(plots.time_histories([(_label(ds, s), _history(ds, s)) for s in sels],
-                                      out / "histories.png", title=f"{cfg.source}: selected scenarios"))
+    paths.append(
+        plots.time_histories(
+            [(_label(ds, s), _history(ds, s)) for s in sels],
+            out / "histories.png",
+            title=f"{cfg.source}: selected scenarios",
+        )
+    )
     profiles = []
     for s in sels:
         sub = ds.sel(s)

@@ -26,12 +26,14 @@ def utilisation(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     room = h0 - limits.min_clearance_m
     lost = np.maximum(h0 - ds["min_knot_height_m"], 0.0)
     clearance = xr.where(room > 0, lost / room.where(room > 0), np.inf)
-    return xr.Dataset({
-        "tension": ds["peak_main_tension_n"] / limits.allowed_tension_n,
-        "clearance": clearance,
-        "offset": ds["peak_abs_offset_m"] / limits.max_offset_m,
-        "pitch": ds["max_pitch_excursion_deg"] / limits.max_pitch_excursion_deg,
-    })
+    return xr.Dataset(
+        {
+            "tension": ds["peak_main_tension_n"] / limits.allowed_tension_n,
+            "clearance": clearance,
+            "offset": ds["peak_abs_offset_m"] / limits.max_offset_m,
+            "pitch": ds["max_pitch_excursion_deg"] / limits.max_pitch_excursion_deg,
+        }
+    )
 
 
 def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
@@ -48,12 +50,18 @@ def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     cls = np.where(ok, cls, 3)
     dims = ds["status"].dims
     out = ds.copy()
-    out["risk_class"] = (dims, cls.astype(np.int8), {"units": "1", "flag_values": "0 1 2 3",
-                                                     "flag_meanings": " ".join(CLASSES)})
+    out["risk_class"] = (
+        dims,
+        cls.astype(np.int8),
+        {"units": "1", "flag_values": "0 1 2 3", "flag_meanings": " ".join(CLASSES)},
+    )
     out["driving_limit"] = (dims, driver.astype(np.int8), {"units": "1", "flag_meanings": " ".join(LIMITS)})
     for k in LIMITS:
-        out[f"margin_{k}"] = (dims, 1.0 - np.asarray(u[k], dtype=float),
-                              {"units": "1", "description": f"1 - utilisation of the {k} limit"})
+        out[f"margin_{k}"] = (
+            dims,
+            1.0 - np.asarray(u[k], dtype=float),
+            {"units": "1", "description": f"1 - utilisation of the {k} limit"},
+        )
     return out
 
 
@@ -61,10 +69,23 @@ def table_rows(ds: xr.Dataset) -> tuple[list[str], list[list]]:
     """Flat risk table: one row per scenario (grid coordinates, class, driver, margins, metrics)."""
     dims = list(ds["risk_class"].dims)
     flat = ds.stack(scenario=dims)
-    cols = dims + ["status", "risk_class", "driving_limit"] + [f"margin_{k}" for k in LIMITS] + [
-        "peak_main_tension_n", "steady_main_tension_n", "peak_anchor_tension_n", "peak_abs_offset_m",
-        "min_knot_height_m", "max_pitch_excursion_deg", "settling_time_s", "pivot_switch", "any_slack",
-        "ground_contact"]
+    cols = (
+        dims
+        + ["status", "risk_class", "driving_limit"]
+        + [f"margin_{k}" for k in LIMITS]
+        + [
+            "peak_main_tension_n",
+            "steady_main_tension_n",
+            "peak_anchor_tension_n",
+            "peak_abs_offset_m",
+            "min_knot_height_m",
+            "max_pitch_excursion_deg",
+            "settling_time_s",
+            "pivot_switch",
+            "any_slack",
+            "ground_contact",
+        ]
+    )
     rows = []
     for i in range(flat.sizes["scenario"]):
         row = []

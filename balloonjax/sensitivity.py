@@ -167,9 +167,18 @@ def _scan(model, y0, cfg, t0):
     def monitor(acc, t, d):
         return acc
 
-    return integrate.rk4_scan(dynamics.rhs_with_aux, y0, model, dt=cfg.dt_s, n_saves=cfg.n_saves,
-                              save_every=cfg.save_every, monitor=monitor, acc0=jnp.zeros(()), t0=t0,
-                              checkpoint=True)
+    return integrate.rk4_scan(
+        dynamics.rhs_with_aux,
+        y0,
+        model,
+        dt=cfg.dt_s,
+        n_saves=cfg.n_saves,
+        save_every=cfg.save_every,
+        monitor=monitor,
+        acc0=jnp.zeros(()),
+        t0=t0,
+        checkpoint=True,
+    )
 
 
 def scan_gradient(p: Params, names: Sequence[str], cfg: sm.SimConfig) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -181,8 +190,17 @@ def scan_gradient(p: Params, names: Sequence[str], cfg: sm.SimConfig) -> tuple[j
     return jax.value_and_grad(lambda c: late_time_tension(p, names, c, cfg, y_start))(c0)
 
 
-__all__ = ["SENS_PARAMS", "OUTPUTS", "N_POLY", "steady_jacobian", "grid_jacobians", "scan_gradient",
-           "steady_outputs", "get_values", "with_values"]
+__all__ = [
+    "SENS_PARAMS",
+    "OUTPUTS",
+    "N_POLY",
+    "steady_jacobian",
+    "grid_jacobians",
+    "scan_gradient",
+    "steady_outputs",
+    "get_values",
+    "with_values",
+]
 
 
 def sensitivity_dataset(cfg):
@@ -200,16 +218,28 @@ def sensitivity_dataset(cfg):
     data = {}
     for i, o in enumerate(OUTPUTS):
         data[f"steady_{o}"] = (dims, out["outputs"][:, i].reshape(shape), {"units": units[o]})
-        data[f"grad_{o}"] = (dims + ("parameter",), out["jacobian"][:, i, :].reshape(shape + (-1,)),
-                             {"units": f"{units[o]} per parameter unit", "method": "implicit function theorem"})
-        data[f"elasticity_{o}"] = (dims + ("parameter",), out["elasticity"][:, i, :].reshape(shape + (-1,)),
-                                   {"units": "1", "description": "d ln y / d ln c"})
+        data[f"grad_{o}"] = (
+            dims + ("parameter",),
+            out["jacobian"][:, i, :].reshape(shape + (-1,)),
+            {"units": f"{units[o]} per parameter unit", "method": "implicit function theorem"},
+        )
+        data[f"elasticity_{o}"] = (
+            dims + ("parameter",),
+            out["elasticity"][:, i, :].reshape(shape + (-1,)),
+            {"units": "1", "description": "d ln y / d ln c"},
+        )
     data["residual"] = (dims, out["residual"].reshape(shape), {"units": "1"})
-    data["gradient_finite"] = (dims, out["finite"].reshape(shape).astype(np.int8),
-                               {"description": "1 if every gradient is finite and the solve converged"})
+    data["gradient_finite"] = (
+        dims,
+        out["finite"].reshape(shape).astype(np.int8),
+        {"description": "1 if every gradient is finite and the solve converged"},
+    )
     coords = {"speed_m_s": speeds, "vertical_m_s": verts, "parameter": np.asarray(names)}
-    return xr.Dataset(data, coords=coords, attrs={"sweep_file": cfg.source, "sweep_toml": cfg.text,
-                                                  "smooth": int(cfg.sensitivity.smooth)})
+    return xr.Dataset(
+        data,
+        coords=coords,
+        attrs={"sweep_file": cfg.source, "sweep_toml": cfg.text, "smooth": int(cfg.sensitivity.smooth)},
+    )
 
 
 def cli_sensitivity(args) -> int:
@@ -224,35 +254,56 @@ def cli_sensitivity(args) -> int:
     if cfg.sensitivity is None:
         raise C.ConfigError(f"{cfg.source}: [sensitivity] table missing (params, tornado_speeds_m_s, smooth)")
     out = io.ensure_dir(args.out if args.out is not None else cfg.out_dir)
-    print(f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {len(cfg.axes[0].values)} speeds x "
-          f"{len(cfg.axes[2].values)} vertical winds -> {out}", flush=True)
+    print(
+        f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {len(cfg.axes[0].values)} speeds x "
+        f"{len(cfg.axes[2].values)} vertical winds -> {out}",
+        flush=True,
+    )
     ds = sensitivity_dataset(cfg)
     report.write_netcdf(ds.assign_coords(parameter=ds["parameter"].astype(str)), out / "sensitivity.nc")
     buf = _io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["speed_m_s", "vertical_m_s", "parameter", "value"] +
-               [f"d_{o}" for o in OUTPUTS] + [f"elasticity_{o}" for o in OUTPUTS] + ["finite"])
+    w.writerow(
+        ["speed_m_s", "vertical_m_s", "parameter", "value"]
+        + [f"d_{o}" for o in OUTPUTS]
+        + [f"elasticity_{o}" for o in OUTPUTS]
+        + ["finite"]
+    )
     values = np.asarray(get_values(cfg.params, list(ds["parameter"].values)))
     for u in ds["speed_m_s"].values:
         for v in ds["vertical_m_s"].values:
             s = ds.sel(speed_m_s=u, vertical_m_s=v)
             for j, name in enumerate(ds["parameter"].values):
-                w.writerow([f"{u:g}", f"{v:g}", name, f"{values[j]:.6g}"]
-                           + [f"{s[f'grad_{o}'].values[j]:.8g}" for o in OUTPUTS]
-                           + [f"{s[f'elasticity_{o}'].values[j]:.8g}" for o in OUTPUTS]
-                           + [int(s["gradient_finite"])])
+                w.writerow(
+                    [f"{u:g}", f"{v:g}", name, f"{values[j]:.6g}"]
+                    + [f"{s[f'grad_{o}'].values[j]:.8g}" for o in OUTPUTS]
+                    + [f"{s[f'elasticity_{o}'].values[j]:.8g}" for o in OUTPUTS]
+                    + [int(s["gradient_finite"])]
+                )
     io.atomic_write_text(out / "sensitivity.csv", buf.getvalue())
     v0 = float(ds["vertical_m_s"].values[np.argmin(np.abs(ds["vertical_m_s"].values))])
     for u in cfg.sensitivity.tornado_speeds_m_s:
         e = ds["elasticity_main_tension_n"].sel(speed_m_s=u, vertical_m_s=v0).values
-        plots.bars(list(ds["parameter"].values), e, out / f"tornado_main_tension_{u:g}ms.png",
-                   xlabel="elasticity d ln T / d ln c", title=f"steady main-node tension, wind {u:g} m/s, vertical {v0:g} m/s")
+        plots.bars(
+            list(ds["parameter"].values),
+            e,
+            out / f"tornado_main_tension_{u:g}ms.png",
+            xlabel="elasticity d ln T / d ln c",
+            title=f"steady main-node tension, wind {u:g} m/s, vertical {v0:g} m/s",
+        )
     e = ds["elasticity_main_tension_n"].sel(vertical_m_s=v0)
     top = np.argsort(-np.max(np.abs(e.values), axis=0))[:8]
-    plots.curves(ds["speed_m_s"].values, {str(ds["parameter"].values[j]): e.values[:, j] for j in top},
-                 out / "elasticity_vs_wind.png", xlabel="wind speed [m/s]", ylabel="d ln T / d ln c",
-                 title="steady main-node tension elasticities (8 largest)")
+    plots.curves(
+        ds["speed_m_s"].values,
+        {str(ds["parameter"].values[j]): e.values[:, j] for j in top},
+        out / "elasticity_vs_wind.png",
+        xlabel="wind speed [m/s]",
+        ylabel="d ln T / d ln c",
+        title="steady main-node tension elasticities (8 largest)",
+    )
     bad = int((ds["gradient_finite"] == 0).sum())
-    print(f"done: {ds.sizes['speed_m_s'] * ds.sizes['vertical_m_s']} winds, {bad} flagged (non-finite or "
-          f"unconverged) -> {out / 'sensitivity.csv'}")
+    print(
+        f"done: {ds.sizes['speed_m_s'] * ds.sizes['vertical_m_s']} winds, {bad} flagged (non-finite or "
+        f"unconverged) -> {out / 'sensitivity.csv'}"
+    )
     return 0

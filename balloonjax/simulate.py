@@ -61,8 +61,7 @@ class SimConfig:
 
 
 def _register(cls, data):
-    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls),
-                                            data_fields=data, meta_fields=[])
+    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls), data_fields=data, meta_fields=[])
 
 
 class Summary:
@@ -84,10 +83,21 @@ class Summary:
     first_runaway_s: jnp.ndarray
 
 
-SUMMARY_FIELDS = ["max_main_tension_n", "max_anchor_tension_n", "max_offset_m", "min_offset_m",
-                  "min_knot_height_m", "min_clearance_m", "max_pitch_excursion_rad",
-                  "max_abs_rate_rad_s", "any_slack", "any_p1", "any_p2", "first_nonfinite_s",
-                  "first_runaway_s"]
+SUMMARY_FIELDS = [
+    "max_main_tension_n",
+    "max_anchor_tension_n",
+    "max_offset_m",
+    "min_offset_m",
+    "min_knot_height_m",
+    "min_clearance_m",
+    "max_pitch_excursion_rad",
+    "max_abs_rate_rad_s",
+    "any_slack",
+    "any_p1",
+    "any_p2",
+    "first_nonfinite_s",
+    "first_runaway_s",
+]
 Summary = _register(Summary, SUMMARY_FIELDS)
 
 RUNAWAY_TENSION_FACTOR = 50.0  # runaway: main-node tension above 50x net lift ...
@@ -105,9 +115,9 @@ def _monitor(theta0, x0, tension_bound, distance_bound):
 
     def monitor(s: Summary, t, d: dynamics.Diagnostics) -> Summary:
         offset = -(d.knot_pos_m[0] - x0)
-        finite = jnp.isfinite(d.main_tension_n) & jnp.all(jnp.isfinite(d.knot_pos_m)) & jnp.isfinite(
-            d.pitch_rad)
+        finite = jnp.isfinite(d.main_tension_n) & jnp.all(jnp.isfinite(d.knot_pos_m)) & jnp.isfinite(d.pitch_rad)
         runaway = (d.main_tension_n > tension_bound) | (jnp.sum(d.knot_pos_m**2) > distance_bound**2)
+
         # NaN never wins a max/min: keep the finite history's extremes
         def mx(a, b):
             return jnp.where(finite, jnp.maximum(a, b), a)
@@ -128,8 +138,7 @@ def _monitor(theta0, x0, tension_bound, distance_bound):
             any_p1=s.any_p1 | (finite & (d.pivot == 1.0)),
             any_p2=s.any_p2 | (finite & (d.pivot == 2.0)),
             first_nonfinite_s=jnp.where(~finite, jnp.minimum(s.first_nonfinite_s, t), s.first_nonfinite_s),
-            first_runaway_s=jnp.where(finite & runaway, jnp.minimum(s.first_runaway_s, t),
-                                      s.first_runaway_s),
+            first_runaway_s=jnp.where(finite & runaway, jnp.minimum(s.first_runaway_s, t), s.first_runaway_s),
         )
 
     return monitor
@@ -145,14 +154,17 @@ def check_step(p: Params, cfg: SimConfig) -> None:
         raise SimulationError(
             f"dt_s = {cfg.dt_s:g} s exceeds the RK4 stability limit {limit:.4g} s for the highest "
             f"axial cable mode ({cable.highest_axial_mode_rad_s(p.cable):.4g} rad/s, n_segments = "
-            f"{p.cable.n_segments}); use dt_s <= {limit:.4g} (about a third of it is advised)")
+            f"{p.cable.n_segments}); use dt_s <= {limit:.4g} (about a third of it is advised)"
+        )
 
 
 def check_float64(y: dynamics.State) -> None:
     for leaf in jax.tree_util.tree_leaves(y):
         if jnp.asarray(leaf).dtype != jnp.float64:
-            raise SimulationError(f"initial state has dtype {jnp.asarray(leaf).dtype}; float64 is required "
-                                  "(cable strain ~1e-3 is below float32 resolution)")
+            raise SimulationError(
+                f"initial state has dtype {jnp.asarray(leaf).dtype}; float64 is required "
+                "(cable strain ~1e-3 is below float32 resolution)"
+            )
 
 
 def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, checkpoint: bool = False):
@@ -165,11 +177,24 @@ def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, che
     if y0 is None:
         y0 = equilibrium.polished_windless_state(p)
     d0 = dynamics.rhs_with_aux(0.0, y0, model)[1]
-    monitor = _monitor(d0.pitch_rad, d0.knot_pos_m[0], RUNAWAY_TENSION_FACTOR * net_lift_n(p.balloon),
-                       RUNAWAY_POSITION_FACTOR * p.cable.length_m)
-    return integrate.rk4_scan(dynamics.rhs_with_aux, y0, model, dt=cfg.dt_s, n_saves=cfg.n_saves,
-                              save_every=cfg.save_every, monitor=monitor, acc0=_initial_summary(),
-                              unroll=cfg.unroll, checkpoint=checkpoint)
+    monitor = _monitor(
+        d0.pitch_rad,
+        d0.knot_pos_m[0],
+        RUNAWAY_TENSION_FACTOR * net_lift_n(p.balloon),
+        RUNAWAY_POSITION_FACTOR * p.cable.length_m,
+    )
+    return integrate.rk4_scan(
+        dynamics.rhs_with_aux,
+        y0,
+        model,
+        dt=cfg.dt_s,
+        n_saves=cfg.n_saves,
+        save_every=cfg.save_every,
+        monitor=monitor,
+        acc0=_initial_summary(),
+        unroll=cfg.unroll,
+        checkpoint=checkpoint,
+    )
 
 
 def run(p: Params, cfg: SimConfig, y0: dynamics.State | None = None) -> dict[str, np.ndarray]:
@@ -207,16 +232,28 @@ _simulate_jit = jax.jit(simulate, static_argnums=(1,))
 DEFAULT_DT_S = {"full": 2.5e-3, "scaled": 80e-6}  # ~1/3 of the axial limit (MODEL.md §12)
 
 
-def scenario(system: str = "full", *, wind_m_s: float = 10.0, vertical_m_s: float = 0.0,
-             start_s: float = 10.0, ramp_s: float = 10.0, duration_s: float = 300.0,
-             n_segments: int | None = None, dt_s: float | None = None, output_dt_s: float = 0.1,
-             params: Params | None = None) -> dict[str, np.ndarray]:
+def scenario(
+    system: str = "full",
+    *,
+    wind_m_s: float = 10.0,
+    vertical_m_s: float = 0.0,
+    start_s: float = 10.0,
+    ramp_s: float = 10.0,
+    duration_s: float = 300.0,
+    n_segments: int | None = None,
+    dt_s: float | None = None,
+    output_dt_s: float = 0.1,
+    params: Params | None = None,
+) -> dict[str, np.ndarray]:
     """One wind scenario on a preset, from its windless equilibrium: the Python twin of
     ``balloonjax simulate``. Returns the time-history arrays of :func:`run`."""
     from balloonjax.params import WindParams, preset
 
     base = params if params is not None else preset(system, n_segments)
-    p = base.replace(wind=WindParams(speed_m_s=float(wind_m_s), vertical_m_s=float(vertical_m_s),
-                                     start_s=float(start_s), ramp_s=float(ramp_s)))
+    p = base.replace(
+        wind=WindParams(
+            speed_m_s=float(wind_m_s), vertical_m_s=float(vertical_m_s), start_s=float(start_s), ramp_s=float(ramp_s)
+        )
+    )
     dt = dt_s if dt_s is not None else DEFAULT_DT_S.get(system, 2.5e-3)
     return run(p, SimConfig(dt_s=dt, duration_s=duration_s, output_dt_s=output_dt_s))

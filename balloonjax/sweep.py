@@ -48,8 +48,16 @@ METRICS = {
     "status": ("1", "0 ok, 1 nan (non-finite state), 2 diverged (runaway tension or position)"),
     "first_bad_time_s": ("s", "first time of non-finite or runaway state (inf if none)"),
 }
-HISTORY_FIELDS = ("main_tension_n", "anchor_tension_n", "pitch_rad", "knot_x_downwind_m", "knot_y_m",
-                  "rate_rad_s", "wind_x_m_s", "wind_y_m_s")
+HISTORY_FIELDS = (
+    "main_tension_n",
+    "anchor_tension_n",
+    "pitch_rad",
+    "knot_x_downwind_m",
+    "knot_y_m",
+    "rate_rad_s",
+    "wind_x_m_s",
+    "wind_y_m_s",
+)
 
 
 def grid(cfg: SweepConfig) -> np.ndarray:
@@ -67,15 +75,20 @@ def ramp_seconds(cfg: SweepConfig, speed, ramp, vertical):
 
 
 def sim_config(cfg: SweepConfig) -> sm.SimConfig:
-    return sm.SimConfig(dt_s=cfg.dt_s, duration_s=cfg.duration_s, output_dt_s=cfg.output_dt_s,
-                        unroll=cfg.unroll)
+    return sm.SimConfig(dt_s=cfg.dt_s, duration_s=cfg.duration_s, output_dt_s=cfg.output_dt_s, unroll=cfg.unroll)
 
 
 def scenario_params(cfg: SweepConfig, speed, ramp, vertical):
     base = cfg.params
-    wind = dataclasses.replace(base.wind, speed_m_s=speed, vertical_m_s=vertical, start_s=cfg.start_s,
-                               ramp_s=ramp_seconds(cfg, speed, ramp, vertical), smooth_ramp=cfg.smooth_ramp,
-                               shear_exponent=cfg.shear_exponent)
+    wind = dataclasses.replace(
+        base.wind,
+        speed_m_s=speed,
+        vertical_m_s=vertical,
+        start_s=cfg.start_s,
+        ramp_s=ramp_seconds(cfg, speed, ramp, vertical),
+        smooth_ramp=cfg.smooth_ramp,
+        shear_exponent=cfg.shear_exponent,
+    )
     return base.replace(wind=wind)
 
 
@@ -162,6 +175,7 @@ def chunk_size(cfg: SweepConfig) -> int:
 
 # ---- chunk store (atomic, resumable) --------------------------------------------------------
 
+
 class ChunkStore:
     """``out/chunks/chunk_XXXXX.npz`` files + ``manifest.json`` keyed by the config hash."""
 
@@ -171,8 +185,12 @@ class ChunkStore:
         self.dir = io.ensure_dir(Path(out_dir) / "chunks")
         self.size = size
         self.n_chunks = math.ceil(cfg.n_scenarios / size)
-        manifest = {"config_hash": cfg.config_hash(), "chunk_size": size, "n_scenarios": cfg.n_scenarios,
-                    "n_chunks": self.n_chunks}
+        manifest = {
+            "config_hash": cfg.config_hash(),
+            "chunk_size": size,
+            "n_scenarios": cfg.n_scenarios,
+            "n_chunks": self.n_chunks,
+        }
         path = self.dir / "manifest.json"
         if path.exists():
             old = json.loads(path.read_text())
@@ -180,10 +198,15 @@ class ChunkStore:
                 if not overwrite:
                     from balloonjax.config import ConfigError
 
-                    what = ("a different config" if old.get("config_hash") != manifest["config_hash"]
-                            else "a different chunk size")
-                    raise ConfigError(f"{out_dir}: holds results of {what} (hash {old.get('config_hash')}, "
-                                      f"chunk size {old.get('chunk_size')}); use --overwrite or another --out")
+                    what = (
+                        "a different config"
+                        if old.get("config_hash") != manifest["config_hash"]
+                        else "a different chunk size"
+                    )
+                    raise ConfigError(
+                        f"{out_dir}: holds results of {what} (hash {old.get('config_hash')}, "
+                        f"chunk size {old.get('chunk_size')}); use --overwrite or another --out"
+                    )
                 for f in self.dir.glob("chunk_*.npz"):
                     f.unlink()
         io.atomic_write_text(path, json.dumps(manifest, indent=2) + "\n")
@@ -244,8 +267,14 @@ class SweepInterrupted(Exception):
     """The sweep stopped on a signal after saving ``done`` of ``total`` chunks."""
 
 
-def compute(cfg: SweepConfig, *, out_dir: Path | None = None, overwrite: bool = False,
-            progress: bool = True, chunk: int | None = None) -> dict[str, np.ndarray]:
+def compute(
+    cfg: SweepConfig,
+    *,
+    out_dir: Path | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+    chunk: int | None = None,
+) -> dict[str, np.ndarray]:
     """Run (or resume) the grid; returns flat arrays over scenarios (C order of the grid)."""
     rows = grid(cfg)
     size = chunk if chunk is not None else chunk_size(cfg)
@@ -263,8 +292,10 @@ def compute(cfg: SweepConfig, *, out_dir: Path | None = None, overwrite: bool = 
                 continue
             if flag.stop:
                 bar.close()
-                raise SweepInterrupted(f"interrupted: {sum(r is not None for r in results)} of {n_chunks} "
-                                       f"chunks saved in {out_dir}; run the same command again to resume")
+                raise SweepInterrupted(
+                    f"interrupted: {sum(r is not None for r in results)} of {n_chunks} "
+                    f"chunks saved in {out_dir}; run the same command again to resume"
+                )
             if runner is None:
                 runner = batched_runner(cfg)
             block = rows[lo:hi]
@@ -314,8 +345,11 @@ def to_dataset(cfg: SweepConfig, flat: dict[str, np.ndarray]) -> xr.Dataset:
     for k, (unit, desc) in METRICS.items():
         data[k] = (dims, flat[f"m_{k}"].reshape(shape), {"units": unit, "description": desc})
     for k in HISTORY_FIELDS:
-        data[f"history_{k}"] = (dims + ["time_s"], flat[f"h_{k}"].reshape(shape + (-1,)),
-                                {"units": _unit(k), "description": f"decimated time history of {k}"})
+        data[f"history_{k}"] = (
+            dims + ["time_s"],
+            flat[f"h_{k}"].reshape(shape + (-1,)),
+            {"units": _unit(k), "description": f"decimated time history of {k}"},
+        )
     nodes = flat["nodes"].reshape(shape + flat["nodes"].shape[1:])
     data["final_node_x_m"] = (dims + ["node"], nodes[..., 0], {"units": "m", "description": "final cable x (upwind +)"})
     data["final_node_y_m"] = (dims + ["node"], nodes[..., 1], {"units": "m", "description": "final cable height"})
@@ -335,8 +369,16 @@ def to_dataset(cfg: SweepConfig, flat: dict[str, np.ndarray]) -> xr.Dataset:
 
 
 def _unit(name: str) -> str:
-    for suffix, unit in (("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_rad_s", "rad/s"), ("_rad", "rad"),
-                         ("_deg", "deg"), ("_n", "N"), ("_m", "m"), ("_s", "s")):
+    for suffix, unit in (
+        ("_m_s2", "m/s^2"),
+        ("_m_s", "m/s"),
+        ("_rad_s", "rad/s"),
+        ("_rad", "rad"),
+        ("_deg", "deg"),
+        ("_n", "N"),
+        ("_m", "m"),
+        ("_s", "s"),
+    ):
         if name.endswith(suffix):
             return unit
     return "1"
@@ -354,8 +396,14 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def run_sweep(config: SweepConfig | str | Path, *, out_dir: Path | None = None, progress: bool = False,
-              chunk: int | None = None, overwrite: bool = False) -> xr.Dataset:
+def run_sweep(
+    config: SweepConfig | str | Path,
+    *,
+    out_dir: Path | None = None,
+    progress: bool = False,
+    chunk: int | None = None,
+    overwrite: bool = False,
+) -> xr.Dataset:
     """Python API: run a sweep (a SweepConfig or a TOML path) and return the labelled Dataset with
     risk classes. With ``out_dir`` finished chunks are stored there and a rerun resumes."""
     from balloonjax import config as C
@@ -376,8 +424,11 @@ def cli_sweep(args) -> int:
         raise C.ConfigError(f"--chunk-size = {args.chunk_size}: must be an integer >= 1")
     out = io.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     size = args.chunk_size if args.chunk_size is not None else chunk_size(cfg)
-    print(f"{cfg.source}: {cfg.n_scenarios} scenarios {cfg.shape} x {cfg.duration_s:g} s at dt "
-          f"{cfg.dt_s:g} s, {math.ceil(cfg.n_scenarios / size)} chunk(s) of {size} -> {out}", flush=True)
+    print(
+        f"{cfg.source}: {cfg.n_scenarios} scenarios {cfg.shape} x {cfg.duration_s:g} s at dt "
+        f"{cfg.dt_s:g} s, {math.ceil(cfg.n_scenarios / size)} chunk(s) of {size} -> {out}",
+        flush=True,
+    )
     t0 = time.perf_counter()
     try:
         ds = run_sweep(cfg, out_dir=out, progress=not args.no_progress, chunk=size, overwrite=args.overwrite)

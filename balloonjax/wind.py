@@ -24,26 +24,25 @@ def ramp(w: WindParams, t_s) -> tuple:
 def _shear(w: WindParams, y_m):
     """Power-law profile factor (max(y, 1)/y_ref)^p; exactly 1 for p = 0 (uniform, the paper)."""
     ratio = jnp.maximum(y_m, 1.0) / w.ref_height_m
-    return jnp.where(w.shear_exponent == 0.0, 1.0, ratio ** w.shear_exponent)
+    return jnp.where(w.shear_exponent == 0.0, 1.0, ratio**w.shear_exponent)
+
+
+def _components(w: WindParams, factor, y_m) -> jnp.ndarray:
+    """(-speed f s(y), vertical f) for a ramp factor f (r or dr/dt), shape y.shape + (2,)."""
+    y_m = jnp.asarray(y_m)
+    wx = -w.speed_m_s * factor * _shear(w, y_m)
+    wy = jnp.broadcast_to(w.vertical_m_s * factor, jnp.shape(y_m))
+    return jnp.stack([wx, wy], axis=-1)
 
 
 def velocity(w: WindParams, t_s, y_m) -> jnp.ndarray:
     """Wind velocity (inertial) at time t and height(s) y: shape y.shape + (2,) [m/s]."""
-    r, _ = ramp(w, t_s)
-    y_m = jnp.asarray(y_m)
-    wx = -w.speed_m_s * r * _shear(w, y_m)
-    wy = jnp.broadcast_to(w.vertical_m_s * r, jnp.shape(y_m))
-    return jnp.stack([wx, wy], axis=-1)
+    return _components(w, ramp(w, t_s)[0], y_m)
 
 
 def acceleration(w: WindParams, t_s, y_m) -> jnp.ndarray:
     """Local wind acceleration dW/dt at fixed height(s) y [m/s^2] (needed by added mass, §2)."""
-    _, dr = ramp(w, t_s)
-    y_m = jnp.asarray(y_m)
-    ax = -w.speed_m_s * dr * _shear(w, y_m)
-    ay = jnp.broadcast_to(w.vertical_m_s * dr, jnp.shape(y_m))
-    return jnp.stack([ax, ay], axis=-1)
-
+    return _components(w, ramp(w, t_s)[1], y_m)
 
 
 def steady_time_s(w: WindParams):

@@ -65,25 +65,55 @@ def consts(p) -> Consts:
     s_e, l_ro = (float(x) for x in A.tail_geometry(b))
     p1, p2, rt = np.asarray(b.r_p1_m, float), np.asarray(b.r_p2_m, float), np.asarray(b.r_t_m, float)
     return Consts(
-        n=c.n_segments, l_u=float(C.unstretched_segment_m(c)), m_node=float(C.node_mass_kg(c)), ea=float(c.ea_n),
-        eta=float(C.damping_n_s(c)), d=float(c.diameter_m), cn=float(a.cable_normal_cd), cf=float(a.cable_friction_cd),
-        rho=float(b.rho_air_kg_m3), s_ref=float(b.ref_area_m2), vol=float(b.volume_m3),
-        rate_k=float(a.rate_factor) * s_e * float(a.tail_lift_slope_rad) * l_ro, l_ro=l_ro,
-        cl=float(a.cl_scale) * np.asarray(a.cl, float), cd=float(a.cd_scale) * np.asarray(a.cd, float),
-        cm=float(a.cm_scale) * np.asarray(a.cm, float), m_ball=float(b.mass_kg), m_top=float(m.mass.m_top_kg),
+        n=c.n_segments,
+        l_u=float(C.unstretched_segment_m(c)),
+        m_node=float(C.node_mass_kg(c)),
+        ea=float(c.ea_n),
+        eta=float(C.damping_n_s(c)),
+        d=float(c.diameter_m),
+        cn=float(a.cable_normal_cd),
+        cf=float(a.cable_friction_cd),
+        rho=float(b.rho_air_kg_m3),
+        s_ref=float(b.ref_area_m2),
+        vol=float(b.volume_m3),
+        rate_k=float(a.rate_factor) * s_e * float(a.tail_lift_slope_rad) * l_ro,
+        l_ro=l_ro,
+        cl=float(a.cl_scale) * np.asarray(a.cl, float),
+        cd=float(a.cd_scale) * np.asarray(a.cd, float),
+        cm=float(a.cm_scale) * np.asarray(a.cm, float),
+        m_ball=float(b.mass_kg),
+        m_top=float(m.mass.m_top_kg),
         lift=float((b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3),
-        r_g=np.asarray(b.r_g_m, float), r_b=np.asarray(b.r_b_m, float), r_t=rt, p1=p1, p2=p2,
-        l1=float(np.linalg.norm(p1 - rt)), l2=float(np.linalg.norm(p2 - rt)),
-        m_t=float(m.mass.m_t_kg), cx=float(m.mass.first_moment_kg_m[0]), cy=float(m.mass.first_moment_kg_m[1]),
-        max_=float(m.mass.added_kg[0]), may=float(m.mass.added_kg[1]), minv=np.asarray(m.mass.mass_matrix_inv),
+        r_g=np.asarray(b.r_g_m, float),
+        r_b=np.asarray(b.r_b_m, float),
+        r_t=rt,
+        p1=p1,
+        p2=p2,
+        l1=float(np.linalg.norm(p1 - rt)),
+        l2=float(np.linalg.norm(p2 - rt)),
+        m_t=float(m.mass.m_t_kg),
+        cx=float(m.mass.first_moment_kg_m[0]),
+        cy=float(m.mass.first_moment_kg_m[1]),
+        max_=float(m.mass.added_kg[0]),
+        may=float(m.mass.added_kg[1]),
+        minv=np.asarray(m.mass.mass_matrix_inv),
         semi_b=float(A.semi_axes_m(b)[1]),
     )
 
 
 def flatten_state(y: dynamics.State) -> np.ndarray:
-    return np.concatenate([np.asarray(y.pos_m), [float(y.pitch_rad)], np.asarray(y.vel_body_m_s),
-                           [float(y.rate_rad_s)], np.asarray(y.node_pos_m)[:, 0], np.asarray(y.node_pos_m)[:, 1],
-                           np.asarray(y.node_vel_m_s)[:, 0], np.asarray(y.node_vel_m_s)[:, 1]])
+    return np.concatenate(
+        [
+            np.asarray(y.pos_m),
+            [float(y.pitch_rad)],
+            np.asarray(y.vel_body_m_s),
+            [float(y.rate_rad_s)],
+            np.asarray(y.node_pos_m)[:, 0],
+            np.asarray(y.node_pos_m)[:, 1],
+            np.asarray(y.node_vel_m_s)[:, 0],
+            np.asarray(y.node_vel_m_s)[:, 1],
+        ]
+    )
 
 
 def _poly(c, x):
@@ -105,8 +135,8 @@ def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
     """dY/dt for a batch: y (B, D); w = (speed, vertical, start, ramp) arrays (B,)."""
     n1 = k.n - 1
     xo, yo, th, u, v, om = (y[:, i] for i in range(6))
-    nx, ny = y[:, 6:6 + n1], y[:, 6 + n1:6 + 2 * n1]
-    nvx, nvy = y[:, 6 + 2 * n1:6 + 3 * n1], y[:, 6 + 3 * n1:]
+    nx, ny = y[:, 6 : 6 + n1], y[:, 6 + n1 : 6 + 2 * n1]
+    nvx, nvy = y[:, 6 + 2 * n1 : 6 + 3 * n1], y[:, 6 + 3 * n1 :]
     c, s = np.cos(th), np.sin(th)
     vox, voy = c * u - s * v, s * u + c * v
     lx = nx[:, -1] if n1 else np.zeros_like(xo)
@@ -192,8 +222,14 @@ def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
     def cr(r, fx_, fy_):
         return r[0] * fy_ - r[1] * fx_
 
-    mo = (cr(k.r_g, k.m_ball * gx, k.m_ball * gy) + cr(k.r_t, k.m_top * gx, k.m_top * gy)
-          + cr(k.r_b, -k.lift * gx, -k.lift * gy) + ma + kx * fcby - ky * fcbx)
+    mo = (
+        cr(k.r_g, k.m_ball * gx, k.m_ball * gy)
+        + cr(k.r_t, k.m_top * gx, k.m_top * gy)
+        + cr(k.r_b, -k.lift * gx, -k.lift * gy)
+        + ma
+        + kx * fcby
+        - ky * fcbx
+    )
     r0 = fbx + k.m_t * om * v + om * om * k.cx + k.may * om * va + k.max_ * (om * wby + abx)
     r1 = fby - k.m_t * om * u + om * om * k.cy - k.max_ * om * ua + k.may * (-om * wbx + aby)
     r2 = mo - k.cx * om * u - k.cy * om * v

@@ -66,10 +66,17 @@ def _numpy(batched: bool, b: int):
     else:
         ten = np.empty(b)
         for i in range(b):
-            _, ti = nm.rk4(y[None], k, (speeds[i:i + 1], np.zeros(1), np.zeros(1), np.full(1, RAMP_S)), DT, STEPS)
+            _, ti = nm.rk4(y[None], k, (speeds[i : i + 1], np.zeros(1), np.zeros(1), np.full(1, RAMP_S)), DT, STEPS)
             ten[i] = ti[0]
     run = time.perf_counter() - t0
-    return {"compile_s": 0.0, "run_s": run, "scenarios": b, "steps": STEPS, "tension": ten.tolist(), "rss_mb": _rss_mb()}
+    return {
+        "compile_s": 0.0,
+        "run_s": run,
+        "scenarios": b,
+        "steps": STEPS,
+        "tension": ten.tolist(),
+        "rss_mb": _rss_mb(),
+    }
 
 
 def _scipy(b: int):
@@ -85,21 +92,35 @@ def _scipy(b: int):
     ten, nfev = np.empty(b), 0
     t0 = time.perf_counter()
     for i in range(b):
-        w = (speeds[i:i + 1], np.zeros(1), np.zeros(1), np.full(1, RAMP_S))
-        sol = solve_ivp(lambda t, x: nm.rhs(t, x[None], k, w)[0][0], (0.0, STEPS * DT), y, method="RK45",
-                        rtol=1e-11, atol=1e-9, first_step=DT / 4, max_step=DT)
+        w = (speeds[i : i + 1], np.zeros(1), np.zeros(1), np.full(1, RAMP_S))
+        sol = solve_ivp(
+            lambda t, x, w=w: nm.rhs(t, x[None], k, w)[0][0],
+            (0.0, STEPS * DT),
+            y,
+            method="RK45",
+            rtol=1e-11,
+            atol=1e-9,
+            first_step=DT / 4,
+            max_step=DT,
+        )
         nfev += sol.nfev
         ten[i] = nm.rhs(STEPS * DT, sol.y[:, -1][None], k, w)[1][0]
     run = time.perf_counter() - t0
-    return {"compile_s": 0.0, "run_s": run, "scenarios": b, "steps": STEPS, "tension": ten.tolist(),
-            "rss_mb": _rss_mb(), "nfev_per_scenario": nfev / b}
+    return {
+        "compile_s": 0.0,
+        "run_s": run,
+        "scenarios": b,
+        "steps": STEPS,
+        "tension": ten.tolist(),
+        "rss_mb": _rss_mb(),
+        "nfev_per_scenario": nfev / b,
+    }
 
 
 def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "balloonjax", repeat: int = 3):
-    import numpy as np
-
     import jax
     import jax.numpy as jnp
+    import numpy as np
 
     import balloonjax as bj
     from balloonjax import cable, dynamics, equilibrium, integrate
@@ -107,16 +128,27 @@ def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "
     p = bj.full_system(n_seg).replace(wind=bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=RAMP_S))
     dt = DT if n_seg == N_SEG else min(DT, cable.max_stable_dt_s(p.cable) / 3)
     y0 = equilibrium.polished_windless_state(p)
-    speeds = jnp.asarray(_speeds(b) if b <= BATCH[os.environ.get("BJ_BENCH_MODE", "full")] else np.linspace(6.0, 18.0, b))
+    speeds = jnp.asarray(
+        _speeds(b) if b <= BATCH[os.environ.get("BJ_BENCH_MODE", "full")] else np.linspace(6.0, 18.0, b)
+    )
 
     def model_for(u):
         return dynamics.prepare(p.replace(wind=bj.WindParams(speed_m_s=u, start_s=0.0, ramp_s=RAMP_S)))
 
     if engine == "balloonjax":
+
         def one(u):
             m = model_for(u)
-            y, _, _ = integrate.rk4_scan(dynamics.rhs_with_aux, y0, m, dt=dt, n_saves=1, save_every=steps,
-                                         monitor=lambda a, t, d: a, acc0=jnp.zeros(()))
+            y, _, _ = integrate.rk4_scan(
+                dynamics.rhs_with_aux,
+                y0,
+                m,
+                dt=dt,
+                n_saves=1,
+                save_every=steps,
+                monitor=lambda a, t, d: a,
+                acc0=jnp.zeros(()),
+            )
             return dynamics.rhs_with_aux(steps * dt, y, m)[1].main_tension_n
     else:
         import diffrax
@@ -126,8 +158,11 @@ def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "
             """Classic RK4 (diffrax ships no solver of that name): its Butcher tableau."""
 
             tableau = diffrax.ButcherTableau(
-                c=np.array([0.5, 0.5, 1.0]), b_sol=np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6]),
-                b_error=np.zeros(4), a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])))
+                c=np.array([0.5, 0.5, 1.0]),
+                b_sol=np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6]),
+                b_error=np.zeros(4),
+                a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
+            )
             interpolation_cls = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
 
             def order(self, terms):
@@ -136,9 +171,18 @@ def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "
         def one(u):
             m = model_for(u)
             term = diffrax.ODETerm(lambda t, y, args: dynamics.rhs(t, y, args))
-            sol = diffrax.diffeqsolve(term, RK4(), 0.0, steps * dt, dt, y0, args=m,
-                                      stepsize_controller=diffrax.ConstantStepSize(),
-                                      saveat=diffrax.SaveAt(t1=True), max_steps=steps + 1)
+            sol = diffrax.diffeqsolve(
+                term,
+                RK4(),
+                0.0,
+                steps * dt,
+                dt,
+                y0,
+                args=m,
+                stepsize_controller=diffrax.ConstantStepSize(),
+                saveat=diffrax.SaveAt(t1=True),
+                max_steps=steps + 1,
+            )
             yf = jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
             return dynamics.rhs_with_aux(steps * dt, yf, m)[1].main_tension_n
 
@@ -152,8 +196,17 @@ def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "
         t0 = time.perf_counter()
         out = compiled(speeds).block_until_ready()
         runs.append(time.perf_counter() - t0)
-    res = {"compile_s": comp, "run_s": min(runs), "scenarios": b, "steps": steps, "tension": [float(x) for x in out],
-           "rss_mb": _rss_mb(), "dt_s": dt, "n_segments": n_seg, "device": jax.devices()[0].device_kind}
+    res = {
+        "compile_s": comp,
+        "run_s": min(runs),
+        "scenarios": b,
+        "steps": steps,
+        "tension": [float(x) for x in out],
+        "rss_mb": _rss_mb(),
+        "dt_s": dt,
+        "n_segments": n_seg,
+        "device": jax.devices()[0].device_kind,
+    }
     if engine == "balloonjax" and n_seg == N_SEG and b <= 256:
         m = model_for(jnp.asarray(10.0))
         cost = jax.jit(dynamics.rhs).lower(0.5, y0, m).compile().cost_analysis()
@@ -170,7 +223,10 @@ def _in_child(fn, *args):
 def _cpu_peak_gflops() -> tuple[float, str]:
     """Nominal FP64 peak: cores x clock x flops/cycle (FMA: 16 with AVX2, 32 with AVX-512)."""
     info = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
-    model = next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")), platform.processor())
+    model = next(
+        (line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")),
+        platform.processor(),
+    )
     mhz = [float(line.split(":", 1)[1]) for line in info.splitlines() if line.startswith("cpu MHz")]
     flags = next((line for line in info.splitlines() if line.startswith("flags")), "")
     per_cycle = 32 if "avx512f" in flags else 16 if "fma" in flags else 4
@@ -189,19 +245,24 @@ def main() -> int:
     b_loop, b_ivp = 4, 2
     rows = {}
     print(f"engines on the same problem: full system, N = {N_SEG}, dt = {DT} s, {STEPS} steps; batch {b}", flush=True)
-    for name, fn, arg in [("numpy loop (per scenario)", _numpy, (False, b_loop)),
-                          ("numpy batch-vectorised", _numpy, (True, b)),
-                          ("scipy solve_ivp RK45 (per scenario)", _scipy, (b_ivp,)),
-                          ("diffrax RK4 const. step, vmapped", _jax_batched, (b, N_SEG, STEPS, "diffrax")),
-                          ("balloonjax lax.scan, vmapped", _jax_batched, (b, N_SEG, STEPS, "balloonjax"))]:
+    for name, fn, arg in [
+        ("numpy loop (per scenario)", _numpy, (False, b_loop)),
+        ("numpy batch-vectorised", _numpy, (True, b)),
+        ("scipy solve_ivp RK45 (per scenario)", _scipy, (b_ivp,)),
+        ("diffrax RK4 const. step, vmapped", _jax_batched, (b, N_SEG, STEPS, "diffrax")),
+        ("balloonjax lax.scan, vmapped", _jax_batched, (b, N_SEG, STEPS, "balloonjax")),
+    ]:
         r = _in_child(fn, *arg)
         r["scenario_steps_per_s"] = r["scenarios"] * r["steps"] / r["run_s"]
         r["sim_s_per_wall_s_per_scenario"] = r["steps"] * DT * r["scenarios"] / r["run_s"] / r["scenarios"]
         rows[name] = r
-        print(f"  {name:40s} {r['scenario_steps_per_s']:12.0f} scenario-steps/s  compile {r['compile_s']:.1f} s  "
-              f"rss {r['rss_mb']:.0f} MB", flush=True)
+        print(
+            f"  {name:40s} {r['scenario_steps_per_s']:12.0f} scenario-steps/s  compile {r['compile_s']:.1f} s  "
+            f"rss {r['rss_mb']:.0f} MB",
+            flush=True,
+        )
     ref = rows["balloonjax lax.scan, vmapped"]
-    for name, r in rows.items():
+    for r in rows.values():
         n = len(r["tension"])
         dev = max(abs(a - c) / abs(c) for a, c in zip(r["tension"], ref["tension"][:n], strict=True))
         r["max_rel_diff_tension"] = dev
@@ -211,7 +272,7 @@ def main() -> int:
         r = _in_child(_jax_batched, bb, N_SEG, 200, "balloonjax", 2)
         scaling_b.append((bb, r["run_s"] / (bb * 200) * 1e6, r["compile_s"], r["rss_mb"]))
         print(f"  batch {bb:5d}: {scaling_b[-1][1]:.2f} us per scenario-step", flush=True)
-    for ns in ([10, 20, 40] if args.quick else [10, 20, 40, 80]):
+    for ns in [10, 20, 40] if args.quick else [10, 20, 40, 80]:
         r = _in_child(_jax_batched, 64, ns, 200, "balloonjax", 2)
         scaling_n.append((ns, r["run_s"] / (64 * 200) * 1e6, r["compile_s"], r["dt_s"]))
         print(f"  segments {ns:3d}: {scaling_n[-1][1]:.2f} us per scenario-step", flush=True)
@@ -235,7 +296,9 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
     evals_per_s = 4 * ref["scenario_steps_per_s"]
     achieved = flops * evals_per_s / 1e9
     try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE
+        ).stdout.strip()
     except OSError:
         rev = "?"
     lines = [
@@ -249,35 +312,43 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():
-        lines.append(f"| {name} | {r['scenarios']} | {r['scenario_steps_per_s']:.3g} | {r['sim_s_per_wall_s_per_scenario']:.3g} | "
-                     f"{r['compile_s']:.1f} | {r['rss_mb']:.0f} | {r['scenario_steps_per_s'] / loop:.1f}x | {r['max_rel_diff_tension']:.1e} |")
+        lines.append(
+            f"| {name} | {r['scenarios']} | {r['scenario_steps_per_s']:.3g} | {r['sim_s_per_wall_s_per_scenario']:.3g} | "
+            f"{r['compile_s']:.1f} | {r['rss_mb']:.0f} | {r['scenario_steps_per_s'] / loop:.1f}x | {r['max_rel_diff_tension']:.1e} |"
+        )
     ivp = rows["scipy solve_ivp RK45 (per scenario)"]
-    lines += [
-        "",
-        f"balloonjax vs numpy loop: **{ref['scenario_steps_per_s'] / loop:.0f}x**; vs diffrax (vmapped, same RHS): "
-        f"**{ref['scenario_steps_per_s'] / dfx:.2f}x**. solve_ivp RK45 (rtol 1e-11, atol 1e-9, max step = dt) used "
-        f"{ivp['nfev_per_scenario']:.0f} RHS evaluations per scenario vs {4 * STEPS} for RK4.",
-        "",
-        "## Scaling (balloonjax, 200 steps)",
-        "",
-        "| batch | us per scenario-step | compile [s] | peak RSS [MB] |",
-        "|---|---|---|---|",
-    ] + [f"| {bb} | {us:.2f} | {c:.1f} | {m:.0f} |" for bb, us, c, m in scaling_b] + [
-        "",
-        "| segments (batch 64) | us per scenario-step | compile [s] | dt [s] |",
-        "|---|---|---|---|",
-    ] + [f"| {ns} | {us:.2f} | {c:.1f} | {dt:.4g} |" for ns, us, c, dt in scaling_n] + [
-        "",
-        "![scaling](scaling.png)",
-        "",
-        "## Roofline",
-        "",
-        f"XLA cost analysis of one RHS evaluation (N = {N_SEG}): {flops:.0f} flops, {cost.get('transcendentals', float('nan')):.0f} "
-        f"transcendentals, {cost.get('bytes accessed', float('nan')):.0f} bytes accessed. At {evals_per_s:.3g} RHS evaluations/s "
-        f"(batch {b}) that is {achieved:.2f} GFLOP/s against a nominal FP64 peak of {peak:.0f} GFLOP/s "
-        f"({100 * achieved / peak:.2f} %).",
-        "",
-    ]
+    lines += (
+        [
+            "",
+            f"balloonjax vs numpy loop: **{ref['scenario_steps_per_s'] / loop:.0f}x**; vs diffrax (vmapped, same RHS): "
+            f"**{ref['scenario_steps_per_s'] / dfx:.2f}x**. solve_ivp RK45 (rtol 1e-11, atol 1e-9, max step = dt) used "
+            f"{ivp['nfev_per_scenario']:.0f} RHS evaluations per scenario vs {4 * STEPS} for RK4.",
+            "",
+            "## Scaling (balloonjax, 200 steps)",
+            "",
+            "| batch | us per scenario-step | compile [s] | peak RSS [MB] |",
+            "|---|---|---|---|",
+        ]
+        + [f"| {bb} | {us:.2f} | {c:.1f} | {m:.0f} |" for bb, us, c, m in scaling_b]
+        + [
+            "",
+            "| segments (batch 64) | us per scenario-step | compile [s] | dt [s] |",
+            "|---|---|---|---|",
+        ]
+        + [f"| {ns} | {us:.2f} | {c:.1f} | {dt:.4g} |" for ns, us, c, dt in scaling_n]
+        + [
+            "",
+            "![scaling](scaling.png)",
+            "",
+            "## Roofline",
+            "",
+            f"XLA cost analysis of one RHS evaluation (N = {N_SEG}): {flops:.0f} flops, {cost.get('transcendentals', float('nan')):.0f} "
+            f"transcendentals, {cost.get('bytes accessed', float('nan')):.0f} bytes accessed. At {evals_per_s:.3g} RHS evaluations/s "
+            f"(batch {b}) that is {achieved:.2f} GFLOP/s against a nominal FP64 peak of {peak:.0f} GFLOP/s "
+            f"({100 * achieved / peak:.2f} %).",
+            "",
+        ]
+    )
     Path(path).write_text("\n".join(lines) + "\n")
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     ax[0].loglog([s[0] for s in scaling_b], [s[1] for s in scaling_b], "o-")
@@ -290,8 +361,12 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
         a.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(Path(path).with_name("scaling.png"), dpi=100)
-    json.dump({"rows": rows, "scaling_batch": scaling_b, "scaling_segments": scaling_n},
-              open(Path(path).with_name("results.json"), "w"), indent=1, default=str)
+    json.dump(
+        {"rows": rows, "scaling_batch": scaling_b, "scaling_segments": scaling_n},
+        open(Path(path).with_name("results.json"), "w"),
+        indent=1,
+        default=str,
+    )
 
 
 if __name__ == "__main__":

@@ -12,8 +12,14 @@ from balloonjax import aero
 @pytest.mark.parametrize(
     "alpha_deg, cl, cd, cm",
     # MODEL.md §3 table, evaluated independently from Table 1 (3 decimals there)
-    [(-90, -1.220, 0.413, 0.498), (-10, -0.304, -0.021, 0.056), (0, -0.017, -0.030, 0.0076),
-     (10, 0.277, -0.015, -0.045), (45, 1.187, 0.200, -0.289), (90, 1.557, 0.565, -0.735)],
+    [
+        (-90, -1.220, 0.413, 0.498),
+        (-10, -0.304, -0.021, 0.056),
+        (0, -0.017, -0.030, 0.0076),
+        (10, 0.277, -0.015, -0.045),
+        (45, 1.187, 0.200, -0.289),
+        (90, 1.557, 0.565, -0.735),
+    ],
 )
 def test_table1_polynomials_in_degrees(alpha_deg, cl, cd, cm):
     got = aero.coefficients(bj.AeroParams(), jnp.deg2rad(alpha_deg))
@@ -23,8 +29,12 @@ def test_table1_polynomials_in_degrees(alpha_deg, cl, cd, cm):
 def test_polyval_matches_numpy():
     c = np.array(bj.AeroParams().cl)
     x = np.linspace(-180, 180, 37)
-    np.testing.assert_allclose(aero.polyval_ascending(jnp.asarray(c), jnp.asarray(x)),
-                               np.polynomial.polynomial.polyval(x, c), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(
+        aero.polyval_ascending(jnp.asarray(c), jnp.asarray(x)),
+        np.polynomial.polynomial.polyval(x, c),
+        rtol=1e-13,
+        atol=1e-15,
+    )
 
 
 def test_alpha_equals_pitch_for_balloon_at_rest_in_horizontal_wind():

@@ -25,8 +25,9 @@ def test_shell_gyration_matches_model_note(full20):
     assert float(balloon.shell_gyration_m2(bj.scaled_system().balloon)) == pytest.approx(2.389, abs=1e-3)
 
 
-@pytest.mark.parametrize("make, theta0_deg", [(lambda: bj.full_system(20), -0.815),
-                                              (lambda: bj.scaled_system(5.0, 8), -3.899)])
+@pytest.mark.parametrize(
+    "make, theta0_deg", [(lambda: bj.full_system(20), -0.815), (lambda: bj.scaled_system(5.0, 8), -3.899)]
+)
 def test_windless_trim_is_stable(make, theta0_deg):
     # MODEL.md §1 and §11: sign-fixed R_T gives a stable trim near zero pitch
     p = make()
@@ -48,8 +49,15 @@ def _node_at(beta_deg, b, dist=30.0):
 def test_rotation_point_switches_when_beta_crosses_beta1_beta2(full20):
     b, o = full20.balloon, full20.options
     b1, b2 = np.rad2deg(balloon.branch_angles_rad(b))
-    for beta, pivot in [(b1 - 5, 1), (b1 + 0.01, 0), (b1 - 0.01, 1), (90.0, 0), (b2 - 0.01, 0),
-                        (b2 + 0.01, 2), (b2 + 10, 2)]:
+    for beta, pivot in [
+        (b1 - 5, 1),
+        (b1 + 0.01, 0),
+        (b1 - 0.01, 1),
+        (90.0, 0),
+        (b2 - 0.01, 0),
+        (b2 + 0.01, 2),
+        (b2 + 10, 2),
+    ]:
         k, piv, got_beta = balloon.knot_position(b, o, _node_at(beta, b))
         assert int(piv) == pivot, beta
         assert np.rad2deg(float(got_beta)) == pytest.approx(beta, abs=1e-9)

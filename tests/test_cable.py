@@ -24,7 +24,7 @@ def test_slack_segment_carries_exactly_zero_tension(full20):
 def test_strain_formula_is_cancellation_free():
     l_u = 49.9
     eps = 1.234567e-6
-    pos = jnp.array([[0.0, 0.0], [0.0, l_u * (1 + eps)]])
+    pos = jnp.array([[0.0, 0.0], [0.0, l_u * (1 + eps)]]).T  # (2, n+1) component-major
     _, _, strain, _ = cable.segment_geometry(pos, jnp.zeros_like(pos), l_u)
     assert float(strain[0]) == pytest.approx(eps, rel=1e-9)
 
@@ -46,10 +46,10 @@ def test_cross_flow_force_equals_eq24(full20, alpha_deg):
     aero = full20.aero
     a = np.deg2rad(alpha_deg)
     speed, rho, length = 12.0, 1.112, 30.0
-    unit = jnp.array([[0.0, 1.0]])
+    unit = jnp.array([[0.0], [1.0]])  # (2, n): one segment along +y
     v = speed * jnp.array([np.sin(a), np.cos(a)])  # angle to the tangent (0, 1) is alpha
-    vel = jnp.stack([v, v])
-    f = cable.segment_aero(aero, full20.cable, rho, vel, jnp.zeros((1, 2)), jnp.array([length]), unit)[0]
+    vel = jnp.stack([v, v], axis=1)
+    f = cable.segment_aero(aero, full20.cable, rho, vel, jnp.zeros((2, 1)), jnp.array([length]), unit)[:, 0]
     qd = 0.5 * rho * full20.cable.diameter_m * length * speed**2
     vhat = np.asarray(v) / speed
     drag = -float(jnp.dot(f, vhat)) / qd
@@ -79,5 +79,8 @@ def test_elastic_energy_is_potential_of_tension(full20):
     c = full20.cable
     strain = jnp.array([1e-3, 2e-4, -1e-4])
     g = jax.grad(lambda e: cable.elastic_energy_j(c, e))(strain)
-    np.testing.assert_allclose(g / cable.unstretched_segment_m(c), cable.segment_tension(
-        dataclasses.replace(c, damping_ratio=0.0), strain, jnp.zeros(3)), rtol=1e-12)
+    np.testing.assert_allclose(
+        g / cable.unstretched_segment_m(c),
+        cable.segment_tension(dataclasses.replace(c, damping_ratio=0.0), strain, jnp.zeros(3)),
+        rtol=1e-12,
+    )

@@ -133,17 +133,25 @@ def test_toml_syntax_and_missing_file(tmp_path):
         config.load(tmp_path / "nope.toml")
 
 
-@pytest.mark.parametrize("args, expect", [
-    (["sweep", "MISSING.toml"], "MISSING.toml: file not found"),
-    (["simulate", "--wind", "abc", "--out", "x"], "--wind = 'abc': must be a number"),
-    (["simulate", "--segments", "0", "--out", "x"], "--segments = '0': must be an integer >= 1"),
-    (["simulate", "--out", "/proc/forbidden/dir"], "not writable"),
-    (["simulate", "--dt", "0.05", "--out", "{tmp}"], "stability limit"),
-])
+@pytest.mark.parametrize(
+    "args, expect",
+    [
+        (["sweep", "MISSING.toml"], "MISSING.toml: file not found"),
+        (["simulate", "--wind", "abc", "--out", "x"], "--wind = 'abc': must be a number"),
+        (["simulate", "--segments", "0", "--out", "x"], "--segments = '0': must be an integer >= 1"),
+        (["simulate", "--out", "/proc/forbidden/dir"], "not writable"),
+        (["simulate", "--dt", "0.05", "--out", "{tmp}"], "stability limit"),
+    ],
+)
 def test_cli_errors_are_one_line_without_traceback(tmp_path, args, expect):
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
-    r = subprocess.run([sys.executable, "-m", "balloonjax.cli", *args], capture_output=True, text=True,
-                       timeout=120, stdin=subprocess.DEVNULL)
+    r = subprocess.run(
+        [sys.executable, "-m", "balloonjax.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        stdin=subprocess.DEVNULL,
+    )
     assert r.returncode == 2
     err = r.stderr.strip()
     assert "Traceback" not in err and len(err.splitlines()) == 1 and expect in err, err
@@ -152,8 +160,12 @@ def test_cli_errors_are_one_line_without_traceback(tmp_path, args, expect):
 def test_cli_unwritable_sweep_output(tmp_path):
     f = tmp_path / "ok.toml"
     f.write_text(dump_toml(BASE))
-    r = subprocess.run([sys.executable, "-m", "balloonjax.cli", "sweep", str(f), "--out", "/proc/no/such"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "balloonjax.cli", "sweep", str(f), "--out", "/proc/no/such"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2 and "not writable" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -161,18 +173,30 @@ def test_cli_unwritable_sweep_output(tmp_path):
 
 axis = st.one_of(
     st.lists(st.floats(0.0, 30.0, allow_nan=False), min_size=1, max_size=4, unique=True),
-    st.builds(lambda a, b, n: {"start": a, "stop": a + b, "num": n}, st.floats(0.0, 10.0),
-              st.floats(0.5, 10.0), st.integers(1, 5)),
+    st.builds(
+        lambda a, b, n: {"start": a, "stop": a + b, "num": n},
+        st.floats(0.0, 10.0),
+        st.floats(0.5, 10.0),
+        st.integers(1, 5),
+    ),
 )
-valid = st.fixed_dictionaries({
-    "system": st.fixed_dictionaries({"preset": st.just("full"), "segments": st.integers(2, 30)}),
-    "integration": st.fixed_dictionaries({"dt_s": st.floats(1e-4, 2e-3), "duration_s": st.floats(60.0, 900.0),
-                                          "output_dt_s": st.floats(0.1, 5.0)}),
-    "wind": st.fixed_dictionaries({"speed_m_s": axis, "ramp_s": st.floats(0.5, 60.0),
-                                   "vertical_m_s": st.lists(st.floats(-8, 8), min_size=1, max_size=3, unique=True),
-                                   "start_s": st.floats(0.0, 30.0)}),
-    "risk": st.fixed_dictionaries({"max_offset_m": st.floats(1.0, 1000.0), "safety_factor": st.floats(1.0, 5.0)}),
-})
+valid = st.fixed_dictionaries(
+    {
+        "system": st.fixed_dictionaries({"preset": st.just("full"), "segments": st.integers(2, 30)}),
+        "integration": st.fixed_dictionaries(
+            {"dt_s": st.floats(1e-4, 2e-3), "duration_s": st.floats(60.0, 900.0), "output_dt_s": st.floats(0.1, 5.0)}
+        ),
+        "wind": st.fixed_dictionaries(
+            {
+                "speed_m_s": axis,
+                "ramp_s": st.floats(0.5, 60.0),
+                "vertical_m_s": st.lists(st.floats(-8, 8), min_size=1, max_size=3, unique=True),
+                "start_s": st.floats(0.0, 30.0),
+            }
+        ),
+        "risk": st.fixed_dictionaries({"max_offset_m": st.floats(1.0, 1000.0), "safety_factor": st.floats(1.0, 5.0)}),
+    }
+)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -185,14 +209,34 @@ def test_valid_configs_round_trip_through_toml(d):
     assert a.axes == b.axes and a.risk == b.risk and a.n_scenarios == b.n_scenarios
 
 
-junk = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
-                 st.text(max_size=5), st.lists(st.floats(allow_nan=True), max_size=3),
-                 st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
-paths = st.sampled_from([("system", "preset"), ("system", "segments"), ("integration", "dt_s"),
-                         ("integration", "duration_s"), ("integration", "output_dt_s"), ("wind", "speed_m_s"),
-                         ("wind", "ramp_s"), ("wind", "vertical_m_s"), ("wind", "start_s"),
-                         ("risk", "breaking_load_n"), ("risk", "caution_fraction"), ("output", "dir"),
-                         ("run", "chunk_size"), ("metrics", "settle_band"), ("system", "balloon")])
+junk = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True),
+    st.text(max_size=5),
+    st.lists(st.floats(allow_nan=True), max_size=3),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+paths = st.sampled_from(
+    [
+        ("system", "preset"),
+        ("system", "segments"),
+        ("integration", "dt_s"),
+        ("integration", "duration_s"),
+        ("integration", "output_dt_s"),
+        ("wind", "speed_m_s"),
+        ("wind", "ramp_s"),
+        ("wind", "vertical_m_s"),
+        ("wind", "start_s"),
+        ("risk", "breaking_load_n"),
+        ("risk", "caution_fraction"),
+        ("output", "dir"),
+        ("run", "chunk_size"),
+        ("metrics", "settle_band"),
+        ("system", "balloon"),
+    ]
+)
 
 
 @settings(max_examples=150, deadline=None)

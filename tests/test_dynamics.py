@@ -18,18 +18,22 @@ def test_equilibrium_stays_put_without_wind(full20):
     y0 = equilibrium.polished_windless_state(full20)
     cfg = sm.SimConfig(dt_s=2.5e-3, duration_s=60.0, output_dt_s=1.0)
     yf, summary, frames = jax.jit(sm.simulate, static_argnums=1)(full20, cfg, y0)
-    drift = max(float(jnp.max(jnp.abs(yf.node_pos_m - y0.node_pos_m))),
-                float(jnp.max(jnp.abs(yf.pos_m - y0.pos_m))))
+    drift = max(float(jnp.max(jnp.abs(yf.node_pos_m - y0.node_pos_m))), float(jnp.max(jnp.abs(yf.pos_m - y0.pos_m))))
     assert drift < 1e-5
     assert float(jnp.max(jnp.abs(frames.knot_pos_m[:, 0]))) < 1e-5
 
 
 def _conservative(p):
     """Cable damping, aerodynamics, added mass and wind off (MODEL.md energy invariant)."""
-    zero_aero = bj.AeroParams(cl_scale=0.0, cd_scale=0.0, cm_scale=0.0, rate_factor=0.0,
-                              cable_normal_cd=0.0, cable_friction_cd=0.0)
-    return p.replace(aero=zero_aero, cable=dataclasses.replace(p.cable, damping_ratio=0.0),
-                     options=bj.Options(added_mass=False), wind=bj.WindParams())
+    zero_aero = bj.AeroParams(
+        cl_scale=0.0, cd_scale=0.0, cm_scale=0.0, rate_factor=0.0, cable_normal_cd=0.0, cable_friction_cd=0.0
+    )
+    return p.replace(
+        aero=zero_aero,
+        cable=dataclasses.replace(p.cable, damping_ratio=0.0),
+        options=bj.Options(added_mass=False),
+        wind=bj.WindParams(),
+    )
 
 
 @jax.jit
@@ -63,8 +67,7 @@ def test_energy_is_conserved_without_dissipation(full10):
 def test_rk4_observed_order_on_coupled_system():
     # 2 segments keep the stability limit (73 ms) above dts that show truncation error; wind and
     # updraft ramp from t = 0 on a piece with no corner inside the span (MODEL.md §10).
-    p = bj.full_system(2).replace(wind=bj.WindParams(speed_m_s=15.0, vertical_m_s=3.0, start_s=0.0,
-                                                     ramp_s=100.0))
+    p = bj.full_system(2).replace(wind=bj.WindParams(speed_m_s=15.0, vertical_m_s=3.0, start_s=0.0, ramp_s=100.0))
     dts = (0.064, 0.032, 0.016, 0.008)
     duration = 16.0
 

@@ -17,8 +17,9 @@ def test_rk4_order_on_harmonic_oscillator():
     errs = []
     for dt in (0.1, 0.05, 0.025, 0.0125):
         n = round(T / dt)
-        y, _, _ = integrate.rk4_scan(_sho, jnp.array([1.0, 0.0]), w, dt=dt, n_saves=1, save_every=n,
-                                     monitor=lambda a, t, x: a, acc0=0.0)
+        y, _, _ = integrate.rk4_scan(
+            _sho, jnp.array([1.0, 0.0]), w, dt=dt, n_saves=1, save_every=n, monitor=lambda a, t, x: a, acc0=0.0
+        )
         errs.append(abs(float(y[0]) - np.cos(w * T)))
     slopes = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(slopes - 4.0) < 0.3), slopes
@@ -27,9 +28,16 @@ def test_rk4_order_on_harmonic_oscillator():
 def test_frames_times_and_monitor():
     # frames at t = j * save_every * dt (initial and final included); monitor sees every step
     dt, every, saves = 0.01, 7, 5
-    y, acc, frames = integrate.rk4_scan(_sho, jnp.array([1.0, 0.0]), 1.0, dt=dt, n_saves=saves,
-                                        save_every=every, monitor=lambda a, t, x: jnp.maximum(a, t),
-                                        acc0=-1.0)
+    y, acc, frames = integrate.rk4_scan(
+        _sho,
+        jnp.array([1.0, 0.0]),
+        1.0,
+        dt=dt,
+        n_saves=saves,
+        save_every=every,
+        monitor=lambda a, t, x: jnp.maximum(a, t),
+        acc0=-1.0,
+    )
     assert frames.shape == (saves + 1,)
     t = np.arange(saves + 1) * every * dt
     np.testing.assert_allclose(frames, np.cos(t), atol=1e-9)

@@ -32,15 +32,17 @@ def _swing(length_m, angles_deg, dt_s):
     for i in range(len(angles_deg)):
         pitch = np.rad2deg(np.asarray(frames.pitch_rad[i]))
         tension = np.asarray(frames.anchor_tension_n[i])
-        out.append({
-            # spectral peak below 1 Hz: the swing is two coupled modes (cable pendulum, hull pitch about
-            # the knot), so zero crossings are irregular; the axial bounce (~10 Hz) is outside the band
-            "pitch_period_s": analysis.dominant_period_s(t, pitch),
-            "tension_period_s": analysis.dominant_period_s(t, tension),
-            "pitch_amplitude_deg": float(np.ptp(pitch[t > 5.0])) / 2,
-            "pitch_peaks_deg": analysis.peak_amplitudes(pitch),
-            "mean_tension_n": float(np.mean(tension[t > 5.0])),
-        })
+        out.append(
+            {
+                # spectral peak below 1 Hz: the swing is two coupled modes (cable pendulum, hull pitch about
+                # the knot), so zero crossings are irregular; the axial bounce (~10 Hz) is outside the band
+                "pitch_period_s": analysis.dominant_period_s(t, pitch),
+                "tension_period_s": analysis.dominant_period_s(t, tension),
+                "pitch_amplitude_deg": float(np.ptp(pitch[t > 5.0])) / 2,
+                "pitch_peaks_deg": analysis.peak_amplitudes(pitch),
+                "mean_tension_n": float(np.mean(tension[t > 5.0])),
+            }
+        )
     return out
 
 

@@ -1,7 +1,6 @@
 """Reliability: broken scenarios are flagged not hidden; sweeps are atomic, resumable after a kill,
 and deterministic."""
 
-import os
 import signal
 import subprocess
 import sys
@@ -58,9 +57,14 @@ def test_forced_divergence_is_flagged_and_neighbours_unaffected(small_cfg):
     # the risk table counts them as unknown, never safe
     flat = {f"m_{k}": np.asarray(v) for k, v in m.items()}
     assert flat["m_status"][3] != 0 and flat["m_status"][1] == 1
-    cfg4 = config.parse({"system": {"preset": "full", "segments": 4},
-                         "integration": {"dt_s": 0.01, "duration_s": 20.0, "output_dt_s": 0.5},
-                         "wind": {"speed_m_s": [1.0, 2.0, 3.0, 4.0], "ramp_s": 5.0, "start_s": 2.0}}, "x.toml")
+    cfg4 = config.parse(
+        {
+            "system": {"preset": "full", "segments": 4},
+            "integration": {"dt_s": 0.01, "duration_s": 20.0, "output_dt_s": 0.5},
+            "wind": {"speed_m_s": [1.0, 2.0, 3.0, 4.0], "ramp_s": 5.0, "start_s": 2.0},
+        },
+        "x.toml",
+    )
     _, h, n = run(speed, ramp, vert)
     flat.update({f"h_{k}": np.asarray(v) for k, v in h.items()})
     flat["nodes"] = np.asarray(n)
@@ -77,14 +81,21 @@ def _chunks(out):
     return sorted(d.glob("chunk_*.npz")) if d.exists() else []
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, pytest.param(signal.SIGINT, marks=pytest.mark.slow),
-                                 pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "sig",
+    [
+        signal.SIGKILL,
+        pytest.param(signal.SIGINT, marks=pytest.mark.slow),
+        pytest.param(signal.SIGTERM, marks=pytest.mark.slow),
+    ],
+)
 def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
     toml = tmp_path / "mini.toml"
     toml.write_text(MINI.format(duration=60.0))
     out = tmp_path / "out"
-    proc = subprocess.Popen(_sweep_cmd(toml, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            stdin=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        _sweep_cmd(toml, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True
+    )
     deadline = time.time() + 400
     while len(_chunks(out)) < 2 and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)

@@ -10,8 +10,19 @@ import balloonjax as bj
 from balloonjax import sensitivity as S
 from balloonjax import simulate as sm
 
-NAMES = ["cd_scale", "cl_scale", "cm_scale", "cl[0]", "cl[1]", "cd[0]", "cd[2]", "cm[1]",
-         "cable_normal_cd", "cable_friction_cd", "ref_area_m2"]
+NAMES = [
+    "cd_scale",
+    "cl_scale",
+    "cm_scale",
+    "cl[0]",
+    "cl[1]",
+    "cd[0]",
+    "cd[2]",
+    "cm[1]",
+    "cable_normal_cd",
+    "cable_friction_cd",
+    "ref_area_m2",
+]
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +62,7 @@ def test_implicit_gradients_match_central_differences(windy, implicit):
 
 def test_rate_and_added_mass_inputs_do_not_move_the_steady_state(implicit):
     # at rest omega = 0 and the wind is steady: rate terms and added-mass terms vanish exactly
-    jac = np.asarray(implicit["jacobian"])[:, len(NAMES):]
+    jac = np.asarray(implicit["jacobian"])[:, len(NAMES) :]
     scale = np.abs(np.asarray(implicit["outputs"]))[:, None]
     assert np.all(np.abs(jac) <= 1e-12 * np.maximum(scale, 1.0))
 
@@ -85,8 +96,13 @@ def test_closed_form_massless_cable_balloon_alone():
         4,
         balloon={"r_g_m": np.array([0.0, -0.5]), "r_b_m": np.array([0.0, 0.0]), "r_t_m": np.array([0.0, 0.0])},
         cable={"mass_per_length_kg_m": 1e-9, "damping_ratio": 0.0},
-        aero={"cl": np.array([cl0] + zeros), "cd": np.array([cd0] + zeros), "cm": np.zeros(8),
-              "cable_normal_cd": 0.0, "cable_friction_cd": 0.0},
+        aero={
+            "cl": np.array([cl0] + zeros),
+            "cd": np.array([cd0] + zeros),
+            "cm": np.zeros(8),
+            "cable_normal_cd": 0.0,
+            "cable_friction_cd": 0.0,
+        },
         wind={"speed_m_s": u},
     )
     p = p.replace(options=bj.Options(rotation_switching=False))

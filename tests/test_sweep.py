@@ -69,7 +69,8 @@ def test_metrics_match_a_full_resolution_history(cfg, flat):
     assert flat["m_min_knot_height_m"][i] == pytest.approx(np.min(full["knot_y_m"]), rel=1e-12)
     theta0 = full["pitch_rad"][0]
     assert flat["m_max_pitch_excursion_deg"][i] == pytest.approx(
-        np.rad2deg(np.max(np.abs(full["pitch_rad"] - theta0))), rel=1e-10)
+        np.rad2deg(np.max(np.abs(full["pitch_rad"] - theta0))), rel=1e-10
+    )
     t = full["time_s"]
     dec = slice(None, None, round(cfg.output_dt_s / cfg.dt_s))
     td, tens = t[dec], full["main_tension_n"][dec]
@@ -128,11 +129,23 @@ start_s = 2.0
 ramp_s = 5.0
 """)
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--out", str(out),
-                        "--no-progress"], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--out", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
-    for name in ("results.nc", "risk_table.csv", "summary.md", "sweep.toml", "map_risk.png",
-                 "map_peak_main_tension_n.png", "histories.png", "cable_profiles.png"):
+    for name in (
+        "results.nc",
+        "risk_table.csv",
+        "summary.md",
+        "sweep.toml",
+        "map_risk.png",
+        "map_peak_main_tension_n.png",
+        "histories.png",
+        "cable_profiles.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     ds = xr.open_dataset(out / "results.nc", engine="scipy")
     assert ds.sizes["speed_m_s"] == 2 and "sweep_toml" in ds.attrs
@@ -143,13 +156,42 @@ ramp_s = 5.0
 
 def test_simulate_cli_writes_csv_and_png(tmp_path):
     out = tmp_path / "sim"
-    r = subprocess.run([sys.executable, "-m", "balloonjax.cli", "simulate", "--system", "full", "--wind", "8",
-                        "--updraft", "2", "--duration", "20", "--segments", "4", "--dt", "0.01",
-                        "--out", str(out)], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "balloonjax.cli",
+            "simulate",
+            "--system",
+            "full",
+            "--wind",
+            "8",
+            "--updraft",
+            "2",
+            "--duration",
+            "20",
+            "--segments",
+            "4",
+            "--dt",
+            "0.01",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     lines = (out / "history.csv").read_text().splitlines()
-    assert lines[0].split(",")[:7] == ["time_s", "main_tension_N", "anchor_tension_N", "pitch_deg",
-                                       "pitch_rate_deg_s", "main_node_x_downwind_m", "main_node_y_m"]
+    assert lines[0].split(",")[:7] == [
+        "time_s",
+        "main_tension_N",
+        "anchor_tension_N",
+        "pitch_deg",
+        "pitch_rate_deg_s",
+        "main_node_x_downwind_m",
+        "main_node_y_m",
+    ]
     assert len(lines) == 1 + 201
     assert (out / "history.png").stat().st_size > 10_000
     api = sm.scenario("full", wind_m_s=8, vertical_m_s=2, duration_s=20, n_segments=4, dt_s=0.01)
