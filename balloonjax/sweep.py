@@ -161,7 +161,15 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
     return 8 * (frames + 64 * state)
 
 
-MAX_AUTO_CHUNK = 128  # beyond ~64-128 scenarios a CPU batch gains no throughput (benchmarks/)
+NOMINAL_US_PER_SCENARIO_STEP = 0.35  # per cable segment, 2-core CPU, batch 64-256 (benchmarks/RESULTS.md)
+MAX_AUTO_CHUNK = 512  # per-scenario throughput flattens beyond ~1024 on a 2-core CPU (benchmarks/)
+
+
+def estimate(cfg: SweepConfig, size: int) -> tuple[float, float]:
+    """(device memory per chunk [MB], rough run time on a 2-core CPU [s]) before anything compiles."""
+    steps = sim_config(cfg).n_steps * cfg.n_scenarios
+    seconds = steps * NOMINAL_US_PER_SCENARIO_STEP * cfg.params.cable.n_segments * 1e-6
+    return size * bytes_per_scenario(cfg) / 2**20, seconds
 
 
 def chunk_size(cfg: SweepConfig) -> int:

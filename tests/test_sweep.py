@@ -198,3 +198,11 @@ def test_simulate_cli_writes_csv_and_png(tmp_path):
     last = [float(x) for x in lines[-1].split(",")]
     assert last[1] == pytest.approx(api["main_tension_n"][-1], rel=1e-9)
     assert isinstance(bj.full_system(4), bj.Params)
+
+
+def test_estimate_before_compiling(cfg):
+    # memory per chunk grows linearly with the chunk; time with scenarios x steps x segments
+    m1, t1 = sweep.estimate(cfg, 1)
+    m4, t4 = sweep.estimate(cfg, 4)
+    assert m4 == pytest.approx(4 * m1) and t4 == t1 > 0
+    assert sweep.chunk_size(cfg) <= min(cfg.n_scenarios, sweep.MAX_AUTO_CHUNK)
