@@ -338,7 +338,7 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
         + [f"| {ns} | {us:.2f} | {c:.1f} | {dt:.4g} |" for ns, us, c, dt in scaling_n]
         + [
             "",
-            "![scaling](scaling.png)",
+            "![scaling](../docs/benchmark_scaling.png)",
             "",
             "## Roofline",
             "",
@@ -360,7 +360,7 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(Path(path).with_name("scaling.png"), dpi=100)
+    fig.savefig(HERE.parent / "docs" / "benchmark_scaling.png", dpi=100)
     json.dump(
         {"rows": rows, "scaling_batch": scaling_b, "scaling_segments": scaling_n},
         open(Path(path).with_name("results.json"), "w"),
