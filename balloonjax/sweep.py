@@ -161,7 +161,7 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
     return 8 * (frames + 64 * state)
 
 
-NOMINAL_US_PER_SCENARIO_STEP = 0.35  # per cable segment, 2-core CPU, batch 64-256 (benchmarks/RESULTS.md)
+NOMINAL_US_PER_SCENARIO_STEP = 0.3  # per cable segment, 2-core CPU, batch >= 256 (benchmarks/RESULTS.md)
 MAX_AUTO_CHUNK = 512  # per-scenario throughput flattens beyond ~1024 on a 2-core CPU (benchmarks/)
 
 
@@ -432,9 +432,11 @@ def cli_sweep(args) -> int:
         raise C.ConfigError(f"--chunk-size = {args.chunk_size}: must be an integer >= 1")
     out = io.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     size = args.chunk_size if args.chunk_size is not None else chunk_size(cfg)
+    mem_mb, eta_s = estimate(cfg, size)
     print(
         f"{cfg.source}: {cfg.n_scenarios} scenarios {cfg.shape} x {cfg.duration_s:g} s at dt "
-        f"{cfg.dt_s:g} s, {math.ceil(cfg.n_scenarios / size)} chunk(s) of {size} -> {out}",
+        f"{cfg.dt_s:g} s, {math.ceil(cfg.n_scenarios / size)} chunk(s) of {size} (~{mem_mb:.0f} MB each), "
+        f"estimated ~{eta_s / 60:.1f} min on a 2-core CPU -> {out}",
         flush=True,
     )
     t0 = time.perf_counter()
