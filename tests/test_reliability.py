@@ -91,7 +91,7 @@ def _chunks(out):
 )
 def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
     toml = tmp_path / "mini.toml"
-    toml.write_text(MINI.format(duration=60.0))
+    toml.write_text(MINI.format(duration=300.0))  # ~0.5 s per chunk even with a warm XLA cache
     out = tmp_path / "out"
     proc = subprocess.Popen(
         _sweep_cmd(toml, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True
