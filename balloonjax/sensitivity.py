@@ -155,30 +155,8 @@ def late_time_tension(p: Params, names: Sequence[str], values, cfg: sm.SimConfig
     """Main-node tension at the end of a dynamic run from ``y_start`` under the steady wind
     (reverse-mode friendly: checkpointed scan). ``values`` set the named parameters."""
     q = with_values(p, names, values)
-    t0 = wind.steady_time_s(q.wind)
-    model = dynamics.prepare(q)
-    _, _, frames = _scan(model, y_start, cfg, t0)
+    _, _, frames = sm.simulate(q, cfg, y_start, checkpoint=True, t0=wind.steady_time_s(q.wind))
     return frames.main_tension_n[-1]
-
-
-def _scan(model, y0, cfg, t0):
-    from balloonjax import integrate
-
-    def monitor(acc, t, d):
-        return acc
-
-    return integrate.rk4_scan(
-        dynamics.rhs_with_aux,
-        y0,
-        model,
-        dt=cfg.dt_s,
-        n_saves=cfg.n_saves,
-        save_every=cfg.save_every,
-        monitor=monitor,
-        acc0=jnp.zeros(()),
-        t0=t0,
-        checkpoint=True,
-    )
 
 
 def scan_gradient(p: Params, names: Sequence[str], cfg: sm.SimConfig) -> tuple[jnp.ndarray, jnp.ndarray]:

@@ -167,8 +167,8 @@ def check_float64(y: dynamics.State) -> None:
             )
 
 
-def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, checkpoint: bool = False):
-    """Integrate one scenario from ``y0`` (default: the polished windless equilibrium).
+def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, checkpoint: bool = False, t0: float = 0.0):
+    """Integrate one scenario from ``y0`` at time ``t0`` (default: the polished windless equilibrium, t = 0).
 
     Traceable in ``p``. Returns (final State, Summary, frames: Diagnostics stacked over
     cfg.times_s()).
@@ -176,7 +176,7 @@ def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, che
     model = dynamics.prepare(p)
     if y0 is None:
         y0 = equilibrium.polished_windless_state(p)
-    d0 = dynamics.rhs_with_aux(0.0, y0, model)[1]
+    d0 = dynamics.rhs_with_aux(t0, y0, model)[1]
     monitor = _monitor(
         d0.pitch_rad,
         d0.knot_pos_m[0],
@@ -192,6 +192,7 @@ def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, che
         save_every=cfg.save_every,
         monitor=monitor,
         acc0=_initial_summary(),
+        t0=t0,
         unroll=cfg.unroll,
         checkpoint=checkpoint,
     )

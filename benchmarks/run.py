@@ -50,6 +50,18 @@ def _rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _result(run_s: float, b: int, tension, **extra) -> dict:
+    return {
+        "compile_s": 0.0,
+        "run_s": run_s,
+        "scenarios": b,
+        "steps": STEPS,
+        "tension": list(map(float, tension)),
+        "rss_mb": _rss_mb(),
+        **extra,
+    }
+
+
 def _numpy(batched: bool, b: int):
     import numpy as np
 
@@ -68,15 +80,7 @@ def _numpy(batched: bool, b: int):
         for i in range(b):
             _, ti = nm.rk4(y[None], k, (speeds[i : i + 1], np.zeros(1), np.zeros(1), np.full(1, RAMP_S)), DT, STEPS)
             ten[i] = ti[0]
-    run = time.perf_counter() - t0
-    return {
-        "compile_s": 0.0,
-        "run_s": run,
-        "scenarios": b,
-        "steps": STEPS,
-        "tension": ten.tolist(),
-        "rss_mb": _rss_mb(),
-    }
+    return _result(time.perf_counter() - t0, b, ten)
 
 
 def _scipy(b: int):
@@ -105,16 +109,7 @@ def _scipy(b: int):
         )
         nfev += sol.nfev
         ten[i] = nm.rhs(STEPS * DT, sol.y[:, -1][None], k, w)[1][0]
-    run = time.perf_counter() - t0
-    return {
-        "compile_s": 0.0,
-        "run_s": run,
-        "scenarios": b,
-        "steps": STEPS,
-        "tension": ten.tolist(),
-        "rss_mb": _rss_mb(),
-        "nfev_per_scenario": nfev / b,
-    }
+    return _result(time.perf_counter() - t0, b, ten, nfev_per_scenario=nfev / b)
 
 
 def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "balloonjax", repeat: int = 3):
