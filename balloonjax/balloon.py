@@ -19,7 +19,6 @@ from balloonjax.params import BalloonParams, CableParams, Options
 
 # Gauss-Legendre nodes for the thin-shell inertia integral over the spheroid's polar angle.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(64)
-PIVOT_P, PIVOT_P1, PIVOT_P2 = 0, 1, 2
 
 
 class Rotation:
@@ -72,7 +71,6 @@ def shell_gyration_m2(b: BalloonParams):
         "mass_matrix",
         "mass_matrix_inv",
         "m_top_kg",
-        "weight_kg",
     ],
     meta_fields=[],
 )
@@ -80,7 +78,7 @@ def shell_gyration_m2(b: BalloonParams):
 class MassProperties:
     """Rigid-body mass data about O in body axes (MODEL.md §2): m_t, c, I_O, added masses, M, M^-1.
 
-    weight_kg = m_ball + m_top: the gas weight is inside the net buoyancy, not here.
+    Gravity acts on m_ball and m_top only: the gas weight is inside the net buoyancy (static_loads).
     """
 
     m_t_kg: jnp.ndarray
@@ -90,7 +88,6 @@ class MassProperties:
     mass_matrix: jnp.ndarray
     mass_matrix_inv: jnp.ndarray
     m_top_kg: jnp.ndarray
-    weight_kg: jnp.ndarray
 
 
 def mass_properties(b: BalloonParams, c: CableParams, opts: Options) -> MassProperties:
@@ -113,7 +110,7 @@ def mass_properties(b: BalloonParams, c: CableParams, opts: Options) -> MassProp
             [-first[1], first[0], i_o + added[2]],
         ]
     )
-    return MassProperties(m_t, first, i_o, added, mm, _inverse3(mm), m_top, b.mass_kg + m_top)
+    return MassProperties(m_t, first, i_o, added, mm, _inverse3(mm), m_top)
 
 
 def _inverse3(a):

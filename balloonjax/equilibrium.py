@@ -43,12 +43,17 @@ def windless_tensions_n(p: Params) -> jnp.ndarray:
     return top - below * m * G_M_S2
 
 
+def windless_heights_m(p: Params) -> jnp.ndarray:
+    """Node distances from the winch along the straight windless cable, nodes 1..n: cumulative
+    stretched lengths l_u (1 + T_j / EA) [m]."""
+    c = p.cable
+    return jnp.cumsum(cable.unstretched_segment_m(c) * (1.0 + windless_tensions_n(p) / c.ea_n))
+
+
 def windless_state(p: Params) -> dynamics.State:
     """Exact windless static equilibrium (cable vertical, theta0, stretched lengths l_u(1 + T/EA))."""
     c = p.cable
-    tension = windless_tensions_n(p)
-    seg = cable.unstretched_segment_m(c) * (1.0 + tension / c.ea_n)
-    heights = jnp.cumsum(seg)
+    heights = windless_heights_m(p)
     theta0 = windless_pitch_rad(p)
     knot = jnp.array([0.0, heights[-1]])
     pos_o = knot - balloon.rotation(theta0).apply(jnp.asarray(p.balloon.r_t_m))
@@ -191,7 +196,7 @@ def released_state(p: Params, release_deg: float) -> dynamics.State:
     y = windless_state(p)
     phi = jnp.deg2rad(release_deg)
     direction = jnp.stack([-jnp.sin(phi), jnp.cos(phi)])
-    heights = jnp.cumsum(cable.unstretched_segment_m(p.cable) * (1.0 + windless_tensions_n(p) / p.cable.ea_n))
+    heights = windless_heights_m(p)
     knot = heights[-1] * direction
     pos_o = knot - balloon.rotation(y.pitch_rad).apply(jnp.asarray(p.balloon.r_t_m))
     return y.replace(node_pos_m=heights[:-1, None] * direction, pos_m=pos_o)
