@@ -31,17 +31,16 @@ def coefficients(aero: AeroParams, alpha_rad: jnp.ndarray) -> tuple:
     return cl, cd, cm
 
 
-def speed_and_alpha(rel_body_m_s: jnp.ndarray) -> tuple:
-    """|V_a| [m/s] and alpha = atan2(-v_a, u_a) [rad] of the body-axis air-relative velocity.
+def speed_and_alpha(ua_m_s, va_m_s) -> tuple:
+    """|V_a| [m/s] and alpha = atan2(-v_a, u_a) [rad] of the body-axis air-relative velocity (u_a, v_a).
 
     Double-where guards keep value and gradient finite at V_a = 0 (windless trim): there the
     forces vanish through q anyway (MODEL.md §3).
     """
-    ua, va = rel_body_m_s[0], rel_body_m_s[1]
-    v2 = ua * ua + va * va
+    v2 = ua_m_s * ua_m_s + va_m_s * va_m_s
     still = v2 < _TINY_V2
-    ua_s = jnp.where(still, 1.0, ua)
-    va_s = jnp.where(still, 0.0, va)
+    ua_s = jnp.where(still, 1.0, ua_m_s)
+    va_s = jnp.where(still, 0.0, va_m_s)
     speed = jnp.where(still, 0.0, jnp.sqrt(jnp.where(still, 1.0, v2)))
     return speed, jnp.arctan2(-va_s, ua_s)
 
@@ -52,13 +51,14 @@ def tail_geometry(b: BalloonParams) -> tuple:
     return s_e, -b.fin_x_m
 
 
-def steady_and_rate_loads(b: BalloonParams, aero: AeroParams, rel_body_m_s, omega_rad_s):
-    """Aerodynamic force (body axes) [N] and moment about O [N m] (eqs 12, 13, 15).
+def steady_and_rate_loads(b: BalloonParams, aero: AeroParams, ua_m_s, va_m_s, omega_rad_s) -> tuple:
+    """Aerodynamic force (body x, y) [N] and moment about O [N m] (eqs 12, 13, 15).
 
-    Body-axis reading of Table 1: C_d along +x_b, C_l along +y_b (MODEL.md §3). Rate terms use the
-    dimensional tail-strip form of eq 15 (MODEL.md §4): no 1/V_a singularity.
+    (ua, va): body-axis velocity of O relative to the air. Body-axis reading of Table 1: C_d along
+    +x_b, C_l along +y_b (MODEL.md §3). Rate terms use the dimensional tail-strip form of eq 15
+    (MODEL.md §4): no 1/V_a singularity.
     """
-    speed, alpha = speed_and_alpha(rel_body_m_s)
+    speed, alpha = speed_and_alpha(ua_m_s, va_m_s)
     cl, cd, cm = coefficients(aero, alpha)
     half_rho = 0.5 * b.rho_air_kg_m3
     q = half_rho * speed * speed
@@ -67,7 +67,7 @@ def steady_and_rate_loads(b: BalloonParams, aero: AeroParams, rel_body_m_s, omeg
     fx = cd * q * b.ref_area_m2
     fy = cl * q * b.ref_area_m2 + rate  # eq 15: C_l' term, + along y_b
     m = cm * q * b.volume_m3 - rate * l_ro  # eq 15: C_m' term opposes omega
-    return jnp.stack([fx, fy]), m
+    return fx, fy, m
 
 
 def semi_axes_m(b: BalloonParams) -> tuple:

@@ -15,6 +15,7 @@ import numpy as np
 
 from balloonjax import aero
 from balloonjax.constants import G_M_S2
+from balloonjax.fusion import materialize
 from balloonjax.params import BalloonParams, CableParams, Options
 
 # Gauss-Legendre nodes for the thin-shell inertia integral over the spheroid's polar angle.
@@ -22,33 +23,45 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(64)
 
 
 class Rotation:
-    """R(theta) = L'^T (eq 1 transposed; CCW theta), applied elementwise (no dot ops: on CPU a
-    2x2 ``dot`` is a separate kernel call, elementwise math fuses)."""
+    """R(theta) = L'^T (eq 1 transposed; CCW theta) on (x, y) components.
+
+    ``to_inertial`` / ``to_body`` take and return components (no stacking: the RHS keeps x and y
+    apart so XLA never fuses a stack over a shared producer); ``apply`` / ``inv`` are the same maps
+    on (2, ...) arrays for the callers outside the RHS. cos and sin are materialised once.
+    """
 
     def __init__(self, theta_rad):
-        self.c, self.s = jnp.cos(theta_rad), jnp.sin(theta_rad)
+        self.c, self.s = materialize(jnp.cos(theta_rad), jnp.sin(theta_rad))
+
+    def to_inertial(self, x, y):
+        """Body -> inertial components."""
+        return self.c * x - self.s * y, self.s * x + self.c * y
+
+    def to_body(self, x, y):
+        """Inertial -> body components (L' v, eq 1)."""
+        return self.c * x + self.s * y, -self.s * x + self.c * y
 
     def apply(self, v):
-        """Body -> inertial components of v (..., 2)."""
-        return jnp.stack([self.c * v[..., 0] - self.s * v[..., 1], self.s * v[..., 0] + self.c * v[..., 1]], -1)
+        """Body -> inertial of a (2, ...) array."""
+        return jnp.stack(self.to_inertial(v[0], v[1]))
 
     def inv(self, v):
-        """Inertial -> body components (L' v, eq 1) of v (..., 2)."""
-        return jnp.stack([self.c * v[..., 0] + self.s * v[..., 1], -self.s * v[..., 0] + self.c * v[..., 1]], -1)
+        """Inertial -> body of a (2, ...) array."""
+        return jnp.stack(self.to_body(v[0], v[1]))
 
 
 def rotation(theta_rad) -> Rotation:
     return Rotation(theta_rad)
 
 
-def matvec(a, x):
-    """a @ x for a small dense matrix, as a fusable elementwise product and row sum."""
-    return jnp.sum(a * x[None, :], axis=-1)
+def matvec3(a, x0, x1, x2) -> tuple:
+    """a @ (x0, x1, x2) for a 3x3 matrix, written out (a reduction over 3 would fuse badly)."""
+    return tuple(a[i, 0] * x0 + a[i, 1] * x1 + a[i, 2] * x2 for i in range(3))
 
 
-def cross2(a, b):
+def cross2(ax, ay, bx, by):
     """Scalar 2-D cross product a_x b_y - a_y b_x (CCW-positive moment of b about a's origin)."""
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return ax * by - ay * bx
 
 
 def shell_gyration_m2(b: BalloonParams):
@@ -119,41 +132,44 @@ def _inverse3(a):
     return cof.T / jnp.dot(a[0], cof[0])
 
 
-def knot_position(b: BalloonParams, opts: Options, node_body_m) -> tuple:
+def knot_position(b: BalloonParams, opts: Options, node_x_m, node_y_m) -> tuple:
     """Active knot K (body axes) from the first free cable node's body position (MODEL.md §7).
 
     beta = angle of the unit vector from that node toward R_T. beta1 <= beta <= beta2: K = R_T;
     beta < beta1: K = P1 + l1 unit(x_c - P1); beta > beta2: K = P2 + l2 unit(x_c - P2). K is
-    continuous across the switch. Returns (K, pivot index 0/1/2 as float, beta [rad]).
+    continuous across the switch. Returns (K_x, K_y, pivot index 0/1/2 as float, beta [rad]).
     """
-    r_t = jnp.asarray(b.r_t_m)
-    to_knot = r_t - node_body_m
-    beta = jnp.arctan2(to_knot[1], to_knot[0])
+    rtx, rty = b.r_t_m[0], b.r_t_m[1]
+    tx, ty = rtx - node_x_m, rty - node_y_m  # node -> R_T
+    beta = jnp.arctan2(ty, tx)
     if not opts.rotation_switching:
-        return r_t, jnp.zeros(()), beta
-    p1, p2 = jnp.asarray(b.r_p1_m), jnp.asarray(b.r_p2_m)
-    u1, u2 = p1 - r_t, p2 - r_t
+        zero = jnp.zeros_like(tx)
+        return rtx + zero, rty + zero, zero, beta
+    p1x, p1y, p2x, p2y = b.r_p1_m[0], b.r_p1_m[1], b.r_p2_m[0], b.r_p2_m[1]
+    u1x, u1y, u2x, u2y = p1x - rtx, p1y - rty, p2x - rtx, p2y - rty
 
-    def on_branch(p, length):
-        d = node_body_m - p
-        return p + length * d / jnp.sqrt(jnp.sum(d * d))
+    def on_branch(px, py, length):
+        dx, dy = node_x_m - px, node_y_m - py
+        k = length / jnp.sqrt(dx * dx + dy * dy)
+        return px + k * dx, py + k * dy
 
-    k1 = on_branch(p1, jnp.sqrt(jnp.sum(u1 * u1)))
-    k2 = on_branch(p2, jnp.sqrt(jnp.sum(u2 * u2)))
+    k1x, k1y = on_branch(p1x, p1y, jnp.sqrt(u1x * u1x + u1y * u1y))
+    k2x, k2y = on_branch(p2x, p2y, jnp.sqrt(u2x * u2x + u2y * u2y))
     if opts.smooth_switch:
-        beta1, beta2 = jnp.arctan2(u1[1], u1[0]), jnp.arctan2(u2[1], u2[0])
+        beta1, beta2 = jnp.arctan2(u1y, u1x), jnp.arctan2(u2y, u2x)
         w1 = jax.nn.sigmoid((beta1 - beta) / opts.switch_width_rad)
         w2 = jax.nn.sigmoid((beta - beta2) / opts.switch_width_rad)
         scale = jnp.minimum(1.0, 1.0 / (w1 + w2))
         w1, w2 = w1 * scale, w2 * scale
-        knot = (1.0 - w1 - w2) * r_t + w1 * k1 + w2 * k2
+        w0 = 1.0 - w1 - w2
         pivot = jnp.where(w1 > 0.5, 1.0, jnp.where(w2 > 0.5, 2.0, 0.0))
-        return knot, pivot, beta
-    below1 = cross2(u1, to_knot) < 0.0  # beta < beta1: P2's branch slack
-    above2 = cross2(to_knot, u2) < 0.0  # beta > beta2: P1's branch slack
-    knot = jnp.where(below1, k1, jnp.where(above2, k2, r_t))
+        return w0 * rtx + w1 * k1x + w2 * k2x, w0 * rty + w1 * k1y + w2 * k2y, pivot, beta
+    below1 = cross2(u1x, u1y, tx, ty) < 0.0  # beta < beta1: P2's branch slack
+    above2 = cross2(tx, ty, u2x, u2y) < 0.0  # beta > beta2: P1's branch slack
+    kx = jnp.where(below1, k1x, jnp.where(above2, k2x, rtx))
+    ky = jnp.where(below1, k1y, jnp.where(above2, k2y, rty))
     pivot = jnp.where(below1, 1.0, jnp.where(above2, 2.0, 0.0))
-    return knot, pivot, beta
+    return kx, ky, pivot, beta
 
 
 def branch_angles_rad(b: BalloonParams) -> tuple:
@@ -163,17 +179,17 @@ def branch_angles_rad(b: BalloonParams) -> tuple:
     return jnp.arctan2(u1[1], u1[0]), jnp.arctan2(u2[1], u2[0])
 
 
-def static_loads(b: BalloonParams, mp: MassProperties, theta_rad) -> tuple:
-    """Gravity (m_ball at R_G, m_top at R_T) and buoyancy at R_B: body force [N], moment [N m].
+def static_loads(b: BalloonParams, mp: MassProperties, rot: Rotation) -> tuple:
+    """Gravity (m_ball at R_G, m_top at R_T) and buoyancy at R_B: body force (x, y) [N], moment [N m].
 
     eqs 6-9 with the gas weight inside the net buoyancy (MODEL.md §2).
     """
-    down = rotation(theta_rad).inv(jnp.array([0.0, -G_M_S2]))  # body components of g
-    g_ball = b.mass_kg * down
-    g_top = mp.m_top_kg * down
-    buoy = -(b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3 * down
-    force = g_ball + g_top + buoy
+    gx, gy = rot.to_body(0.0, -G_M_S2)  # body components of g
+    m_lift = (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3
+    m_net = b.mass_kg + mp.m_top_kg - m_lift
     moment = (
-        cross2(jnp.asarray(b.r_g_m), g_ball) + cross2(jnp.asarray(b.r_t_m), g_top) + cross2(jnp.asarray(b.r_b_m), buoy)
+        b.mass_kg * cross2(b.r_g_m[0], b.r_g_m[1], gx, gy)
+        + mp.m_top_kg * cross2(b.r_t_m[0], b.r_t_m[1], gx, gy)
+        - m_lift * cross2(b.r_b_m[0], b.r_b_m[1], gx, gy)
     )
-    return force, moment
+    return m_net * gx, m_net * gy, moment

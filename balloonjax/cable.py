@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from balloonjax.constants import G_M_S2
 from balloonjax.params import AeroParams, CableParams
 
-_EPS_V = 1e-8  # [m/s] smooth |v| = sqrt(v.v + eps^2): finite gradient at zero relative speed
+_EPS_V = 1e-8  # [m/s] regularises |v| at zero relative speed (segment_aero)
 RK4_STABILITY = 2.8  # RK4 imaginary-axis limit is 2 sqrt(2) = 2.83; 2.8 keeps a small margin
 
 
@@ -43,30 +43,26 @@ def max_stable_dt_s(c: CableParams) -> float:
     return RK4_STABILITY / highest_axial_mode_rad_s(c)
 
 
-def safe_norm(v: jnp.ndarray, eps: float) -> jnp.ndarray:
-    """sqrt(v.v + eps^2) over the component axis 0 of v (2, ...): smooth, never zero."""
-    return jnp.sqrt(v[0] * v[0] + v[1] * v[1] + eps * eps)
+# Layout: every function takes and returns x and y components as separate arrays over segments
+# (n,) or nodes (n+1,), winch first, knot last. XLA then vectorises each component row and never
+# fuses a component stack over a shared producer (benchmarks/README.md).
 
 
-# Layout: node arrays are component-major, pos_m[0] = x, pos_m[1] = y, shape (2, n+1). XLA on CPU
-# vectorises rows of one component far better than (n, 2) pairs (5.7x on the cable terms at a
-# batch of 256, benchmarks/README.md); dynamics transposes once per RHS call.
+def segment_geometry(px_m, py_m, vx_m_s, vy_m_s, l_u_m) -> tuple:
+    """Length [m], unit tangent (e_x, e_y), strain and strain rate [1/s] of each segment (n,).
 
-
-def segment_geometry(pos_m: jnp.ndarray, vel_m_s: jnp.ndarray, l_u_m) -> tuple:
-    """Length [m], unit tangent (2, n), strain and strain rate [1/s] of each segment.
-
-    pos_m, vel_m_s: (2, n+1) node positions/velocities, winch first, knot last.
-    Strain (l^2 - l_u^2) / (l_u (l + l_u)) avoids cancellation at strain ~1e-3..1e-5.
+    Strain (l - l_u) / l_u: for -1/2 <= strain <= 1 the difference l - l_u is exact (Sterbenz),
+    so the error is the rounding of l, ~1e-16 absolute, as for the (l^2 - l_u^2) / (l_u (l + l_u))
+    form, at one division less.
     """
-    d = pos_m[:, 1:] - pos_m[:, :-1]
-    dv = vel_m_s[:, 1:] - vel_m_s[:, :-1]
-    l2 = d[0] * d[0] + d[1] * d[1]
-    length = jnp.sqrt(jnp.maximum(l2, 1e-300))
-    unit = d / length
-    strain = (l2 - l_u_m**2) / (l_u_m * (length + l_u_m))
-    strain_rate = (unit[0] * dv[0] + unit[1] * dv[1]) / l_u_m
-    return length, unit, strain, strain_rate
+    dx, dy = px_m[1:] - px_m[:-1], py_m[1:] - py_m[:-1]
+    length = jnp.sqrt(jnp.maximum(dx * dx + dy * dy, 1e-300))
+    inv_length = 1.0 / length
+    ex, ey = dx * inv_length, dy * inv_length
+    inv_lu = 1.0 / l_u_m
+    strain = (length - l_u_m) * inv_lu
+    strain_rate = (ex * (vx_m_s[1:] - vx_m_s[:-1]) + ey * (vy_m_s[1:] - vy_m_s[:-1])) * inv_lu
+    return length, ex, ey, strain, strain_rate
 
 
 def segment_tension(c: CableParams, strain, strain_rate, smooth: bool = False):
@@ -82,39 +78,44 @@ def segment_tension(c: CableParams, strain, strain_rate, smooth: bool = False):
     return jnp.where(strain > 0.0, jnp.maximum(raw, 0.0), 0.0)
 
 
-def segment_aero(aero: AeroParams, c: CableParams, rho_air, vel_m_s, wind_mid_m_s, length_m, unit):
-    """eqs 23-27 in cross-flow vector form (MODEL.md §8): force on each segment [N], (2, n).
+def segment_aero(aero: AeroParams, c: CableParams, rho_air, vx_m_s, vy_m_s, wind_x_m_s, wind_y_m_s, length_m, ex, ey):
+    """eqs 23-27 in cross-flow vector form (MODEL.md §8): force (x, y) on each segment [N], (n,).
 
-    F = -1/2 rho d l [C_n |V_n| V_n + C_f |V| V], V = midpoint velocity - wind (2, n), V_n its part
-    normal to the segment. Equals eq 24's C_D = 0.022 + 1.1 sin^3, C_L = 1.1 sin^2 cos with the
-    lift sign following the tangent.
+    F = -1/2 rho d l [C_n |V_n| V_n + C_f |V| V], V = midpoint velocity - wind, V_n its part normal
+    to the segment. Equals eq 24's C_D = 0.022 + 1.1 sin^3, C_L = 1.1 sin^2 cos with the lift sign
+    following the tangent. Wind is given at the segment midpoints (n,) or as a scalar.
     """
-    v_rel = 0.5 * (vel_m_s[:, 1:] + vel_m_s[:, :-1]) - wind_mid_m_s
-    v_t = (v_rel[0] * unit[0] + v_rel[1] * unit[1]) * unit
-    v_n = v_rel - v_t
+    rx = 0.5 * (vx_m_s[1:] + vx_m_s[:-1]) - wind_x_m_s
+    ry = 0.5 * (vy_m_s[1:] + vy_m_s[:-1]) - wind_y_m_s
+    along = rx * ex + ry * ey
+    nx, ny = rx - along * ex, ry - along * ey
+    eps2 = _EPS_V * _EPS_V  # smooth |v| = sqrt(v.v + eps^2): finite gradient at zero speed
     k = -0.5 * rho_air * c.diameter_m * length_m
-    normal = aero.cable_normal_cd * safe_norm(v_n, _EPS_V) * v_n
-    friction = aero.cable_friction_cd * safe_norm(v_rel, _EPS_V) * v_rel
-    return k * (normal + friction)
+    kn = k * aero.cable_normal_cd * jnp.sqrt(nx * nx + ny * ny + eps2)
+    kf = k * aero.cable_friction_cd * jnp.sqrt(rx * rx + ry * ry + eps2)
+    return kn * nx + kf * rx, kn * ny + kf * ry
 
 
-def node_accelerations(c: CableParams, tension_n, unit, f_aero_n) -> jnp.ndarray:
-    """eq 28 for free nodes 1..n-1, (2, n-1): m a = T_{i+1} e_{i+1} - T_i e_i - m g j + (F_i + F_{i+1})/2."""
-    pull = tension_n * unit
-    f = pull[:, 1:] - pull[:, :-1] + 0.5 * (f_aero_n[:, 1:] + f_aero_n[:, :-1])
-    a = f / node_mass_kg(c)
-    return jnp.stack([a[0], a[1] - G_M_S2])
+def node_accelerations(c: CableParams, pull_x_n, pull_y_n, f_aero_x_n, f_aero_y_n) -> tuple:
+    """eq 28 for free nodes 1..n-1, (n-1,) each: m a = T_{i+1} e_{i+1} - T_i e_i - m g j + (F_i + F_{i+1})/2.
+
+    pull = T e per segment (n,).
+    """
+    inv_m = 1.0 / node_mass_kg(c)
+    ax = (pull_x_n[1:] - pull_x_n[:-1] + 0.5 * (f_aero_x_n[1:] + f_aero_x_n[:-1])) * inv_m
+    ay = (pull_y_n[1:] - pull_y_n[:-1] + 0.5 * (f_aero_y_n[1:] + f_aero_y_n[:-1])) * inv_m - G_M_S2
+    return ax, ay
 
 
-def knot_force_n(tension_n, unit, f_aero_n) -> jnp.ndarray:
-    """Force of the cable on the balloon at the knot (eq 29): -T_n e_n + F_n / 2 (inertial) [N], (2,)."""
-    return -tension_n[-1] * unit[:, -1] + 0.5 * f_aero_n[:, -1]
+def knot_force_n(pull_x_n, pull_y_n, f_aero_x_n, f_aero_y_n) -> tuple:
+    """Force of the cable on the balloon at the knot (eq 29): -T_n e_n + F_n / 2 (inertial) [N]."""
+    return -pull_x_n[-1] + 0.5 * f_aero_x_n[-1], -pull_y_n[-1] + 0.5 * f_aero_y_n[-1]
 
 
-def winch_force_n(c: CableParams, tension_n, unit, f_aero_n) -> jnp.ndarray:
-    """Force the cable exerts on the winch [N], (2,): T_1 e_1 + F_1/2 - (m/2) g j (bottom half-segment)."""
+def winch_force_n(c: CableParams, pull_x_n, pull_y_n, f_aero_x_n, f_aero_y_n) -> tuple:
+    """Force the cable exerts on the winch [N]: T_1 e_1 + F_1/2 - (m/2) g j (bottom half-segment)."""
     half_weight = 0.5 * node_mass_kg(c) * G_M_S2
-    return tension_n[0] * unit[:, 0] + 0.5 * f_aero_n[:, 0] - jnp.array([0.0, half_weight])
+    return pull_x_n[0] + 0.5 * f_aero_x_n[0], pull_y_n[0] + 0.5 * f_aero_y_n[0] - half_weight
 
 
 def elastic_energy_j(c: CableParams, strain) -> jnp.ndarray:

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 
 from balloonjax import aero, balloon, cable, wind
 from balloonjax.constants import G_M_S2
+from balloonjax.fusion import materialize
 from balloonjax.params import Params
 
 
@@ -26,7 +27,8 @@ class State:
 
     pos_m (2,): inertial position of the body centre O; pitch_rad: theta (CCW, nose up);
     vel_body_m_s (2,): body-axis (u, v) of O's inertial velocity; rate_rad_s: omega;
-    node_pos_m, node_vel_m_s (n-1, 2): free cable nodes 1..n-1, inertial.
+    node_pos_m, node_vel_m_s (2, n-1): free cable nodes 1..n-1, inertial, component-major
+    (row 0 = x, row 1 = y).
     """
 
     pos_m: jnp.ndarray
@@ -98,94 +100,119 @@ def prepare(p: Params) -> Model:
     return Model(params=p, mass=balloon.mass_properties(p.balloon, p.cable, p.options))
 
 
-def _knot_kinematics(p: Params, y: State, rot, last_pos, last_vel):
-    """Knot K (eliminated node n, eq 29): inertial position and velocity, plus pivot data."""
-    v_o = rot.apply(y.vel_body_m_s)
-    node_body = rot.inv(last_pos - y.pos_m)
-    omega = y.rate_rad_s
-    node_body_dot = rot.inv(last_vel - v_o) - omega * jnp.array([-node_body[1], node_body[0]])
-
-    def k_of(x):
-        return balloon.knot_position(p.balloon, p.options, x)
-
-    (k, pivot, beta), (k_dot, _, _) = jax.jvp(k_of, (node_body,), (node_body_dot,))
-    x_k = y.pos_m + rot.apply(k)
-    v_k = rot.apply(y.vel_body_m_s + omega * jnp.array([-k[1], k[0]]) + k_dot)
-    return k, x_k, v_k, pivot, beta
+def _last_free_node(y: State):
+    """Position and velocity (2,) of the node below the knot: node n-1, or the winch when n = 1."""
+    if y.node_pos_m.shape[1] == 0:
+        return jnp.zeros(2), jnp.zeros(2)
+    return y.node_pos_m[:, -1], y.node_vel_m_s[:, -1]
 
 
-def _balloon_accelerations(m: Model, y: State, t, f_cable_inertial, knot_body, rot):
-    """Body-axis (du/dt, dv/dt, domega/dt) from the MODEL.md §2 mass-matrix form of eq 30."""
+def _knot_kinematics(p: Params, y: State, rot: balloon.Rotation):
+    """Knot K (eliminated node n, eq 29): body (K_x, K_y), inertial position and velocity, pivot, beta."""
+    u, v, om = y.vel_body_m_s[0], y.vel_body_m_s[1], y.rate_rad_s
+    vox, voy = rot.to_inertial(u, v)
+    last_pos, last_vel = _last_free_node(y)
+    nbx, nby = rot.to_body(last_pos[0] - y.pos_m[0], last_pos[1] - y.pos_m[1])
+    rvx, rvy = rot.to_body(last_vel[0] - vox, last_vel[1] - voy)
+    node_dot = (rvx + om * nby, rvy - om * nbx)  # body-frame rate of the node's body position
+
+    def k_of(nx, ny):
+        return balloon.knot_position(p.balloon, p.options, nx, ny)
+
+    (kx, ky, pivot, beta), (kdx, kdy, _, _) = jax.jvp(k_of, (nbx, nby), node_dot)
+    kx, ky, kdx, kdy = materialize(kx, ky, kdx, kdy)
+    dx, dy = rot.to_inertial(kx, ky)
+    vkx, vky = rot.to_inertial(u - om * ky + kdx, v + om * kx + kdy)
+    return (kx, ky), (y.pos_m[0] + dx, y.pos_m[1] + dy), (vkx, vky), pivot, beta
+
+
+def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: balloon.Rotation):
+    """Body-axis (du/dt, dv/dt, domega/dt) from the MODEL.md §2 mass-matrix form of eq 30.
+
+    f_cable: inertial (x, y) cable force at the knot; knot_body: (K_x, K_y). Also returns the
+    inertial wind at the balloon (x, y).
+    """
     p, mp = m.params, m.mass
     b, w = p.balloon, p.wind
-    height = y.pos_m[1:2]
-    w_b = rot.inv(wind.velocity(w, t, height)[0])
-    a_w = rot.inv(wind.acceleration(w, t, height)[0])
-    rel = y.vel_body_m_s - w_b
-    f_aero, m_aero = aero.steady_and_rate_loads(b, p.aero, rel, y.rate_rad_s)
-    f_static, m_static = balloon.static_loads(b, mp, y.pitch_rad)
-    f_c = rot.inv(f_cable_inertial)
-    force = f_static + f_aero + f_c
-    moment = m_static + m_aero + balloon.cross2(knot_body, f_c)
+    wx, wy = wind.components(w, t, y.pos_m[1])
+    awx, awy = wind.components(w, t, y.pos_m[1], rate=True)
+    wbx, wby = rot.to_body(wx, wy)
+    awbx, awby = rot.to_body(awx, awy)
+    u, v, om = y.vel_body_m_s[0], y.vel_body_m_s[1], y.rate_rad_s
+    relx, rely = u - wbx, v - wby
+    fax, fay, m_aero = aero.steady_and_rate_loads(b, p.aero, relx, rely, om)
+    fsx, fsy, m_static = balloon.static_loads(b, mp, rot)
+    fcx, fcy = rot.to_body(*f_cable)
+    fx, fy = fsx + fax + fcx, fsy + fay + fcy
+    moment = m_static + m_aero + balloon.cross2(knot_body[0], knot_body[1], fcx, fcy)
     if p.options.froude_krylov:
-        force = force + b.rho_air_kg_m3 * b.volume_m3 * a_w
-    u, v = y.vel_body_m_s[0], y.vel_body_m_s[1]
-    om = y.rate_rad_s
+        m_air = b.rho_air_kg_m3 * b.volume_m3
+        fx, fy = fx + m_air * awbx, fy + m_air * awby
     cx, cy = mp.first_moment_kg_m[0], mp.first_moment_kg_m[1]
     max_, may = mp.added_kg[0], mp.added_kg[1]
-    rhs = jnp.stack(
-        [
-            force[0] + mp.m_t_kg * om * v + om * om * cx + may * om * rel[1] + max_ * (om * w_b[1] + a_w[0]),
-            force[1] - mp.m_t_kg * om * u + om * om * cy - max_ * om * rel[0] + may * (-om * w_b[0] + a_w[1]),
-            moment - cx * om * u - cy * om * v,
-        ]
-    )
-    return balloon.matvec(mp.mass_matrix_inv, rhs), w_b
+    r0 = fx + mp.m_t_kg * om * v + om * om * cx + may * om * rely + max_ * (om * wby + awbx)
+    r1 = fy - mp.m_t_kg * om * u + om * om * cy - max_ * om * relx + may * (-om * wbx + awby)
+    r2 = moment - cx * om * u - cy * om * v
+    acc = materialize(*balloon.matvec3(mp.mass_matrix_inv, *materialize(r0, r1, r2)))
+    return acc, (wx, wy)
+
+
+def _cable_loads(p: Params, t, pos, vel):
+    """Tension [N], pull T e and aero force (x, y) per segment [N] for nodes pos, vel ((x, y), (n+1,) each)."""
+    c = p.cable
+    length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
+    tension = cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension)
+    wx, wy = wind.components(p.wind, t, 0.5 * (pos[1][1:] + pos[1][:-1]))
+    f_aero = cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey)
+    pull_x, pull_y, f_x, f_y = materialize(tension * ex, tension * ey, *f_aero)
+    return tension, (pull_x, pull_y), (f_x, f_y)
 
 
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
-    """dY/dt for one scenario and the diagnostics at (t, Y). Pure; no Python control flow on values."""
+    """dY/dt for one scenario and the diagnostics at (t, Y). Pure; no Python control flow on values.
+
+    Written on separate x / y components with :func:`~balloonjax.fusion.materialize` at the values
+    several kernels share (cos/sin, knot, segment loads, balloon forces): 3x faster on CPU than the
+    same equations on stacked 2-vectors (benchmarks/README.md).
+    """
     p = m.params
     c = p.cable
     rot = balloon.rotation(y.pitch_rad)
-    zero = jnp.zeros((1, 2))
-    pos_free = jnp.concatenate([zero, y.node_pos_m])
-    vel_free = jnp.concatenate([zero, y.node_vel_m_s])
-    knot_body, x_k, v_k, pivot, beta = _knot_kinematics(p, y, rot, pos_free[-1], vel_free[-1])
-    pos = jnp.concatenate([pos_free, x_k[None]]).T  # (2, n+1): component-major for the cable
-    vel = jnp.concatenate([vel_free, v_k[None]]).T
-    length, unit, strain, strain_rate = cable.segment_geometry(pos, vel, cable.unstretched_segment_m(c))
-    tension = cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension)
-    mid_height = 0.5 * (pos[1, 1:] + pos[1, :-1])
-    f_aero = cable.segment_aero(
-        p.aero, c, p.balloon.rho_air_kg_m3, vel, wind.velocity(p.wind, t, mid_height).T, length, unit
-    )
-    node_acc = cable.node_accelerations(c, tension, unit, f_aero).T
-    f_knot = cable.knot_force_n(tension, unit, f_aero)
-    body_acc, w_b = _balloon_accelerations(m, y, t, f_knot, knot_body, rot)
+    knot_body, x_k, v_k, pivot, beta = _knot_kinematics(p, y, rot)
+    zero = jnp.zeros((1,))
+
+    def full(free, knot):  # winch (0), free nodes, knot: (n+1,)
+        return jnp.concatenate([zero, free, knot[None]])
+
+    pos = (full(y.node_pos_m[0], x_k[0]), full(y.node_pos_m[1], x_k[1]))
+    vel = (full(y.node_vel_m_s[0], v_k[0]), full(y.node_vel_m_s[1], v_k[1]))
+    tension, pull, f_aero = _cable_loads(p, t, pos, vel)
+    ax, ay = materialize(*cable.node_accelerations(c, *pull, *f_aero))
+    f_knot = cable.knot_force_n(*pull, *f_aero)
+    (du, dv, dom), w_i = _balloon_accelerations(m, y, t, f_knot, knot_body, rot)
     dy = State(
-        pos_m=rot.apply(y.vel_body_m_s),
+        pos_m=jnp.stack(rot.to_inertial(y.vel_body_m_s[0], y.vel_body_m_s[1])),
         pitch_rad=y.rate_rad_s,
-        vel_body_m_s=body_acc[:2],
-        rate_rad_s=body_acc[2],
+        vel_body_m_s=jnp.stack([du, dv]),
+        rate_rad_s=dom,
         node_pos_m=y.node_vel_m_s,
-        node_vel_m_s=node_acc,
+        node_vel_m_s=jnp.stack([ax, ay]),
     )
-    anchor = cable.winch_force_n(c, tension, unit, f_aero)
+    anchor = jnp.stack(cable.winch_force_n(c, *pull, *f_aero))
     _, semi_b = aero.semi_axes_m(p.balloon)
-    lowest = jnp.minimum(jnp.min(pos[1, 1:]), y.pos_m[1] - semi_b)
+    lowest = jnp.minimum(jnp.min(pos[1][1:]), y.pos_m[1] - semi_b)
     diag = Diagnostics(
         main_tension_n=tension[-1],
         anchor_tension_n=jnp.sqrt(jnp.sum(anchor * anchor)),
         anchor_force_n=anchor,
-        knot_pos_m=x_k,
+        knot_pos_m=jnp.stack(x_k),
         pitch_rad=y.pitch_rad,
         rate_rad_s=y.rate_rad_s,
         beta_rad=beta,
         pivot=pivot,
         min_tension_n=jnp.min(tension),
         min_height_m=lowest,
-        wind_m_s=rot.apply(w_b),
+        wind_m_s=jnp.stack(w_i),
     )
     return dy, diag
 
@@ -193,9 +220,10 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
 def node_positions(p: Params, y: State) -> jnp.ndarray:
     """All cable node positions, winch (origin) to knot K: (n+1, 2) [m]."""
     rot = balloon.rotation(y.pitch_rad)
-    last = y.node_pos_m[-1] if y.node_pos_m.shape[0] else jnp.zeros(2)
-    knot_body, _, _ = balloon.knot_position(p.balloon, p.options, rot.inv(last - y.pos_m))
-    return jnp.concatenate([jnp.zeros((1, 2)), y.node_pos_m, (y.pos_m + rot.apply(knot_body))[None]])
+    last, _ = _last_free_node(y)
+    kx, ky, _, _ = balloon.knot_position(p.balloon, p.options, *rot.to_body(last[0] - y.pos_m[0], last[1] - y.pos_m[1]))
+    knot = y.pos_m + rot.apply(jnp.stack([kx, ky]))
+    return jnp.concatenate([jnp.zeros((2, 1)), y.node_pos_m, knot[:, None]], axis=1).T
 
 
 def rhs(t, y: State, m: Model) -> State:
@@ -225,10 +253,10 @@ def mechanical_energy_j(m: Model, y: State) -> jnp.ndarray:
         b.mass_kg * G_M_S2 * height(b.r_g_m)
         + mp.m_top_kg * G_M_S2 * height(b.r_t_m)
         - lift * height(b.r_b_m)
-        + cable.node_mass_kg(c) * G_M_S2 * jnp.sum(y.node_pos_m[:, 1])
+        + cable.node_mass_kg(c) * G_M_S2 * jnp.sum(y.node_pos_m[1])
     )
-    pos = node_positions(p, y)
-    _, _, strain, _ = cable.segment_geometry(pos.T, jnp.zeros_like(pos.T), cable.unstretched_segment_m(c))
+    px, py = node_positions(p, y).T
+    _, _, _, strain, _ = cable.segment_geometry(px, py, 0.0 * px, 0.0 * py, cable.unstretched_segment_m(c))
     return ke_b + ke_c + pe + cable.elastic_energy_j(c, strain)
 
 

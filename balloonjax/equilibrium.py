@@ -57,7 +57,7 @@ def windless_state(p: Params) -> dynamics.State:
     theta0 = windless_pitch_rad(p)
     knot = jnp.array([0.0, heights[-1]])
     pos_o = knot - balloon.rotation(theta0).apply(jnp.asarray(p.balloon.r_t_m))
-    nodes = jnp.stack([jnp.zeros(c.n_segments - 1), heights[:-1]], axis=-1)
+    nodes = jnp.stack([jnp.zeros(c.n_segments - 1), heights[:-1]])
     return dynamics.State(
         pos_m=pos_o,
         pitch_rad=theta0,
@@ -69,12 +69,12 @@ def windless_state(p: Params) -> dynamics.State:
 
 
 def pack(y: dynamics.State) -> jnp.ndarray:
-    """Static unknowns (x_O, y_O, theta, free node positions) as one vector (2n + 1,)."""
+    """Static unknowns (x_O, y_O, theta, free node x's, free node y's) as one vector (2n + 1,)."""
     return jnp.concatenate([y.pos_m, y.pitch_rad[None], y.node_pos_m.ravel()])
 
 
 def unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
-    nodes = z[3:].reshape(n_free, 2)
+    nodes = z[3:].reshape(2, n_free)
     return dynamics.State(
         pos_m=z[:2],
         pitch_rad=z[2],
@@ -88,7 +88,7 @@ def unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
 def force_residual(m: dynamics.Model, y: dynamics.State, t) -> jnp.ndarray:
     """Generalised forces at rest: M (du, dv, domega) [N, N, N m] and m_i a_i [N] (zero at equilibrium)."""
     dy = dynamics.rhs(t, y, m)
-    body = balloon.matvec(m.mass.mass_matrix, jnp.concatenate([dy.vel_body_m_s, dy.rate_rad_s[None]]))
+    body = jnp.stack(balloon.matvec3(m.mass.mass_matrix, dy.vel_body_m_s[0], dy.vel_body_m_s[1], dy.rate_rad_s))
     nodes = cable.node_mass_kg(m.params.cable) * dy.node_vel_m_s.ravel()
     return jnp.concatenate([body, nodes])
 
@@ -166,11 +166,13 @@ def cable_under_top_force(c: CableParams, top_force_n, *, max_steps: int = 100) 
 
     def fn(z, _):
         pos = jnp.concatenate([jnp.zeros((1, 2)), z.reshape(n, 2)]).T  # (2, n+1)
-        _, unit, strain, rate = cable.segment_geometry(pos, jnp.zeros_like(pos), l_u)
+        rest = jnp.zeros(n + 1)
+        _, ex, ey, strain, rate = cable.segment_geometry(pos[0], pos[1], rest, rest, l_u)
         tension = cable.segment_tension(c, strain, rate)
-        zero_aero = jnp.zeros((2, n))
-        inner = cable.node_accelerations(c, tension, unit, zero_aero).T * cable.node_mass_kg(c)
-        top = -tension[-1] * unit[:, -1] + f - jnp.array([0.0, 0.5 * cable.node_mass_kg(c) * G_M_S2])
+        pull, no_aero = (tension * ex, tension * ey), (jnp.zeros(n), jnp.zeros(n))
+        inner = jnp.stack(cable.node_accelerations(c, *pull, *no_aero), -1) * cable.node_mass_kg(c)
+        knot = jnp.stack(cable.knot_force_n(*pull, *no_aero))
+        top = knot + f - jnp.array([0.0, 0.5 * cable.node_mass_kg(c) * G_M_S2])
         return jnp.concatenate([inner.ravel(), top])
 
     sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), guess, max_steps=max_steps, throw=False)
@@ -199,4 +201,4 @@ def released_state(p: Params, release_deg: float) -> dynamics.State:
     heights = windless_heights_m(p)
     knot = heights[-1] * direction
     pos_o = knot - balloon.rotation(y.pitch_rad).apply(jnp.asarray(p.balloon.r_t_m))
-    return y.replace(node_pos_m=heights[:-1, None] * direction, pos_m=pos_o)
+    return y.replace(node_pos_m=direction[:, None] * heights[None, :-1], pos_m=pos_o)

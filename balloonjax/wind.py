@@ -27,22 +27,23 @@ def _shear(w: WindParams, y_m):
     return jnp.where(w.shear_exponent == 0.0, 1.0, ratio**w.shear_exponent)
 
 
-def _components(w: WindParams, factor, y_m) -> jnp.ndarray:
-    """(-speed f s(y), vertical f) for a ramp factor f (r or dr/dt), shape y.shape + (2,)."""
+def components(w: WindParams, t_s, y_m, rate: bool = False) -> tuple:
+    """(W_x, W_y) at time t and height(s) y [m/s], or with ``rate`` the local acceleration dW/dt at
+    fixed height [m/s^2] (needed by added mass, §2); each shaped like y."""
+    r, dr = ramp(w, t_s)
+    f = dr if rate else r
     y_m = jnp.asarray(y_m)
-    wx = -w.speed_m_s * factor * _shear(w, y_m)
-    wy = jnp.broadcast_to(w.vertical_m_s * factor, jnp.shape(y_m))
-    return jnp.stack([wx, wy], axis=-1)
+    return -w.speed_m_s * f * _shear(w, y_m), jnp.broadcast_to(w.vertical_m_s * f, jnp.shape(y_m))
 
 
 def velocity(w: WindParams, t_s, y_m) -> jnp.ndarray:
     """Wind velocity (inertial) at time t and height(s) y: shape y.shape + (2,) [m/s]."""
-    return _components(w, ramp(w, t_s)[0], y_m)
+    return jnp.stack(components(w, t_s, y_m), axis=-1)
 
 
 def acceleration(w: WindParams, t_s, y_m) -> jnp.ndarray:
-    """Local wind acceleration dW/dt at fixed height(s) y [m/s^2] (needed by added mass, §2)."""
-    return _components(w, ramp(w, t_s)[1], y_m)
+    """Local wind acceleration dW/dt at fixed height(s) y [m/s^2], shape y.shape + (2,)."""
+    return jnp.stack(components(w, t_s, y_m, rate=True), axis=-1)
 
 
 def steady_time_s(w: WindParams):

@@ -108,10 +108,8 @@ def flatten_state(y: dynamics.State) -> np.ndarray:
             [float(y.pitch_rad)],
             np.asarray(y.vel_body_m_s),
             [float(y.rate_rad_s)],
-            np.asarray(y.node_pos_m)[:, 0],
-            np.asarray(y.node_pos_m)[:, 1],
-            np.asarray(y.node_vel_m_s)[:, 0],
-            np.asarray(y.node_vel_m_s)[:, 1],
+            np.asarray(y.node_pos_m).ravel(),
+            np.asarray(y.node_vel_m_s).ravel(),
         ]
     )
 
@@ -182,7 +180,7 @@ def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
     l2 = sx * sx + sy * sy
     ln = np.sqrt(l2)
     ex, ey = sx / ln, sy / ln
-    strain = (l2 - k.l_u**2) / (k.l_u * (ln + k.l_u))
+    strain = (ln - k.l_u) / k.l_u
     srate = (ex * np.diff(pvx, axis=1) + ey * np.diff(pvy, axis=1)) / k.l_u
     ten = np.where(strain > 0, np.maximum(k.ea * strain + k.eta * srate, 0.0), 0.0)
     wx, wy, awx, awy = wind(t, *w)

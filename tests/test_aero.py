@@ -43,15 +43,15 @@ def test_alpha_equals_pitch_for_balloon_at_rest_in_horizontal_wind():
 
     for theta in (-0.3, 0.0, 0.2, 1.0):
         rel = -rotation(theta).inv(jnp.array([-7.0, 0.0]))
-        speed, alpha = aero.speed_and_alpha(rel)
+        speed, alpha = aero.speed_and_alpha(*rel)
         assert float(speed) == pytest.approx(7.0)
         assert float(alpha) == pytest.approx(theta, abs=1e-14)
 
 
 def test_zero_airspeed_has_finite_gradient_and_zero_load(full20):
     def loads(v):
-        f, m = aero.steady_and_rate_loads(full20.balloon, full20.aero, v, 0.01)
-        return jnp.sum(f) + m
+        fx, fy, m = aero.steady_and_rate_loads(full20.balloon, full20.aero, *v, 0.01)
+        return fx + fy + m
 
     assert float(loads(jnp.zeros(2))) == 0.0
     g = jax.grad(loads)(jnp.zeros(2))
@@ -61,9 +61,9 @@ def test_zero_airspeed_has_finite_gradient_and_zero_load(full20):
 def test_rate_terms_damp_pitch(full20):
     # eq 15: the moment from pitch rate opposes it, the force is along +y_b for omega > 0
     rel = jnp.array([10.0, 0.0])
-    f0, m0 = aero.steady_and_rate_loads(full20.balloon, full20.aero, rel, 0.0)
-    f1, m1 = aero.steady_and_rate_loads(full20.balloon, full20.aero, rel, 0.05)
-    assert float(m1 - m0) < 0 and float(f1[1] - f0[1]) > 0 and float(f1[0] - f0[0]) == 0.0
+    fx0, fy0, m0 = aero.steady_and_rate_loads(full20.balloon, full20.aero, *rel, 0.0)
+    fx1, fy1, m1 = aero.steady_and_rate_loads(full20.balloon, full20.aero, *rel, 0.05)
+    assert float(m1 - m0) < 0 and float(fy1 - fy0) > 0 and float(fx1 - fx0) == 0.0
 
 
 def test_added_mass_matches_model_note(full20):

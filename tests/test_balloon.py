@@ -46,6 +46,12 @@ def _node_at(beta_deg, b, dist=30.0):
     return jnp.asarray(b.r_t_m) - dist * u
 
 
+def _knot(b, o, node):
+    """knot_position on a (2,) node position: (K (2,), pivot, beta)."""
+    kx, ky, pivot, beta = balloon.knot_position(b, o, node[0], node[1])
+    return jnp.stack([kx, ky]), pivot, beta
+
+
 def test_rotation_point_switches_when_beta_crosses_beta1_beta2(full20):
     b, o = full20.balloon, full20.options
     b1, b2 = np.rad2deg(balloon.branch_angles_rad(b))
@@ -58,13 +64,13 @@ def test_rotation_point_switches_when_beta_crosses_beta1_beta2(full20):
         (b2 + 0.01, 2),
         (b2 + 10, 2),
     ]:
-        k, piv, got_beta = balloon.knot_position(b, o, _node_at(beta, b))
+        k, piv, got_beta = _knot(b, o, _node_at(beta, b))
         assert int(piv) == pivot, beta
         assert np.rad2deg(float(got_beta)) == pytest.approx(beta, abs=1e-9)
         if pivot == 0:
             np.testing.assert_array_equal(k, b.r_t_m)
     off = bj.Options(rotation_switching=False)
-    k, piv, _ = balloon.knot_position(b, off, _node_at(b1 - 5, b))
+    k, piv, _ = _knot(b, off, _node_at(b1 - 5, b))
     assert int(piv) == 0 and np.allclose(k, b.r_t_m)
 
 
@@ -72,11 +78,11 @@ def test_knot_is_continuous_across_the_switch(full20):
     b, o = full20.balloon, full20.options
     b1, b2 = np.rad2deg(balloon.branch_angles_rad(b))
     for edge in (b1, b2):
-        lo = balloon.knot_position(b, o, _node_at(edge - 1e-7, b))[0]
-        hi = balloon.knot_position(b, o, _node_at(edge + 1e-7, b))[0]
+        lo = _knot(b, o, _node_at(edge - 1e-7, b))[0]
+        hi = _knot(b, o, _node_at(edge + 1e-7, b))[0]
         assert float(jnp.linalg.norm(lo - hi)) < 1e-6
     # on a branch the knot stays at the branch length from its pivot (inextensible, MODEL.md §7)
-    k = balloon.knot_position(b, o, _node_at(b1 - 20, b))[0]
+    k = _knot(b, o, _node_at(b1 - 20, b))[0]
     l1 = np.linalg.norm(np.asarray(b.r_p1_m) - np.asarray(b.r_t_m))
     assert float(jnp.linalg.norm(k - jnp.asarray(b.r_p1_m))) == pytest.approx(l1, rel=1e-12)
 
@@ -85,5 +91,5 @@ def test_smooth_switch_is_differentiable(full20):
     b = full20.balloon
     o = bj.Options(smooth_switch=True)
     b1 = float(balloon.branch_angles_rad(b)[0])
-    g = jax.jacfwd(lambda x: balloon.knot_position(b, o, x)[0])(_node_at(np.rad2deg(b1), b))
+    g = jax.jacfwd(lambda x: _knot(b, o, x)[0])(_node_at(np.rad2deg(b1), b))
     assert np.all(np.isfinite(g))

@@ -21,12 +21,17 @@ def test_slack_segment_carries_exactly_zero_tension(full20):
     assert float(t[3]) == 0.0  # eq 22: never compressive
 
 
-def test_strain_formula_is_cancellation_free():
+@pytest.mark.parametrize("eps", [1.234567e-6, 1e-3, -2e-4, 0.3])
+def test_strain_is_accurate_to_rounding_of_the_length(eps):
+    # (l - l_u) / l_u: the subtraction is exact here (Sterbenz), so the error is l's rounding
     l_u = 49.9
-    eps = 1.234567e-6
-    pos = jnp.array([[0.0, 0.0], [0.0, l_u * (1 + eps)]]).T  # (2, n+1) component-major
-    _, _, strain, _ = cable.segment_geometry(pos, jnp.zeros_like(pos), l_u)
-    assert float(strain[0]) == pytest.approx(eps, rel=1e-9)
+    length = l_u * (1 + eps)
+    for angle in (0.0, 0.7, 2.0):
+        px = jnp.array([0.0, length * np.cos(angle)])
+        py = jnp.array([0.0, length * np.sin(angle)])
+        _, ex, ey, strain, _ = cable.segment_geometry(px, py, jnp.zeros(2), jnp.zeros(2), l_u)
+        assert float(strain[0]) == pytest.approx(eps, abs=4e-16)
+        assert float(ex[0] ** 2 + ey[0] ** 2) == pytest.approx(1.0, abs=4e-16)
 
 
 def test_damping_matches_model_note(full20):
@@ -46,10 +51,10 @@ def test_cross_flow_force_equals_eq24(full20, alpha_deg):
     aero = full20.aero
     a = np.deg2rad(alpha_deg)
     speed, rho, length = 12.0, 1.112, 30.0
-    unit = jnp.array([[0.0], [1.0]])  # (2, n): one segment along +y
-    v = speed * jnp.array([np.sin(a), np.cos(a)])  # angle to the tangent (0, 1) is alpha
-    vel = jnp.stack([v, v], axis=1)
-    f = cable.segment_aero(aero, full20.cable, rho, vel, jnp.zeros((2, 1)), jnp.array([length]), unit)[:, 0]
+    v = speed * jnp.array([np.sin(a), np.cos(a)])  # one segment along +y: angle to the tangent is alpha
+    vx, vy = jnp.full(2, v[0]), jnp.full(2, v[1])  # both end nodes
+    ex, ey = jnp.zeros(1), jnp.ones(1)
+    f = jnp.stack(cable.segment_aero(aero, full20.cable, rho, vx, vy, 0.0, 0.0, jnp.array([length]), ex, ey))[:, 0]
     qd = 0.5 * rho * full20.cable.diameter_m * length * speed**2
     vhat = np.asarray(v) / speed
     drag = -float(jnp.dot(f, vhat)) / qd
