@@ -43,14 +43,20 @@ def _finite(name, minimum=None):
     return parse
 
 
-def _segments(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--segments = {text!r}: must be an integer >= 1") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"--segments = {text!r}: must be an integer >= 1")
-    return v
+def _positive_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r}: must be an integer >= 1") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r}: must be an integer >= 1")
+        return v
+
+    return parse
+
+
+_segments = _positive_int("--segments")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -90,6 +96,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     w.add_argument("--overwrite", action="store_true", help="replace results of a different config in --out")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.add_argument(
+        "--devices",
+        type=_positive_int("--devices"),
+        default=None,
+        help="split each chunk over this many devices (default: all; on CPU one device per core)",
+    )
 
     z = sub.add_parser("sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds")
     z.add_argument("config", type=Path, help="sensitivity file (sweeps/*.toml with a [sensitivity] table)")
@@ -130,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = _parser()
     args = parser.parse_args(argv)
+    from balloonjax.devices import use_cpu_cores
+
+    use_cpu_cores(getattr(args, "devices", None))  # before JAX starts its backend
     from balloonjax.io import OutputError
     from balloonjax.params import ParameterError
     from balloonjax.simulate import SimulationError

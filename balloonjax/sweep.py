@@ -161,14 +161,14 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
     return 8 * (frames + 64 * state)
 
 
-NOMINAL_US_PER_SCENARIO_STEP = 0.3  # per cable segment, 2-core CPU, batch >= 256 (benchmarks/RESULTS.md)
-MAX_AUTO_CHUNK = 512  # per-scenario throughput flattens beyond ~1024 on a 2-core CPU (benchmarks/)
+NOMINAL_US_PER_SCENARIO_STEP = 0.15  # per cable segment, one CPU core, batch >= 256, sweep monitor on (benchmarks/)
+MAX_AUTO_CHUNK = 512  # per-scenario throughput flattens beyond ~256 on a 2-core CPU (benchmarks/)
 
 
-def estimate(cfg: SweepConfig, size: int) -> tuple[float, float]:
-    """(device memory per chunk [MB], rough run time on a 2-core CPU [s]) before anything compiles."""
+def estimate(cfg: SweepConfig, size: int, n_devices: int = 1) -> tuple[float, float]:
+    """(device memory per chunk [MB], rough CPU run time [s] on ``n_devices`` cores) before anything compiles."""
     steps = sim_config(cfg).n_steps * cfg.n_scenarios
-    seconds = steps * NOMINAL_US_PER_SCENARIO_STEP * cfg.params.cable.n_segments * 1e-6
+    seconds = steps * NOMINAL_US_PER_SCENARIO_STEP * cfg.params.cable.n_segments * 1e-6 / n_devices
     return size * bytes_per_scenario(cfg) / 2**20, seconds
 
 
@@ -282,10 +282,19 @@ def compute(
     overwrite: bool = False,
     progress: bool = True,
     chunk: int | None = None,
+    devices: int | None = None,
 ) -> dict[str, np.ndarray]:
-    """Run (or resume) the grid; returns flat arrays over scenarios (C order of the grid)."""
+    """Run (or resume) the grid; returns flat arrays over scenarios (C order of the grid).
+
+    Each chunk is split over ``devices`` devices (default: all of the default backend's, see
+    :mod:`balloonjax.devices`); results do not depend on the split.
+    """
+    from balloonjax.devices import batch_devices, shard_batch
+
     rows = grid(cfg)
     size = chunk if chunk is not None else chunk_size(cfg)
+    devs = batch_devices(devices)
+    padded = math.ceil(size / len(devs)) * len(devs)  # every device gets the same share
     n_chunks = math.ceil(len(rows) / size)
     store = ChunkStore(out_dir, cfg, size, overwrite) if out_dir is not None else None
     runner = None
@@ -307,8 +316,8 @@ def compute(
             if runner is None:
                 runner = batched_runner(cfg)
             block = rows[lo:hi]
-            pad = np.concatenate([block, np.repeat(block[-1:], size - len(block), axis=0)])
-            out = _flatten(*runner(*(jnp.asarray(pad[:, k]) for k in range(3))))
+            pad = np.concatenate([block, np.repeat(block[-1:], padded - len(block), axis=0)])
+            out = _flatten(*runner(*shard_batch([pad[:, k] for k in range(3)], devs)))
             out = {k: v[: hi - lo] for k, v in out.items()}
             if store is not None:
                 store.save(i, out)
@@ -411,6 +420,7 @@ def run_sweep(
     progress: bool = False,
     chunk: int | None = None,
     overwrite: bool = False,
+    devices: int | None = None,
 ) -> xr.Dataset:
     """Python API: run a sweep (a SweepConfig or a TOML path) and return the labelled Dataset with
     risk classes. With ``out_dir`` finished chunks are stored there and a rerun resumes."""
@@ -418,7 +428,7 @@ def run_sweep(
     from balloonjax import risk
 
     cfg = config if isinstance(config, SweepConfig) else C.load(config)
-    flat = compute(cfg, out_dir=out_dir, overwrite=overwrite, progress=progress, chunk=chunk)
+    flat = compute(cfg, out_dir=out_dir, overwrite=overwrite, progress=progress, chunk=chunk, devices=devices)
     return risk.classify(to_dataset(cfg, flat), cfg.risk)
 
 
@@ -432,16 +442,21 @@ def cli_sweep(args) -> int:
         raise C.ConfigError(f"--chunk-size = {args.chunk_size}: must be an integer >= 1")
     out = io.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     size = args.chunk_size if args.chunk_size is not None else chunk_size(cfg)
-    mem_mb, eta_s = estimate(cfg, size)
+    from balloonjax.devices import batch_devices
+
+    n_dev = len(batch_devices(args.devices))
+    mem_mb, eta_s = estimate(cfg, size, n_dev)
     print(
         f"{cfg.source}: {cfg.n_scenarios} scenarios {cfg.shape} x {cfg.duration_s:g} s at dt "
-        f"{cfg.dt_s:g} s, {math.ceil(cfg.n_scenarios / size)} chunk(s) of {size} (~{mem_mb:.0f} MB each), "
-        f"estimated ~{eta_s / 60:.1f} min on a 2-core CPU -> {out}",
+        f"{cfg.dt_s:g} s, {math.ceil(cfg.n_scenarios / size)} chunk(s) of {size} (~{mem_mb:.0f} MB each) "
+        f"on {n_dev} {jax.default_backend()} device(s), estimated ~{eta_s / 60:.1f} min -> {out}",
         flush=True,
     )
     t0 = time.perf_counter()
     try:
-        ds = run_sweep(cfg, out_dir=out, progress=not args.no_progress, chunk=size, overwrite=args.overwrite)
+        ds = run_sweep(
+            cfg, out_dir=out, progress=not args.no_progress, chunk=size, overwrite=args.overwrite, devices=args.devices
+        )
     except SweepInterrupted as e:
         print(f"balloonjax: {e}")
         return 130

@@ -57,6 +57,15 @@ def test_chunking_changes_nothing(cfg, flat):
         np.testing.assert_allclose(other[k], flat[k], rtol=1e-10, atol=1e-9, err_msg=k)
 
 
+def test_splitting_over_devices_changes_nothing(cfg, flat):
+    # conftest gives the tests 2 CPU devices: `flat` ran sharded (chunks of 5 padded to 6), this on
+    # one; the two programs are compiled for different batch sizes, so agreement is to round-off
+    assert len(jax.local_devices()) == 2
+    one = sweep.compute(cfg, progress=False, chunk=5, devices=1)
+    for k in flat:
+        np.testing.assert_allclose(one[k], flat[k], rtol=1e-10, atol=1e-9, err_msg=k)
+
+
 def test_metrics_match_a_full_resolution_history(cfg, flat):
     # peak = max over every step's state; steady = mean over the window of the decimated output
     i = 10  # 20 m/s, 10 s ramp, -2 m/s
