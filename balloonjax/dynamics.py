@@ -120,7 +120,6 @@ def _knot_kinematics(p: Params, y: State, rot: balloon.Rotation):
         return balloon.knot_position(p.balloon, p.options, nx, ny)
 
     (kx, ky, pivot, beta), (kdx, kdy, _, _) = jax.jvp(k_of, (nbx, nby), node_dot)
-    kx, ky, kdx, kdy = materialize(kx, ky, kdx, kdy)
     dx, dy = rot.to_inertial(kx, ky)
     vkx, vky = rot.to_inertial(u - om * ky + kdx, v + om * kx + kdy)
     return (kx, ky), (y.pos_m[0] + dx, y.pos_m[1] + dy), (vkx, vky), pivot, beta
@@ -153,7 +152,7 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
     r0 = fx + mp.m_t_kg * om * v + om * om * cx + may * om * rely + max_ * (om * wby + awbx)
     r1 = fy - mp.m_t_kg * om * u + om * om * cy - max_ * om * relx + may * (-om * wbx + awby)
     r2 = moment - cx * om * u - cy * om * v
-    acc = materialize(*balloon.matvec3(mp.mass_matrix_inv, *materialize(r0, r1, r2)))
+    acc = balloon.matvec3(mp.mass_matrix_inv, *materialize(r0, r1, r2))
     return acc, (wx, wy)
 
 
@@ -161,19 +160,19 @@ def _cable_loads(p: Params, t, pos, vel):
     """Tension [N], pull T e and aero force (x, y) per segment [N] for nodes pos, vel ((x, y), (n+1,) each)."""
     c = p.cable
     length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
-    tension = cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension)
+    length, ex, ey = materialize(length, ex, ey)
+    tension = materialize(cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension))
     wx, wy = wind.components(p.wind, t, 0.5 * (pos[1][1:] + pos[1][:-1]))
-    f_aero = cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey)
-    pull_x, pull_y, f_x, f_y = materialize(tension * ex, tension * ey, *f_aero)
-    return tension, (pull_x, pull_y), (f_x, f_y)
+    f_aero = materialize(*cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey))
+    return tension, (tension * ex, tension * ey), f_aero
 
 
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     """dY/dt for one scenario and the diagnostics at (t, Y). Pure; no Python control flow on values.
 
     Written on separate x / y components with :func:`~balloonjax.fusion.materialize` at the values
-    several kernels share (cos/sin, knot, segment loads, balloon forces): 3x faster on CPU than the
-    same equations on stacked 2-vectors (benchmarks/README.md).
+    several kernels share (cos/sin, segment geometry, tension and aero force, balloon forces): 3.2x
+    faster on CPU than the same equations on stacked 2-vectors (benchmarks/README.md).
     """
     p = m.params
     c = p.cable
@@ -187,7 +186,7 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     pos = (full(y.node_pos_m[0], x_k[0]), full(y.node_pos_m[1], x_k[1]))
     vel = (full(y.node_vel_m_s[0], v_k[0]), full(y.node_vel_m_s[1], v_k[1]))
     tension, pull, f_aero = _cable_loads(p, t, pos, vel)
-    ax, ay = materialize(*cable.node_accelerations(c, *pull, *f_aero))
+    ax, ay = cable.node_accelerations(c, *pull, *f_aero)
     f_knot = cable.knot_force_n(*pull, *f_aero)
     (du, dv, dom), w_i = _balloon_accelerations(m, y, t, f_knot, knot_body, rot)
     dy = State(

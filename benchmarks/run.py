@@ -112,13 +112,17 @@ def _scipy(b: int):
     return _result(time.perf_counter() - t0, b, ten, nfev_per_scenario=nfev / b)
 
 
-def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "balloonjax", repeat: int = 3):
+def _jax_batched(
+    b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "balloonjax", repeat: int = 3, n_dev: int = 1
+):
     import jax
+
+    jax.config.update("jax_num_cpu_devices", n_dev)  # fresh child: before the backend starts
     import jax.numpy as jnp
     import numpy as np
 
     import balloonjax as bj
-    from balloonjax import cable, dynamics, equilibrium, integrate
+    from balloonjax import cable, devices, dynamics, equilibrium, integrate
 
     p = bj.full_system(n_seg).replace(wind=bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=RAMP_S))
     dt = DT if n_seg == N_SEG else min(DT, cable.max_stable_dt_s(p.cable) / 3)
@@ -182,6 +186,8 @@ def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "
             return dynamics.rhs_with_aux(steps * dt, yf, m)[1].main_tension_n
 
     f = jax.jit(jax.vmap(one))
+    devs = devices.batch_devices() if jax.default_backend() == "cpu" else jax.local_devices()[:1]
+    (speeds,) = devices.shard_batch([speeds], devs)  # n_dev > 1: the batch split over CPU cores
     t0 = time.perf_counter()
     compiled = f.lower(speeds).compile()
     comp = time.perf_counter() - t0
@@ -201,6 +207,7 @@ def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "
         "dt_s": dt,
         "n_segments": n_seg,
         "device": jax.devices()[0].device_kind,
+        "n_devices": len(devs),
     }
     if engine == "balloonjax" and n_seg == N_SEG and b <= 256:
         m = model_for(jnp.asarray(10.0))
@@ -208,6 +215,41 @@ def _jax_batched(b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "
         cost = cost[0] if isinstance(cost, list) else cost
         res["rhs_cost"] = {k: float(v) for k, v in cost.items() if k in ("flops", "transcendentals", "bytes accessed")}
     return res
+
+
+def _grid(n_scen: int, n_dev: int) -> dict:
+    """The user-facing job: sweep.compute on a speed x ramp x vertical grid of 300 s scenarios with
+    the fast-sweep settings (n = 10, dt = 5 ms), wall time including compilation."""
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", n_dev)
+    from balloonjax import config, sweep
+
+    side = round(n_scen ** (1 / 3))
+    toml = {
+        "system": {"preset": "full", "segments": 10},
+        "integration": {"dt_s": 5e-3, "duration_s": 300.0, "output_dt_s": 1.0},
+        "wind": {
+            "speed_m_s": {"start": 2.0, "stop": 20.0, "num": side},
+            "ramp_s": {"start": 2.0, "stop": 40.0, "num": side},
+            "vertical_m_s": {"start": -6.0, "stop": 6.0, "num": n_scen // side**2},
+            "start_s": 10.0,
+        },
+    }
+    cfg = config.parse(toml, "benchmark grid")
+    t0 = time.perf_counter()
+    flat = sweep.compute(cfg, progress=False)
+    wall = time.perf_counter() - t0
+    steps = cfg.n_scenarios * round(cfg.duration_s / cfg.dt_s)
+    return {
+        "scenarios": cfg.n_scenarios,
+        "duration_s": cfg.duration_s,
+        "wall_s": wall,
+        "n_devices": len(jax.local_devices()),
+        "us_per_scenario_step": wall / steps * 1e6,
+        "status_ok": int((flat["m_status"] == 0).sum()),
+        "rss_mb": _rss_mb(),
+    }
 
 
 def _in_child(fn, *args):
@@ -238,6 +280,7 @@ def main() -> int:
     os.environ["BJ_BENCH_MODE"] = "quick" if args.quick else "full"  # inherited by the children
     b = BATCH[os.environ["BJ_BENCH_MODE"]]
     b_loop, b_ivp = 4, 2
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     rows = {}
     print(f"engines on the same problem: full system, N = {N_SEG}, dt = {DT} s, {STEPS} steps; batch {b}", flush=True)
     for name, fn, arg in [
@@ -246,6 +289,8 @@ def main() -> int:
         ("scipy solve_ivp RK45 (per scenario)", _scipy, (b_ivp,)),
         ("diffrax RK4 const. step, vmapped", _jax_batched, (b, N_SEG, STEPS, "diffrax")),
         ("balloonjax lax.scan, vmapped", _jax_batched, (b, N_SEG, STEPS, "balloonjax")),
+        (f"diffrax, batch split over {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "diffrax", 3, cores)),
+        (f"balloonjax, batch split over {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "balloonjax", 3, cores)),
     ]:
         r = _in_child(fn, *arg)
         r["scenario_steps_per_s"] = r["scenarios"] * r["steps"] / r["run_s"]
@@ -271,13 +316,15 @@ def main() -> int:
         r = _in_child(_jax_batched, 64, ns, 200, "balloonjax", 2)
         scaling_n.append((ns, r["run_s"] / (64 * 200) * 1e6, r["compile_s"], r["dt_s"]))
         print(f"  segments {ns:3d}: {scaling_n[-1][1]:.2f} us per scenario-step", flush=True)
+    grid = _in_child(_grid, 100 if args.quick else 1000, cores)
+    print(f"  grid {grid['scenarios']} x {grid['duration_s']:g} s: {grid['wall_s']:.1f} s", flush=True)
     peak, cpu = _cpu_peak_gflops()
-    write_results(args.out, rows, scaling_b, scaling_n, peak, cpu, b)
+    write_results(args.out, rows, scaling_b, scaling_n, peak, cpu, b, grid)
     print(f"wrote {args.out}")
     return 0
 
 
-def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
+def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -286,6 +333,9 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
     ref = rows["balloonjax lax.scan, vmapped"]
     loop = rows["numpy loop (per scenario)"]["scenario_steps_per_s"]
     dfx = rows["diffrax RK4 const. step, vmapped"]["scenario_steps_per_s"]
+    multi = [r for name, r in rows.items() if "split over" in name]
+    n_dev = multi[-1]["n_devices"] if multi else 1
+    dfx_n, ref_n = (multi[0]["scenario_steps_per_s"], multi[1]["scenario_steps_per_s"]) if multi else (dfx, ref)
     cost = ref.get("rhs_cost", {})
     flops = cost.get("flops", float("nan"))
     evals_per_s = 4 * ref["scenario_steps_per_s"]
@@ -315,9 +365,19 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
     lines += (
         [
             "",
-            f"balloonjax vs numpy loop: **{ref['scenario_steps_per_s'] / loop:.0f}x**; vs diffrax (vmapped, same RHS): "
-            f"**{ref['scenario_steps_per_s'] / dfx:.2f}x**. solve_ivp RK45 (rtol 1e-11, atol 1e-9, max step = dt) used "
-            f"{ivp['nfev_per_scenario']:.0f} RHS evaluations per scenario vs {4 * STEPS} for RK4.",
+            f"One device each: balloonjax vs numpy loop **{ref['scenario_steps_per_s'] / loop:.0f}x**, vs diffrax (vmapped, "
+            f"same RHS) **{ref['scenario_steps_per_s'] / dfx:.2f}x**. Batch split over {n_dev} CPU devices (what "
+            f"`balloonjax sweep` does): balloonjax vs numpy loop **{ref_n / loop:.0f}x**, vs diffrax split the same way "
+            f"**{ref_n / dfx_n:.2f}x**, vs single-device diffrax **{ref_n / dfx:.2f}x**. solve_ivp RK45 (rtol 1e-11, "
+            f"atol 1e-9, max step = dt) used {ivp['nfev_per_scenario']:.0f} RHS evaluations per scenario vs "
+            f"{4 * STEPS} for RK4.",
+            "",
+            "## A whole grid",
+            "",
+            f"`sweep.compute` on {grid['scenarios']} scenarios x {grid['duration_s']:g} s (n = 10, dt = 5 ms, "
+            f"summaries every step, history every 1 s) on {grid['n_devices']} CPU device(s): **{grid['wall_s']:.0f} s** "
+            f"wall including compilation ({grid['us_per_scenario_step']:.2f} us per scenario-step, "
+            f"{grid['status_ok']} of {grid['scenarios']} status ok, peak RSS {grid['rss_mb']:.0f} MB).",
             "",
             "## Scaling (balloonjax, 200 steps)",
             "",
@@ -357,7 +417,7 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b):
     fig.tight_layout()
     fig.savefig(HERE.parent / "docs" / "benchmark_scaling.png", dpi=100)
     json.dump(
-        {"rows": rows, "scaling_batch": scaling_b, "scaling_segments": scaling_n},
+        {"rows": rows, "scaling_batch": scaling_b, "scaling_segments": scaling_n, "grid": grid},
         open(Path(path).with_name("results.json"), "w"),
         indent=1,
         default=str,
