@@ -276,7 +276,25 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="smaller batches and scaling sweep")
     ap.add_argument("--out", type=Path, default=HERE / "RESULTS.md")
+    ap.add_argument("--render", type=Path, help="rewrite --out from a results.json of an earlier run (no timing)")
     args = ap.parse_args()
+    if args.render:
+        saved = json.loads(args.render.read_text())
+        peak, cpu = _cpu_peak_gflops()
+        b = saved.get("batch", BATCH["full"])
+        write_results(
+            args.out,
+            saved["rows"],
+            saved["scaling_batch"],
+            saved["scaling_segments"],
+            peak,
+            cpu,
+            b,
+            saved["grid"],
+            saved.get("rev", "fec0e7d"),
+            saved.get("date", "2026-12-13"),
+        )
+        return 0
     os.environ["BJ_BENCH_MODE"] = "quick" if args.quick else "full"  # inherited by the children
     b = BATCH[os.environ["BJ_BENCH_MODE"]]
     b_loop, b_ivp = 4, 2
@@ -324,7 +342,7 @@ def main() -> int:
     return 0
 
 
-def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid):
+def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, rev=None, date=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -339,17 +357,20 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid):
     cost = ref.get("rhs_cost", {})
     flops = cost.get("flops", float("nan"))
     evals_per_s = 4 * ref["scenario_steps_per_s"]
+    per_core = peak / (os.cpu_count() or 1)
     achieved = flops * evals_per_s / 1e9
-    try:
-        rev = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE
-        ).stdout.strip()
-    except OSError:
-        rev = "?"
+    if rev is None:
+        try:
+            rev = subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE
+            ).stdout.strip()
+        except OSError:
+            rev = "?"
+    date = date or time.strftime("%Y-%m-%d")
     lines = [
         "# Benchmark results",
         "",
-        f"`python benchmarks/run.py` at commit `{rev}`, {time.strftime('%Y-%m-%d')}; device: {ref['device']}; CPU: {cpu}.",
+        f"`python benchmarks/run.py` at commit `{rev}`, {date}; device: {ref['device']}; CPU: {cpu}.",
         f"Problem: full system, N = {N_SEG} segments, dt = {DT} s, {STEPS} RK4 steps (1 s), winds 6-18 m/s ramped over "
         f"{RAMP_S} s; batch {b} for batched engines, fewer scenarios for the per-scenario loops (rates are per scenario-step).",
         "",
@@ -399,8 +420,10 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid):
             "",
             f"XLA cost analysis of one RHS evaluation (N = {N_SEG}): {flops:.0f} flops, {cost.get('transcendentals', float('nan')):.0f} "
             f"transcendentals, {cost.get('bytes accessed', float('nan')):.0f} bytes accessed. At {evals_per_s:.3g} RHS evaluations/s "
-            f"(batch {b}) that is {achieved:.2f} GFLOP/s against a nominal FP64 peak of {peak:.0f} GFLOP/s "
-            f"({100 * achieved / peak:.2f} %).",
+            f"(batch {b}, one device, so one core) that is {achieved:.2f} GFLOP/s: {100 * achieved / per_core:.1f} % of "
+            f"one core's nominal FP64 peak ({per_core:.0f} GFLOP/s; the machine's: {peak:.0f}). The time goes to "
+            "square roots and divisions (three and two per segment and stage), to memory traffic between XLA's "
+            "kernels and to per-kernel overhead, not to flops (benchmarks/README.md).",
             "",
         ]
     )
@@ -417,7 +440,15 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid):
     fig.tight_layout()
     fig.savefig(HERE.parent / "docs" / "benchmark_scaling.png", dpi=100)
     json.dump(
-        {"rows": rows, "scaling_batch": scaling_b, "scaling_segments": scaling_n, "grid": grid},
+        {
+            "rows": rows,
+            "scaling_batch": scaling_b,
+            "scaling_segments": scaling_n,
+            "grid": grid,
+            "batch": b,
+            "rev": rev,
+            "date": date,
+        },
         open(Path(path).with_name("results.json"), "w"),
         indent=1,
         default=str,
