@@ -14,6 +14,13 @@ import jax
 import numpy as np
 
 
+def cpu_cores() -> int:
+    """Cores this process may run on (its affinity where the OS reports one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def use_cpu_cores(n: int | None = None) -> int | None:
     """Ask JAX for ``n`` CPU devices (default: this machine's cores). Returns the count set, or None
     when JAX's backend has already started (then the existing devices are used) or the user chose
@@ -22,9 +29,9 @@ def use_cpu_cores(n: int | None = None) -> int | None:
 
     if xla_bridge.backends_are_initialized() or jax.config.jax_num_cpu_devices > 0:
         return None
-    n = n if n is not None else len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    jax.config.update("jax_num_cpu_devices", max(1, int(n or 1)))
-    return int(n or 1)
+    n = max(1, int(n)) if n is not None else cpu_cores()
+    jax.config.update("jax_num_cpu_devices", n)
+    return n
 
 
 def batch_devices(limit: int | None = None) -> list:

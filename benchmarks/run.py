@@ -291,14 +291,16 @@ def main() -> int:
             cpu,
             b,
             saved["grid"],
-            saved.get("rev", "fec0e7d"),
-            saved.get("date", "2026-12-13"),
+            saved.get("rev", "?"),
+            saved.get("date", "?"),
         )
         return 0
     os.environ["BJ_BENCH_MODE"] = "quick" if args.quick else "full"  # inherited by the children
     b = BATCH[os.environ["BJ_BENCH_MODE"]]
     b_loop, b_ivp = 4, 2
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    from balloonjax.devices import cpu_cores
+
+    cores = cpu_cores()
     rows = {}
     print(f"engines on the same problem: full system, N = {N_SEG}, dt = {DT} s, {STEPS} steps; batch {b}", flush=True)
     for name, fn, arg in [
