@@ -12,9 +12,10 @@ import jax
 import jax.numpy as jnp
 
 from balloonjax.constants import G_M_S2
+from balloonjax.fusion import materialize
 from balloonjax.params import AeroParams, CableParams
 
-_EPS_V = 1e-8  # [m/s] regularises |v| at zero relative speed (segment_aero)
+_EPS_V = 1e-8  # [m/s] regularises |V| at zero relative speed (segment_aero)
 RK4_STABILITY = 2.8  # RK4 imaginary-axis limit is 2 sqrt(2) = 2.83; 2.8 keeps a small margin
 
 
@@ -84,16 +85,19 @@ def segment_aero(aero: AeroParams, c: CableParams, rho_air, vx_m_s, vy_m_s, wind
     F = -1/2 rho d l [C_n |V_n| V_n + C_f |V| V], V = midpoint velocity - wind, V_n its part normal
     to the segment. Equals eq 24's C_D = 0.022 + 1.1 sin^3, C_L = 1.1 sin^2 cos with the lift sign
     following the tangent. Wind is given at the segment midpoints (n,) or as a scalar.
+
+    In 2-D, V_n = c (-e_y, e_x) with c = e x V = e_x V_y - e_y V_x, so |V_n| V_n = |c| c (-e_y, e_x):
+    no projection and no square root (|c| c is C^1, so it needs no regularisation; MODEL.md's
+    sqrt(V_n.V_n + eps^2) differs from it by < eps |V_n|). |V| keeps sqrt(V.V + eps^2).
     """
     rx = 0.5 * (vx_m_s[1:] + vx_m_s[:-1]) - wind_x_m_s
     ry = 0.5 * (vy_m_s[1:] + vy_m_s[:-1]) - wind_y_m_s
-    along = rx * ex + ry * ey
-    nx, ny = rx - along * ex, ry - along * ey
-    eps2 = _EPS_V * _EPS_V  # smooth |v| = sqrt(v.v + eps^2): finite gradient at zero speed
+    cross = ex * ry - ey * rx
     k = -0.5 * rho_air * c.diameter_m * length_m
-    kn = k * aero.cable_normal_cd * jnp.sqrt(nx * nx + ny * ny + eps2)
-    kf = k * aero.cable_friction_cd * jnp.sqrt(rx * rx + ry * ry + eps2)
-    return kn * nx + kf * rx, kn * ny + kf * ry
+    kn = k * aero.cable_normal_cd * jnp.abs(cross) * cross
+    kf = k * aero.cable_friction_cd * jnp.sqrt(rx * rx + ry * ry + _EPS_V * _EPS_V)
+    kn, kf = materialize(kn, kf)
+    return kf * rx - kn * ey, kf * ry + kn * ex
 
 
 def node_accelerations(c: CableParams, pull_x_n, pull_y_n, f_aero_x_n, f_aero_y_n) -> tuple:

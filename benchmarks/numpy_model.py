@@ -186,14 +186,12 @@ def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
     wx, wy, awx, awy = wind(t, *w)
     rvx = 0.5 * (pvx[:, 1:] + pvx[:, :-1]) - wx[:, None]
     rvy = 0.5 * (pvy[:, 1:] + pvy[:, :-1]) - wy[:, None]
-    vt = rvx * ex + rvy * ey
-    vnx, vny = rvx - vt * ex, rvy - vt * ey
-    eps2 = 1e-16
-    an = k.cn * np.sqrt(vnx * vnx + vny * vny + eps2)
-    af = k.cf * np.sqrt(rvx * rvx + rvy * rvy + eps2)
+    cr = ex * rvy - ey * rvx  # V_n = cr (-e_y, e_x), |V_n| = |cr| (2-D)
     kk = -0.5 * k.rho * k.d * ln
-    fx = kk * (an * vnx + af * rvx)
-    fy = kk * (an * vny + af * rvy)
+    kn = kk * k.cn * np.abs(cr) * cr
+    kf = kk * k.cf * np.sqrt(rvx * rvx + rvy * rvy + 1e-16)
+    fx = kf * rvx - kn * ey
+    fy = kf * rvy + kn * ex
     tx, ty = ten * ex, ten * ey
     ax = (tx[:, 1:] - tx[:, :-1] + 0.5 * (fx[:, 1:] + fx[:, :-1])) / k.m_node
     ay = (ty[:, 1:] - ty[:, :-1] + 0.5 * (fy[:, 1:] + fy[:, :-1])) / k.m_node - G_M_S2

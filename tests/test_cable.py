@@ -89,3 +89,40 @@ def test_elastic_energy_is_potential_of_tension(full20):
         cable.segment_tension(dataclasses.replace(c, damping_ratio=0.0), strain, jnp.zeros(3)),
         rtol=1e-12,
     )
+
+
+def test_cross_product_form_equals_the_projection_form(full20):
+    # |V_n| V_n = |e x V| (e x V) (-e_y, e_x) in 2-D: the MODEL.md §8 projection form, sqrt included
+    rng = np.random.default_rng(7)
+    n = 64
+    theta = rng.uniform(-np.pi, np.pi, n)
+    ex, ey = np.cos(theta), np.sin(theta)
+    vx, vy = rng.normal(0, 8, n + 1), rng.normal(0, 8, n + 1)
+    wx, wy = rng.normal(0, 5, n), rng.normal(0, 2, n)
+    length = rng.uniform(1, 60, n)
+    rho, a, c = 1.112, full20.aero, full20.cable
+    fx, fy = cable.segment_aero(a, c, rho, jnp.asarray(vx), jnp.asarray(vy), wx, wy, length, ex, ey)
+    rx, ry = 0.5 * (vx[1:] + vx[:-1]) - wx, 0.5 * (vy[1:] + vy[:-1]) - wy
+    along = rx * ex + ry * ey
+    nx, ny = rx - along * ex, ry - along * ey
+    an, af = np.sqrt(nx * nx + ny * ny), np.sqrt(rx * rx + ry * ry)
+    k = -0.5 * rho * c.diameter_m * length
+    ref_x = k * (a.cable_normal_cd * an * nx + a.cable_friction_cd * af * rx)
+    ref_y = k * (a.cable_normal_cd * an * ny + a.cable_friction_cd * af * ry)
+    scale = np.abs(k) * (rx * rx + ry * ry)
+    assert np.max(np.abs(np.asarray(fx) - ref_x) / scale) < 1e-14
+    assert np.max(np.abs(np.asarray(fy) - ref_y) / scale) < 1e-14
+
+
+def test_cross_flow_force_is_smooth_through_zero_normal_speed(full20):
+    # V along the tangent (V_n = 0): |c| c has zero slope there, so the gradient is finite and exact
+    def fx_of(vn):
+        vx = jnp.array([vn, vn])
+        vy = jnp.array([3.0, 3.0])
+        return cable.segment_aero(full20.aero, full20.cable, 1.1, vx, vy, 0.0, 0.0, jnp.ones(1), jnp.zeros(1), jnp.ones(1))[0][0]
+
+    g = jax.grad(fx_of)(0.0)
+    k = -0.5 * 1.1 * full20.cable.diameter_m
+    # d/dvn of kf * vn at vn = 0 is k C_f |V| (the normal term contributes 0)
+    assert np.isfinite(float(g))
+    assert float(g) == pytest.approx(k * full20.aero.cable_friction_cd * 3.0, rel=1e-12)
