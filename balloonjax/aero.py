@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from balloonjax import vecmath
 from balloonjax.params import AeroParams, BalloonParams
 
 _TINY_V2 = 1e-24  # [m^2/s^2] below this the relative air speed is treated as zero
@@ -42,7 +43,7 @@ def speed_and_alpha(ua_m_s, va_m_s) -> tuple:
     ua_s = jnp.where(still, 1.0, ua_m_s)
     va_s = jnp.where(still, 0.0, va_m_s)
     speed = jnp.where(still, 0.0, jnp.sqrt(jnp.where(still, 1.0, v2)))
-    return speed, jnp.arctan2(-va_s, ua_s)
+    return speed, vecmath.atan2(-va_s, ua_s)
 
 
 def tail_geometry(b: BalloonParams) -> tuple:

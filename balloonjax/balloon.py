@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from balloonjax import aero
+from balloonjax import aero, vecmath
 from balloonjax.constants import G_M_S2
 from balloonjax.fusion import materialize
 from balloonjax.params import BalloonParams, CableParams, Options
@@ -27,11 +27,13 @@ class Rotation:
 
     ``to_inertial`` / ``to_body`` take and return components (no stacking: the RHS keeps x and y
     apart so XLA never fuses a stack over a shared producer); ``apply`` / ``inv`` are the same maps
-    on (2, ...) arrays for the callers outside the RHS. cos and sin are materialised once.
+    on (2, ...) arrays for the callers outside the RHS. cos and sin (vectorisable, :mod:`vecmath`) are
+    materialised once.
     """
 
     def __init__(self, theta_rad):
-        self.c, self.s = materialize(jnp.cos(theta_rad), jnp.sin(theta_rad))
+        sin, cos = vecmath.sincos(theta_rad)
+        self.c, self.s = materialize(cos, sin)
 
     def to_inertial(self, x, y):
         """Body -> inertial components."""
@@ -141,7 +143,7 @@ def knot_position(b: BalloonParams, opts: Options, node_x_m, node_y_m) -> tuple:
     """
     rtx, rty = b.r_t_m[0], b.r_t_m[1]
     tx, ty = rtx - node_x_m, rty - node_y_m  # node -> R_T
-    beta = jnp.arctan2(ty, tx)
+    beta = vecmath.atan2(ty, tx)
     if not opts.rotation_switching:
         zero = jnp.zeros_like(tx)
         return rtx + zero, rty + zero, zero, beta
