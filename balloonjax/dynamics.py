@@ -167,26 +167,39 @@ def _cable_loads(p: Params, t, pos, vel):
     return tension, (tension * ex, tension * ey), f_aero
 
 
+# XLA:CPU vectorises a row whose length is a multiple of 4 (one AVX2 register of float64) and
+# handles the remainder element by element: segment rows of 10 cost as much as rows of 20. The
+# RHS therefore pads the segment rows to a multiple of 4 with zero-length "ghost" segments beyond
+# the knot (all their nodes at the knot): a ghost is slack (T = 0, pull exactly 0), its aero force
+# only reaches ghost nodes, whose accelerations are dropped, so the result is unchanged bit for
+# bit (tests/test_dynamics.py) and n = 10 runs 1.7x faster (benchmarks/README.md).
+ROW_MULTIPLE = 4
+
+
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     """dY/dt for one scenario and the diagnostics at (t, Y). Pure; no Python control flow on values.
 
     Written on separate x / y components with :func:`~balloonjax.fusion.materialize` at the values
-    several kernels share (cos/sin, segment geometry, tension and aero force, balloon forces): 3.2x
-    faster on CPU than the same equations on stacked 2-vectors (benchmarks/README.md).
+    several kernels share (cos/sin, segment geometry, tension and aero force, balloon forces), segment
+    rows padded to a multiple of :data:`ROW_MULTIPLE` (benchmarks/README.md).
     """
     p = m.params
     c = p.cable
+    n = c.n_segments
+    ghosts = -n % ROW_MULTIPLE
     rot = balloon.rotation(y.pitch_rad)
     knot_body, x_k, v_k, pivot, beta = _knot_kinematics(p, y, rot)
     zero = jnp.zeros((1,))
 
-    def full(free, knot):  # winch (0), free nodes, knot: (n+1,)
-        return jnp.concatenate([zero, free, knot[None]])
+    def full(free, knot):  # winch (0), free nodes, knot, ghost nodes at the knot: (n + 1 + ghosts,)
+        return jnp.concatenate([zero, free, jnp.broadcast_to(knot, (1 + ghosts,))])
 
     pos = (full(y.node_pos_m[0], x_k[0]), full(y.node_pos_m[1], x_k[1]))
     vel = (full(y.node_vel_m_s[0], v_k[0]), full(y.node_vel_m_s[1], v_k[1]))
     tension, pull, f_aero = _cable_loads(p, t, pos, vel)
     ax, ay = cable.node_accelerations(c, *pull, *f_aero)
+    ax, ay = ax[: n - 1], ay[: n - 1]  # free nodes 1..n-1 (drops the knot and the ghosts)
+    tension, pull, f_aero = tension[:n], (pull[0][:n], pull[1][:n]), (f_aero[0][:n], f_aero[1][:n])
     f_knot = cable.knot_force_n(*pull, *f_aero)
     (du, dv, dom), w_i = _balloon_accelerations(m, y, t, f_knot, knot_body, rot)
     dy = State(
@@ -199,7 +212,7 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     )
     anchor = jnp.stack(cable.winch_force_n(c, *pull, *f_aero))
     _, semi_b = aero.semi_axes_m(p.balloon)
-    lowest = jnp.minimum(jnp.min(pos[1][1:]), y.pos_m[1] - semi_b)
+    lowest = jnp.minimum(jnp.min(pos[1][1 : n + 1]), y.pos_m[1] - semi_b)
     diag = Diagnostics(
         main_tension_n=tension[-1],
         anchor_tension_n=jnp.sqrt(jnp.sum(anchor * anchor)),

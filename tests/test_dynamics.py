@@ -143,3 +143,29 @@ def test_float32_state_is_refused(full10):
     y32 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float32), y0)
     with pytest.raises(sm.SimulationError, match="float64"):
         sm.run(full10, _short_cfg(), y32)
+
+
+@pytest.mark.parametrize("n", [5, 10])
+def test_ghost_segments_change_nothing(monkeypatch, n):
+    # rows padded to a multiple of 4 with zero-length segments beyond the knot: bit-identical RHS and
+    # diagnostics (eager, so no fusion choice differs), and the same gradient
+    p = bj.full_system(n).replace(wind=bj.WindParams(speed_m_s=14.0, vertical_m_s=-2.0, start_s=0.0, ramp_s=0.5))
+    m = dynamics.prepare(p)
+    y = equilibrium.windless_state(p)
+    for k in range(3):  # a moving, non-equilibrium state
+        y, _ = integrate.rk4_step(dynamics.rhs_with_aux, 0.05 * k, y, m, 0.05)
+
+    def evaluate():
+        with jax.disable_jit():
+            out = dynamics.rhs_with_aux(0.2, y, m)
+        grad = jax.grad(lambda cd: jnp.sum(dynamics.rhs(0.2, y, dynamics.prepare(p.replace(
+            aero=dataclasses.replace(p.aero, cable_normal_cd=cd)))).node_vel_m_s))(1.1)
+        return jax.tree_util.tree_leaves(out), grad
+
+    assert -n % dynamics.ROW_MULTIPLE != 0  # these n do get ghosts
+    padded, g_padded = evaluate()
+    monkeypatch.setattr(dynamics, "ROW_MULTIPLE", 1)
+    plain, g_plain = evaluate()
+    for a, b in zip(padded, plain, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert np.isfinite(float(g_padded)) and float(g_padded) == pytest.approx(float(g_plain), rel=1e-13)
