@@ -161,7 +161,7 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
     return 8 * (frames + 64 * state)
 
 
-NOMINAL_US_PER_SCENARIO_STEP = 0.28  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md)
+NOMINAL_US_PER_SCENARIO_STEP = 0.20  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md)
 MAX_AUTO_CHUNK = 512  # per-scenario throughput flattens beyond ~256 on a 2-core CPU (benchmarks/)
 
 

@@ -257,19 +257,38 @@ def _in_child(fn, *args):
         return ex.submit(fn, *args).result()
 
 
+def _flops_per_cycle(info: str) -> tuple[int, str]:
+    """FP64 flops per cycle and core from /proc/cpuinfo: 2 FMA pipes x vector width x 2.
+
+    AVX-512: 32; AVX2 + FMA: 16, except AMD Zen 1 / Zen+ (family 23, model < 0x30), whose FP pipes
+    are 128 bits wide (a 256-bit op is split in two): 8; no FMA: 4.
+    """
+    flags = next((line for line in info.splitlines() if line.startswith("flags")), "")
+
+    def field(name):
+        return next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith(name)), "")
+
+    if "avx512f" in flags:
+        return 32, "AVX-512 FMA"
+    if "fma" not in flags:
+        return 4, "no FMA"
+    if field("vendor_id") == "AuthenticAMD" and field("cpu family") == "23" and int(field("model") or 0) < 0x30:
+        return 8, "AVX2 FMA on 128-bit pipes (Zen 1)"
+    return 16, "AVX2 FMA"
+
+
 def _cpu_peak_gflops() -> tuple[float, str]:
-    """Nominal FP64 peak: cores x clock x flops/cycle (FMA: 16 with AVX2, 32 with AVX-512)."""
+    """Nominal FP64 peak: cores x clock x flops/cycle (:func:`_flops_per_cycle`)."""
     info = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
     model = next(
         (line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")),
         platform.processor(),
     )
     mhz = [float(line.split(":", 1)[1]) for line in info.splitlines() if line.startswith("cpu MHz")]
-    flags = next((line for line in info.splitlines() if line.startswith("flags")), "")
-    per_cycle = 32 if "avx512f" in flags else 16 if "fma" in flags else 4
+    per_cycle, how = _flops_per_cycle(info)
     cores = os.cpu_count() or 1
     ghz = (max(mhz) if mhz else 2000.0) / 1000
-    return cores * ghz * per_cycle, f"{model}, {cores} cores x {ghz:.2f} GHz x {per_cycle} flop/cycle"
+    return cores * ghz * per_cycle, f"{model}, {cores} cores x {ghz:.2f} GHz x {per_cycle} flop/cycle ({how})"
 
 
 def main() -> int:
@@ -291,6 +310,7 @@ def main() -> int:
             cpu,
             b,
             saved["grid"],
+            saved.get("versus", []),
             saved.get("rev", "?"),
             saved.get("date", "?"),
         )
@@ -336,15 +356,23 @@ def main() -> int:
         r = _in_child(_jax_batched, 64, ns, 200, "balloonjax", 2)
         scaling_n.append((ns, r["run_s"] / (64 * 200) * 1e6, r["compile_s"], r["dt_s"]))
         print(f"  segments {ns:3d}: {scaling_n[-1][1]:.2f} us per scenario-step", flush=True)
+    versus = []  # balloonjax vs diffrax by batch size, one device each, side by side
+    for bb in [64, 256] if args.quick else [256, 512, 1024, 2048]:
+        us = [
+            _in_child(_jax_batched, bb, N_SEG, 200, eng, 2)["run_s"] / (bb * 200) * 1e6
+            for eng in ("diffrax", "balloonjax")
+        ]
+        versus.append((bb, us[0], us[1]))
+        print(f"  batch {bb:5d}: diffrax {us[0]:.2f}, balloonjax {us[1]:.2f} us per scenario-step", flush=True)
     grid = _in_child(_grid, 100 if args.quick else 1000, cores)
     print(f"  grid {grid['scenarios']} x {grid['duration_s']:g} s: {grid['wall_s']:.1f} s", flush=True)
     peak, cpu = _cpu_peak_gflops()
-    write_results(args.out, rows, scaling_b, scaling_n, peak, cpu, b, grid)
+    write_results(args.out, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus)
     print(f"wrote {args.out}")
     return 0
 
 
-def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, rev=None, date=None):
+def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, rev=None, date=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -395,6 +423,18 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, rev=None
             f"atol 1e-9, max step = dt) used {ivp['nfev_per_scenario']:.0f} RHS evaluations per scenario vs "
             f"{4 * STEPS} for RK4.",
             "",
+            "## balloonjax vs diffrax by batch size (one device each, 200 steps, side by side)",
+            "",
+            "| batch | diffrax us per scenario-step | balloonjax us per scenario-step | ratio |",
+            "|---|---|---|---|",
+        ]
+        + [f"| {bb} | {d:.2f} | {o:.2f} | {d / o:.2f}x |" for bb, d, o in versus]
+        + [
+            "",
+            "diffrax's own per-step work (its stage loop with the stacked stage derivatives, the solver state "
+            "and the dense-output data) grows with the batch faster than the RHS does, so the ratio grows with "
+            "the batch until balloonjax's working set leaves the L2 cache.",
+            "",
             "## A whole grid",
             "",
             f"`sweep.compute` on {grid['scenarios']} scenarios x {grid['duration_s']:g} s (n = 10, dt = 5 ms, "
@@ -423,9 +463,10 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, rev=None
             f"XLA cost analysis of one RHS evaluation (N = {N_SEG}): {flops:.0f} flops, {cost.get('transcendentals', float('nan')):.0f} "
             f"transcendentals, {cost.get('bytes accessed', float('nan')):.0f} bytes accessed. At {evals_per_s:.3g} RHS evaluations/s "
             f"(batch {b}, one device, so one core) that is {achieved:.2f} GFLOP/s: {100 * achieved / per_core:.1f} % of "
-            f"one core's nominal FP64 peak ({per_core:.0f} GFLOP/s; the machine's: {peak:.0f}). The time goes to "
-            "square roots and divisions (three and two per segment and stage), to memory traffic between XLA's "
-            "kernels and to per-kernel overhead, not to flops (benchmarks/README.md).",
+            f"one core's nominal FP64 peak ({per_core:.0f} GFLOP/s; the machine's: {peak:.0f}). The rest goes to "
+            "the two square roots and one division per segment and stage (on a 128-bit FP unit a vectorised "
+            "square root costs ~11x and a division ~6x a multiply) and to memory traffic between XLA's kernels "
+            "(benchmarks/README.md).",
             "",
         ]
     )
@@ -447,6 +488,7 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, rev=None
             "scaling_batch": scaling_b,
             "scaling_segments": scaling_n,
             "grid": grid,
+            "versus": versus,
             "batch": b,
             "rev": rev,
             "date": date,
