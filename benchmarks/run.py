@@ -46,6 +46,16 @@ def _problem(b):
     return p, equilibrium.polished_windless_state(p), _speeds(b)
 
 
+def _one_core():
+    """Pin this child to one core before JAX starts: a one-device row is then one core, as labelled.
+
+    Unpinned, XLA:CPU's thread pool also takes the second core for large kernels, which makes a
+    one-device batch of 512+ about 2x *slower* here (benchmarks/README.md).
+    """
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
 def _rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -63,6 +73,7 @@ def _result(run_s: float, b: int, tension, **extra) -> dict:
 
 
 def _numpy(batched: bool, b: int):
+    _one_core()
     import numpy as np
 
     sys.path.insert(0, str(HERE))
@@ -84,6 +95,7 @@ def _numpy(batched: bool, b: int):
 
 
 def _scipy(b: int):
+    _one_core()
     import numpy as np
     from scipy.integrate import solve_ivp
 
@@ -115,6 +127,8 @@ def _scipy(b: int):
 def _jax_batched(
     b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "balloonjax", repeat: int = 3, n_dev: int = 1
 ):
+    if n_dev == 1:
+        _one_core()
     import jax
 
     jax.config.update("jax_num_cpu_devices", n_dev)  # fresh child: before the backend starts
