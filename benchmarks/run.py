@@ -124,14 +124,10 @@ def _scipy(b: int):
     return _result(time.perf_counter() - t0, b, ten, nfev_per_scenario=nfev / b)
 
 
-def _jax_batched(
-    b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "balloonjax", repeat: int = 3, n_dev: int = 1
-):
-    if n_dev == 1:
-        _one_core()
+def _build(engine: str, b: int, n_seg: int, steps: int):
+    """Compile one engine's batched run (jax must already be configured): (compiled, speeds, compile
+    time, dt, devices, model_for, y0)."""
     import jax
-
-    jax.config.update("jax_num_cpu_devices", n_dev)  # fresh child: before the backend starts
     import jax.numpy as jnp
     import numpy as np
 
@@ -205,6 +201,22 @@ def _jax_batched(
     t0 = time.perf_counter()
     compiled = f.lower(speeds).compile()
     comp = time.perf_counter() - t0
+    return compiled, speeds, comp, dt, devs, model_for, y0
+
+
+def _jax_batched(
+    b: int, n_seg: int = N_SEG, steps: int = STEPS, engine: str = "balloonjax", repeat: int = 3, n_dev: int = 1
+):
+    if n_dev == 1:
+        _one_core()
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", n_dev)  # fresh child: before the backend starts
+    import jax.numpy as jnp
+
+    from balloonjax import dynamics
+
+    compiled, speeds, comp, dt, devs, model_for, y0 = _build(engine, b, n_seg, steps)
     out = compiled(speeds).block_until_ready()  # warm-up
     runs = []
     for _ in range(repeat):
@@ -229,6 +241,25 @@ def _jax_batched(
         cost = cost[0] if isinstance(cost, list) else cost
         res["rhs_cost"] = {k: float(v) for k, v in cost.items() if k in ("flops", "transcendentals", "bytes accessed")}
     return res
+
+
+def _versus(b: int, steps: int, rounds: int = 5) -> tuple[float, float]:
+    """diffrax and balloonjax compiled in ONE pinned child and timed in alternation (best of
+    ``rounds`` each), so a change in the machine's load hits both: us per scenario-step."""
+    _one_core()
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", 1)
+    built = {eng: _build(eng, b, N_SEG, steps) for eng in ("diffrax", "balloonjax")}
+    best = {eng: float("inf") for eng in built}
+    for eng, (compiled, speeds, *_) in built.items():
+        compiled(speeds).block_until_ready()  # warm-up
+    for _ in range(rounds):
+        for eng, (compiled, speeds, *_) in built.items():
+            t0 = time.perf_counter()
+            compiled(speeds).block_until_ready()
+            best[eng] = min(best[eng], time.perf_counter() - t0)
+    return tuple(best[eng] / (b * steps) * 1e6 for eng in ("diffrax", "balloonjax"))
 
 
 def _grid(n_scen: int, n_dev: int) -> dict:
@@ -372,10 +403,7 @@ def main() -> int:
         print(f"  segments {ns:3d}: {scaling_n[-1][1]:.2f} us per scenario-step", flush=True)
     versus = []  # balloonjax vs diffrax by batch size, one device each, side by side
     for bb in [64, 256] if args.quick else [256, 512, 1024, 2048]:
-        us = [
-            _in_child(_jax_batched, bb, N_SEG, 200, eng, 2)["run_s"] / (bb * 200) * 1e6
-            for eng in ("diffrax", "balloonjax")
-        ]
+        us = _in_child(_versus, bb, 200)
         versus.append((bb, us[0], us[1]))
         print(f"  batch {bb:5d}: diffrax {us[0]:.2f}, balloonjax {us[1]:.2f} us per scenario-step", flush=True)
     grid = _in_child(_grid, 100 if args.quick else 1000, cores)
@@ -431,13 +459,20 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
         [
             "",
             f"One device each: balloonjax vs numpy loop **{ref['scenario_steps_per_s'] / loop:.0f}x**, vs diffrax (vmapped, "
-            f"same RHS) **{ref['scenario_steps_per_s'] / dfx:.2f}x**. Batch split over {n_dev} CPU devices (what "
+            f"same RHS) **{ref['scenario_steps_per_s'] / dfx:.2f}x** in separate processes"
+            + (
+                f"; timed in alternation in one process (robust to the machine's load): **{versus[0][1] / versus[0][2]:.2f}x** "
+                f"at batch {versus[0][0]} to **{versus[-1][1] / versus[-1][2]:.2f}x** at batch {versus[-1][0]} (table below)"
+                if versus
+                else ""
+            )
+            + f". Batch split over {n_dev} CPU devices (what "
             f"`balloonjax sweep` does): balloonjax vs numpy loop **{ref_n / loop:.0f}x**, vs diffrax split the same way "
             f"**{ref_n / dfx_n:.2f}x**, vs single-device diffrax **{ref_n / dfx:.2f}x**. solve_ivp RK45 (rtol 1e-11, "
             f"atol 1e-9, max step = dt) used {ivp['nfev_per_scenario']:.0f} RHS evaluations per scenario vs "
             f"{4 * STEPS} for RK4.",
             "",
-            "## balloonjax vs diffrax by batch size (one device each, 200 steps, side by side)",
+            "## balloonjax vs diffrax by batch size (one core, both in one process, timed in alternation, 200 steps)",
             "",
             "| batch | diffrax us per scenario-step | balloonjax us per scenario-step | ratio |",
             "|---|---|---|---|",
