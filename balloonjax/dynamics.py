@@ -157,7 +157,8 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
 
 
 def _cable_loads(p: Params, t, pos, vel):
-    """Tension [N], pull T e and aero force (x, y) per segment [N] for nodes pos, vel ((x, y), (n+1,) each)."""
+    """Tension [N], pull T e and aero force (x, y) per segment [N] for nodes pos, vel ((x, y), one row
+    each: winch, free nodes, knot, ghost nodes)."""
     c = p.cable
     length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
     length, ex, ey = materialize(length, ex, ey)
@@ -231,11 +232,8 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
 
 def node_positions(p: Params, y: State) -> jnp.ndarray:
     """All cable node positions, winch (origin) to knot K: (n+1, 2) [m]."""
-    rot = balloon.rotation(y.pitch_rad)
-    last, _ = _last_free_node(y)
-    kx, ky, _, _ = balloon.knot_position(p.balloon, p.options, *rot.to_body(last[0] - y.pos_m[0], last[1] - y.pos_m[1]))
-    knot = y.pos_m + rot.apply(jnp.stack([kx, ky]))
-    return jnp.concatenate([jnp.zeros((2, 1)), y.node_pos_m, knot[:, None]], axis=1).T
+    _, x_k, _, _, _ = _knot_kinematics(p, y, balloon.rotation(y.pitch_rad))
+    return jnp.concatenate([jnp.zeros((2, 1)), y.node_pos_m, jnp.stack(x_k)[:, None]], axis=1).T
 
 
 def rhs(t, y: State, m: Model) -> State:

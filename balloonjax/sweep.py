@@ -162,7 +162,7 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
 
 
 NOMINAL_US_PER_SCENARIO_STEP = 0.20  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md)
-MAX_AUTO_CHUNK = 512  # per-scenario throughput flattens beyond ~256 on a 2-core CPU (benchmarks/)
+MAX_AUTO_CHUNK = 512  # per-scenario cost is flat from ~128 to 1024 per device, rises at 4096 (benchmarks/)
 
 
 def estimate(cfg: SweepConfig, size: int, n_devices: int = 1) -> tuple[float, float]:
