@@ -10,6 +10,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from balloonjax import vecmath
+from balloonjax.fusion import materialize
 from balloonjax.params import AeroParams, BalloonParams
 
 _TINY_V2 = 1e-24  # [m^2/s^2] below this the relative air speed is treated as zero
@@ -59,7 +60,9 @@ def steady_and_rate_loads(b: BalloonParams, aero: AeroParams, ua_m_s, va_m_s, om
     +x_b, C_l along +y_b (MODEL.md §3). Rate terms use the dimensional tail-strip form of eq 15
     (MODEL.md §4): no 1/V_a singularity.
     """
-    speed, alpha = speed_and_alpha(ua_m_s, va_m_s)
+    # materialised: fx, fy and m each end in their own kernel (dynamics), which would otherwise
+    # recompute |V_a| and atan2 (benchmarks/README.md)
+    speed, alpha = materialize(*speed_and_alpha(ua_m_s, va_m_s))
     cl, cd, cm = coefficients(aero, alpha)
     half_rho = 0.5 * b.rho_air_kg_m3
     q = half_rho * speed * speed

@@ -161,7 +161,7 @@ def _cable_loads(p: Params, t, pos, vel):
     each: winch, free nodes, knot, ghost nodes)."""
     c = p.cable
     length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
-    length, ex, ey = materialize(length, ex, ey)
+    ex, ey = materialize(ex, ey)  # the square root is a kernel of its own already (XLA keeps it apart)
     tension = materialize(cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension))
     wx, wy = wind.components(p.wind, t, 0.5 * (pos[1][1:] + pos[1][:-1]))
     f_aero = materialize(*cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey))
