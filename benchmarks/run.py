@@ -29,6 +29,10 @@ RAMP_S = 0.5
 
 
 BATCH = {"full": 256, "quick": 64}
+OURS = "balloonjax lax.scan, vmapped"
+DFX = "diffrax RK4 const. step, vmap(diffeqsolve)"
+DFX_B = "diffrax RK4 const. step, one solve of the batched state (RHS vmapped)"
+SPLIT = "batch split over"
 
 
 def _speeds(b):
@@ -124,6 +128,45 @@ def _scipy(b: int):
     return _result(time.perf_counter() - t0, b, ten, nfev_per_scenario=nfev / b)
 
 
+def _diffrax_solver(dt: float, steps: int):
+    """``solve(rhs, y0, args) -> y(steps dt)``: diffeqsolve with classic RK4 at a constant step."""
+    import diffrax
+    import numpy as np
+
+    class RK4(diffrax.AbstractERK):
+        """Classic RK4 (diffrax ships no solver of that name): its Butcher tableau."""
+
+        tableau = diffrax.ButcherTableau(
+            c=np.array([0.5, 0.5, 1.0]),
+            b_sol=np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6]),
+            b_error=np.zeros(4),
+            a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
+        )
+        interpolation_cls = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
+
+        def order(self, terms):
+            return 4
+
+    def solve(rhs, y0, args):
+        import jax
+
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(rhs),
+            RK4(),
+            0.0,
+            steps * dt,
+            dt,
+            y0,
+            args=args,
+            stepsize_controller=diffrax.ConstantStepSize(),
+            saveat=diffrax.SaveAt(t1=True),
+            max_steps=steps + 1,
+        )
+        return jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
+
+    return solve
+
+
 def _build(engine: str, b: int, n_seg: int, steps: int):
     """Compile one engine's batched run (jax must already be configured): (compiled, speeds, compile
     time, dt, devices, model_for, y0)."""
@@ -144,6 +187,8 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
     def model_for(u):
         return dynamics.prepare(p.replace(wind=bj.WindParams(speed_m_s=u, start_s=0.0, ramp_s=RAMP_S)))
 
+    devs = devices.batch_devices() if jax.default_backend() == "cpu" else jax.local_devices()[:1]
+    (speeds,) = devices.shard_batch([speeds], devs)  # n_dev > 1: the batch split over CPU cores
     if engine == "balloonjax":
 
         def one(u):
@@ -159,45 +204,30 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
                 acc0=jnp.zeros(()),
             )
             return dynamics.rhs_with_aux(steps * dt, y, m)[1].main_tension_n
+
+        f = jax.jit(jax.vmap(one))
     else:
-        import diffrax
-        import numpy as np
+        solve = _diffrax_solver(dt, steps)
+        if engine == "diffrax":  # vmap(diffeqsolve): diffrax's documented way to batch
 
-        class RK4(diffrax.AbstractERK):
-            """Classic RK4 (diffrax ships no solver of that name): its Butcher tableau."""
+            def one(u):
+                m = model_for(u)
+                yf = solve(lambda t, y, args: dynamics.rhs(t, y, args), y0, m)
+                return dynamics.rhs_with_aux(steps * dt, yf, m)[1].main_tension_n
 
-            tableau = diffrax.ButcherTableau(
-                c=np.array([0.5, 0.5, 1.0]),
-                b_sol=np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6]),
-                b_error=np.zeros(4),
-                a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
-            )
-            interpolation_cls = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
+            f = jax.jit(jax.vmap(one))
+        else:  # "diffrax-batched": ONE solve whose state is the whole batch, the RHS vmapped inside
 
-            def order(self, terms):
-                return 4
+            def batch(us):
+                ms = jax.vmap(model_for)(us)
+                yb = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, us.shape + a.shape), y0)
+                if len(devs) > 1:  # the batched state split like the winds
+                    yb = jax.lax.with_sharding_constraint(yb, speeds.sharding)
+                vrhs = jax.vmap(dynamics.rhs, in_axes=(None, 0, 0))
+                yf = solve(vrhs, yb, ms)
+                return jax.vmap(lambda y, m: dynamics.rhs_with_aux(steps * dt, y, m)[1].main_tension_n)(yf, ms)
 
-        def one(u):
-            m = model_for(u)
-            term = diffrax.ODETerm(lambda t, y, args: dynamics.rhs(t, y, args))
-            sol = diffrax.diffeqsolve(
-                term,
-                RK4(),
-                0.0,
-                steps * dt,
-                dt,
-                y0,
-                args=m,
-                stepsize_controller=diffrax.ConstantStepSize(),
-                saveat=diffrax.SaveAt(t1=True),
-                max_steps=steps + 1,
-            )
-            yf = jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
-            return dynamics.rhs_with_aux(steps * dt, yf, m)[1].main_tension_n
-
-    f = jax.jit(jax.vmap(one))
-    devs = devices.batch_devices() if jax.default_backend() == "cpu" else jax.local_devices()[:1]
-    (speeds,) = devices.shard_batch([speeds], devs)  # n_dev > 1: the batch split over CPU cores
+            f = jax.jit(batch)
     t0 = time.perf_counter()
     compiled = f.lower(speeds).compile()
     comp = time.perf_counter() - t0
@@ -243,14 +273,18 @@ def _jax_batched(
     return res
 
 
-def _versus(b: int, steps: int, rounds: int = 5) -> tuple[float, float]:
-    """diffrax and balloonjax compiled in ONE pinned child and timed in alternation (best of
-    ``rounds`` each), so a change in the machine's load hits both: us per scenario-step."""
+VERSUS = ("diffrax", "diffrax-batched", "balloonjax")
+
+
+def _versus(b: int, steps: int, rounds: int = 5) -> tuple[float, ...]:
+    """Both diffrax forms and balloonjax compiled in ONE pinned child and timed in alternation (best
+    of ``rounds`` each), so a change in the machine's load hits all three: us per scenario-step, in
+    the order of :data:`VERSUS`."""
     _one_core()
     import jax
 
     jax.config.update("jax_num_cpu_devices", 1)
-    built = {eng: _build(eng, b, N_SEG, steps) for eng in ("diffrax", "balloonjax")}
+    built = {eng: _build(eng, b, N_SEG, steps) for eng in VERSUS}
     best = {eng: float("inf") for eng in built}
     for eng, (compiled, speeds, *_) in built.items():
         compiled(speeds).block_until_ready()  # warm-up
@@ -259,7 +293,7 @@ def _versus(b: int, steps: int, rounds: int = 5) -> tuple[float, float]:
             t0 = time.perf_counter()
             compiled(speeds).block_until_ready()
             best[eng] = min(best[eng], time.perf_counter() - t0)
-    return tuple(best[eng] / (b * steps) * 1e6 for eng in ("diffrax", "balloonjax"))
+    return tuple(best[eng] / (b * steps) * 1e6 for eng in VERSUS)
 
 
 def _grid(n_scen: int, n_dev: int) -> dict:
@@ -372,10 +406,12 @@ def main() -> int:
         ("numpy loop (per scenario)", _numpy, (False, b_loop)),
         ("numpy batch-vectorised", _numpy, (True, b)),
         ("scipy solve_ivp RK45 (per scenario)", _scipy, (b_ivp,)),
-        ("diffrax RK4 const. step, vmapped", _jax_batched, (b, N_SEG, STEPS, "diffrax")),
-        ("balloonjax lax.scan, vmapped", _jax_batched, (b, N_SEG, STEPS, "balloonjax")),
-        (f"diffrax, batch split over {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "diffrax", 3, cores)),
-        (f"balloonjax, batch split over {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "balloonjax", 3, cores)),
+        (DFX, _jax_batched, (b, N_SEG, STEPS, "diffrax")),
+        (DFX_B, _jax_batched, (b, N_SEG, STEPS, "diffrax-batched")),
+        (OURS, _jax_batched, (b, N_SEG, STEPS, "balloonjax")),
+        (f"{DFX}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "diffrax", 3, cores)),
+        (f"{DFX_B}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "diffrax-batched", 3, cores)),
+        (f"{OURS}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "balloonjax", 3, cores)),
     ]:
         r = _in_child(fn, *arg)
         r["scenario_steps_per_s"] = r["scenarios"] * r["steps"] / r["run_s"]
@@ -386,7 +422,7 @@ def main() -> int:
             f"rss {r['rss_mb']:.0f} MB",
             flush=True,
         )
-    ref = rows["balloonjax lax.scan, vmapped"]
+    ref = rows[OURS]
     for r in rows.values():
         n = len(r["tension"])
         dev = max(abs(a - c) / abs(c) for a, c in zip(r["tension"], ref["tension"][:n], strict=True))
@@ -404,8 +440,8 @@ def main() -> int:
     versus = []  # balloonjax vs diffrax by batch size, one device each, side by side
     for bb in [64, 256] if args.quick else [256, 512, 1024, 2048]:
         us = _in_child(_versus, bb, 200)
-        versus.append((bb, us[0], us[1]))
-        print(f"  batch {bb:5d}: diffrax {us[0]:.2f}, balloonjax {us[1]:.2f} us per scenario-step", flush=True)
+        versus.append((bb, *us))
+        print(f"  batch {bb:5d}: " + ", ".join(f"{e} {u:.2f}" for e, u in zip(VERSUS, us)) + " us per scenario-step", flush=True)
     grid = _in_child(_grid, 100 if args.quick else 1000, cores)
     print(f"  grid {grid['scenarios']} x {grid['duration_s']:g} s: {grid['wall_s']:.1f} s", flush=True)
     peak, cpu = _cpu_peak_gflops()
@@ -420,17 +456,22 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ref = rows["balloonjax lax.scan, vmapped"]
+    ref = rows[OURS]
     loop = rows["numpy loop (per scenario)"]["scenario_steps_per_s"]
-    dfx = rows["diffrax RK4 const. step, vmapped"]["scenario_steps_per_s"]
-    multi = [r for name, r in rows.items() if "split over" in name]
-    n_dev = multi[-1]["n_devices"] if multi else 1
-    dfx_n, ref_n = (multi[0]["scenario_steps_per_s"], multi[1]["scenario_steps_per_s"]) if multi else (dfx, ref)
+    rate = {name: r["scenario_steps_per_s"] for name, r in rows.items()}
+    split = {name.split(f", {SPLIT}")[0]: r for name, r in rows.items() if SPLIT in name}
+    n_dev = split[OURS]["n_devices"] if OURS in split else 1
+    rate_n = {name: r["scenario_steps_per_s"] for name, r in split.items()}
     cost = ref.get("rhs_cost", {})
     flops = cost.get("flops", float("nan"))
     evals_per_s = 4 * ref["scenario_steps_per_s"]
     per_core = peak / (os.cpu_count() or 1)
     achieved = flops * evals_per_s / 1e9
+    # both diffrax forms call the same RHS: a faster RHS speeds them up as well. With the RHS at this
+    # core's FP64 peak (r_min per scenario-step) the ratio cannot exceed (r_min + D) / r_min, where D is
+    # diffrax's own per-step work (its time minus balloonjax's) in the side-by-side timing.
+    r_min = 4 * flops / (per_core * 1e3)  # us per scenario-step
+    bound = [(v[0], (r_min + v[1] - v[3]) / r_min, (r_min + v[2] - v[3]) / r_min) for v in versus]
     if rev is None:
         try:
             rev = subprocess.run(
@@ -458,31 +499,40 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
     lines += (
         [
             "",
-            f"One device each: balloonjax vs numpy loop **{ref['scenario_steps_per_s'] / loop:.0f}x**, vs diffrax (vmapped, "
-            f"same RHS) **{ref['scenario_steps_per_s'] / dfx:.2f}x** in separate processes"
+            f"One device (one core) each: balloonjax vs numpy loop **{rate[OURS] / loop:.0f}x**; vs diffrax on the same "
+            f"RHS **{rate[OURS] / rate[DFX]:.2f}x** against vmap(diffeqsolve), the batching diffrax documents, and "
+            f"**{rate[OURS] / rate[DFX_B]:.2f}x** against one diffeqsolve of the whole batch as one state with the RHS "
+            "vmapped inside (possible here because every scenario shares the time grid; diffrax then runs one "
+            "unbatched loop instead of a vmapped while loop)"
             + (
-                f"; timed in alternation in one process (robust to the machine's load): **{versus[0][1] / versus[0][2]:.2f}x** "
-                f"at batch {versus[0][0]} to **{versus[-1][1] / versus[-1][2]:.2f}x** at batch {versus[-1][0]} (table below)"
-                if versus
+                f". Batch split over {n_dev} CPU devices (what `balloonjax sweep` does): balloonjax vs numpy loop "
+                f"**{rate_n[OURS] / loop:.0f}x**, vs the two diffrax forms split the same way "
+                f"**{rate_n[OURS] / rate_n[DFX]:.2f}x** and **{rate_n[OURS] / rate_n[DFX_B]:.2f}x**"
+                if OURS in rate_n
                 else ""
             )
-            + f". Batch split over {n_dev} CPU devices (what "
-            f"`balloonjax sweep` does): balloonjax vs numpy loop **{ref_n / loop:.0f}x**, vs diffrax split the same way "
-            f"**{ref_n / dfx_n:.2f}x**, vs single-device diffrax **{ref_n / dfx:.2f}x**. solve_ivp RK45 (rtol 1e-11, "
-            f"atol 1e-9, max step = dt) used {ivp['nfev_per_scenario']:.0f} RHS evaluations per scenario vs "
-            f"{4 * STEPS} for RK4.",
+            + f". solve_ivp RK45 (rtol 1e-11, atol 1e-9, max step = dt) used {ivp['nfev_per_scenario']:.0f} RHS "
+            f"evaluations per scenario vs {4 * STEPS} for RK4.",
             "",
-            "## balloonjax vs diffrax by batch size (one core, both in one process, timed in alternation, 200 steps)",
+            "## balloonjax vs diffrax by batch size (one core, all three in one process, timed in alternation, 200 steps)",
             "",
-            "| batch | diffrax us per scenario-step | balloonjax us per scenario-step | ratio |",
-            "|---|---|---|---|",
+            "us per scenario-step; the ratios are diffrax's time over balloonjax's. The bound columns: the largest "
+            "ratio possible if the shared RHS ran at this core's FP64 peak "
+            f"({r_min:.2f} us per scenario-step for {flops:.0f} flops x 4 stages), given diffrax's own per-step work.",
+            "",
+            "| batch | vmap(diffeqsolve) | batched-state solve | balloonjax | ratio vs vmap(diffeqsolve) | ratio vs batched-state | bound vs vmap(diffeqsolve) | bound vs batched-state |",
+            "|---|---|---|---|---|---|---|---|",
         ]
-        + [f"| {bb} | {d:.2f} | {o:.2f} | {d / o:.2f}x |" for bb, d, o in versus]
+        + [
+            f"| {v[0]} | {v[1]:.2f} | {v[2]:.2f} | {v[3]:.2f} | {v[1] / v[3]:.2f}x | {v[2] / v[3]:.2f}x | {bv:.1f}x | {bb_:.1f}x |"
+            for v, (_, bv, bb_) in zip(versus, bound, strict=True)
+        ]
         + [
             "",
-            "diffrax's own per-step work (its stage loop with the stacked stage derivatives, the solver state "
-            "and the dense-output data) grows with the batch faster than the RHS does, so the ratio grows with "
-            "the batch until balloonjax's working set leaves the L2 cache.",
+            "vmap(diffeqsolve) turns diffrax's step loop into a vmapped while loop that carries and selects its "
+            "whole solver state (stacked stage derivatives, dense-output data) per scenario; that work grows with "
+            "the batch faster than the RHS does, so its ratio grows with the batch. The batched-state solve keeps "
+            "one loop for the whole batch and pays its bookkeeping once per step.",
             "",
             "## A whole grid",
             "",
@@ -514,8 +564,9 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
             f"(batch {b}, one device, so one core) that is {achieved:.2f} GFLOP/s: {100 * achieved / per_core:.1f} % of "
             f"one core's nominal FP64 peak ({per_core:.0f} GFLOP/s; the machine's: {peak:.0f}). The rest goes to "
             "the two square roots and one division per segment and stage (on a 128-bit FP unit a vectorised "
-            "square root costs ~11x and a division ~6x a multiply) and to memory traffic between XLA's kernels "
-            "(benchmarks/README.md).",
+            "square root costs ~11x and a division ~6x a multiply) and to the loads and stores between XLA's "
+            "kernels: each kernel reads its operands and writes its result through the core's load/store ports "
+            "(L1-resident or not: the cost per scenario is the same from batch 32 to 512, benchmarks/README.md).",
             "",
         ]
     )
