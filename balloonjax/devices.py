@@ -11,7 +11,13 @@ from __future__ import annotations
 import os
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+
+BLOCK_PER_DEVICE = 256
+"""Scenarios vmapped at once on one device. A block of 256 keeps each (256, n) float64 kernel
+operand in the core's L1/L2 cache; vmapping 1024 at once costs 1.3x more per scenario-step, 4096
+2.6x (benchmarks/README.md). Larger batches run as a loop over blocks inside the compiled call."""
 
 
 def cpu_cores() -> int:
@@ -40,10 +46,43 @@ def batch_devices(limit: int | None = None) -> list:
     return devs[: max(1, limit)] if limit is not None else devs
 
 
+def _mesh(devices) -> jax.sharding.Mesh:
+    return jax.sharding.Mesh(np.asarray(devices), ("scenario",))
+
+
+def blocked_vmap(f, devices=None, block: int = BLOCK_PER_DEVICE):
+    """``jax.vmap(f)`` over axis 0 of every argument, split over ``devices`` (``shard_map``, each device
+    one equal share) and, on each device, vmapped ``block`` scenarios at a time: a ``lax.map`` over
+    blocks inside the same compiled call (the share padded by repeating its last scenario, the padding
+    dropped from the result). Results equal ``jax.vmap(f)``'s to rounding (XLA may contract a block's
+    arithmetic differently, ~1e-13 relative); the cache traffic is what differs. The batch length must be a multiple of the device count (see :func:`shard_batch`)."""
+    if block < 1:
+        raise ValueError(f"block = {block!r}: must be a positive number of scenarios")
+
+    def local(*args):  # one device's share of the batch
+        per = args[0].shape[0]
+        n_blocks = -(-per // block)
+        if n_blocks == 1:
+            return jax.vmap(f)(*args)
+        sub = -(-per // n_blocks)  # equal blocks, less padding than blocks of exactly ``block``
+        blocks = [
+            jnp.concatenate([a, jnp.repeat(a[-1:], n_blocks * sub - per, axis=0)]).reshape(n_blocks, sub, *a.shape[1:])
+            for a in args
+        ]
+        out = jax.lax.map(lambda xs: jax.vmap(f)(*xs), blocks)
+        return jax.tree_util.tree_map(lambda o: o.reshape(n_blocks * sub, *o.shape[2:])[:per], out)
+
+    if devices is None or len(devices) == 1:
+        return local
+    spec = jax.sharding.PartitionSpec("scenario")
+    # check_vma off: the scans inside start from device-invariant carries (zeros, the shared start
+    # state) that become per-device values, which the check would reject
+    return jax.shard_map(local, mesh=_mesh(devices), in_specs=spec, out_specs=spec, check_vma=False)
+
+
 def shard_batch(arrays, devices):
     """Place 1-D batch arrays split along axis 0 over ``devices`` (length a multiple of their count)."""
     if len(devices) == 1:
         return [jax.device_put(a, devices[0]) for a in arrays]
-    mesh = jax.sharding.Mesh(np.asarray(devices), ("scenario",))
-    spec = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("scenario"))
+    spec = jax.sharding.NamedSharding(_mesh(devices), jax.sharding.PartitionSpec("scenario"))
     return [jax.device_put(a, spec) for a in arrays]

@@ -143,14 +143,13 @@ def scenario_metrics(cfg: SweepConfig, y0: dynamics.State, speed, ramp, vertical
     return metrics, history, dynamics.node_positions(p, y_final)
 
 
-def batched_runner(cfg: SweepConfig):
-    """``jit(vmap(scenario_metrics))`` over (speed, ramp, vertical) with a shared start state."""
+def batched_runner(cfg: SweepConfig, devices=None):
+    """``jit(vmap(scenario_metrics))`` over (speed, ramp, vertical) with a shared start state, split
+    over ``devices`` and vmapped in cache-sized blocks on each (:func:`balloonjax.devices.blocked_vmap`)."""
+    from balloonjax.devices import blocked_vmap
+
     y0 = equilibrium.polished_windless_state(cfg.params)
-
-    def run(speed, ramp, vertical):
-        return jax.vmap(lambda a, b, c: scenario_metrics(cfg, y0, a, b, c))(speed, ramp, vertical)
-
-    return jax.jit(run)
+    return jax.jit(blocked_vmap(lambda a, b, c: scenario_metrics(cfg, y0, a, b, c), devices))
 
 
 def bytes_per_scenario(cfg: SweepConfig) -> int:
@@ -162,7 +161,7 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
 
 
 NOMINAL_US_PER_SCENARIO_STEP = 0.20  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md)
-MAX_AUTO_CHUNK = 512  # per-scenario cost is flat from ~128 to 1024 per device, rises at 4096 (benchmarks/)
+MAX_AUTO_CHUNK = 512  # for progress and checkpoints: the cost per scenario is flat in the chunk (devices.BLOCK_PER_DEVICE)
 
 
 def estimate(cfg: SweepConfig, size: int, n_devices: int = 1) -> tuple[float, float]:
@@ -314,7 +313,7 @@ def compute(
                     f"chunks saved in {out_dir}; run the same command again to resume"
                 )
             if runner is None:
-                runner = batched_runner(cfg)
+                runner = batched_runner(cfg, devs)
             block = rows[lo:hi]
             pad = np.concatenate([block, np.repeat(block[-1:], padded - len(block), axis=0)])
             out = _flatten(*runner(*shard_batch([pad[:, k] for k in range(3)], devs)))

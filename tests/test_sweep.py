@@ -108,7 +108,7 @@ def test_run_sweep_dataset_labels_and_risk(cfg, flat):
 
 
 def test_unknown_is_never_safe(cfg, flat):
-    ds = risk.classify(sweep.to_dataset(cfg, flat), cfg.risk)
+    ds = risk.classify(sweep.to_dataset(cfg, flat), cfg.risk).copy(deep=True)  # the fixture stays as run
     ds["status"][0, 0, 0] = 1  # pretend a NaN run
     out = risk.classify(ds, cfg.risk)
     assert out["risk_class"].values[0, 0, 0] == 3
@@ -215,3 +215,17 @@ def test_estimate_before_compiling(cfg):
     m4, t4 = sweep.estimate(cfg, 4)
     assert m4 == pytest.approx(4 * m1) and t4 == t1 > 0
     assert sweep.chunk_size(cfg) <= min(cfg.n_scenarios, sweep.MAX_AUTO_CHUNK)
+
+
+def test_cache_blocks_change_nothing(cfg, flat):
+    # the sweep vmaps at most devices.BLOCK_PER_DEVICE scenarios at once per device; blocks of 2
+    # (3 per device: one padded block) give the same metrics as the plain vmap of each chunk
+    from balloonjax import devices
+
+    devs = devices.batch_devices()
+    y0 = equilibrium.polished_windless_state(cfg.params)
+    run = jax.jit(devices.blocked_vmap(lambda a, b, c: sweep.scenario_metrics(cfg, y0, a, b, c)[0], devs, block=2))
+    g = sweep.grid(cfg)[:6]
+    got = run(*devices.shard_batch([g[:, k] for k in range(3)], devs))
+    for k, v in got.items():
+        np.testing.assert_allclose(np.asarray(v), flat[f"m_{k}"][:6], rtol=1e-10, atol=1e-9, err_msg=k)
