@@ -205,7 +205,7 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
             )
             return dynamics.rhs_with_aux(steps * dt, y, m)[1].main_tension_n
 
-        f = jax.jit(jax.vmap(one))
+        f = jax.jit(devices.blocked_vmap(one, devs))  # as the sweep runs it
     else:
         solve = _diffrax_solver(dt, steps)
         if engine == "diffrax":  # vmap(diffeqsolve): diffrax's documented way to batch
@@ -339,7 +339,8 @@ def _in_child(fn, *args):
 def _flops_per_cycle(info: str) -> tuple[int, str]:
     """FP64 flops per cycle and core from /proc/cpuinfo: 2 FMA pipes x vector width x 2.
 
-    AVX-512: 32; AVX2 + FMA: 16, except AMD Zen 1 / Zen+ (family 23, model < 0x30), whose FP pipes
+    AVX2 + FMA: 16, also on AVX-512 CPUs: XLA:CPU compiles for 256-bit vectors there
+    ("prefer-vector-width"="256" in its LLVM IR), so 32 is out of its reach; except AMD Zen 1 / Zen+ (family 23, model < 0x30), whose FP pipes
     are 128 bits wide (a 256-bit op is split in two): 8; no FMA: 4.
     """
     flags = next((line for line in info.splitlines() if line.startswith("flags")), "")
@@ -348,7 +349,7 @@ def _flops_per_cycle(info: str) -> tuple[int, str]:
         return next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith(name)), "")
 
     if "avx512f" in flags:
-        return 32, "AVX-512 FMA"
+        return 16, "AVX-512 CPU, XLA emits 256-bit FMA"
     if "fma" not in flags:
         return 4, "no FMA"
     if field("vendor_id") == "AuthenticAMD" and field("cpu family") == "23" and int(field("model") or 0) < 0x30:
@@ -530,9 +531,13 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
         + [
             "",
             "vmap(diffeqsolve) turns diffrax's step loop into a vmapped while loop that carries and selects its "
-            "whole solver state (stacked stage derivatives, dense-output data) per scenario; that work grows with "
-            "the batch faster than the RHS does, so its ratio grows with the batch. The batched-state solve keeps "
-            "one loop for the whole batch and pays its bookkeeping once per step.",
+            "whole solver state (stacked stage derivatives, dense-output data) per scenario; the batched-state solve "
+            "keeps one loop for the whole batch and pays its bookkeeping once per step. balloonjax vmaps at most "
+            "256 scenarios at once per device (`devices.blocked_vmap`: a loop over cache-sized blocks inside the "
+            "compiled call), so its cost per scenario-step is flat in the batch "
+            f"({versus[0][3]:.2f} at {versus[0][0]}, {versus[-1][3]:.2f} at {versus[-1][0]}); diffrax's vmapped "
+            f"state is not blocked and its cost grows ({versus[0][1]:.2f} -> {versus[-1][1]:.2f} and "
+            f"{versus[0][2]:.2f} -> {versus[-1][2]:.2f}).",
             "",
             "## A whole grid",
             "",
@@ -563,10 +568,12 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
             f"transcendentals, {cost.get('bytes accessed', float('nan')):.0f} bytes accessed. At {evals_per_s:.3g} RHS evaluations/s "
             f"(batch {b}, one device, so one core) that is {achieved:.2f} GFLOP/s: {100 * achieved / per_core:.1f} % of "
             f"one core's nominal FP64 peak ({per_core:.0f} GFLOP/s; the machine's: {peak:.0f}). The rest goes to "
-            "the two square roots and one division per segment and stage (on a 128-bit FP unit a vectorised "
-            "square root costs ~11x and a division ~6x a multiply) and to the loads and stores between XLA's "
-            "kernels: each kernel reads its operands and writes its result through the core's load/store ports "
-            "(L1-resident or not: the cost per scenario is the same from batch 32 to 512, benchmarks/README.md).",
+            "the two square roots and one division per segment and stage (not pipelined like a multiply: several "
+            "cycles per vector) and to the loads and stores between XLA's kernels: each of the ~180 kernels per "
+            "step reads its operands and writes its result, ~60 array reads and 17 writes per segment and stage "
+            "against ~90 flops, so the core's load/store ports and the cache, not its FMA units, set the pace "
+            "(vmapping 1024 or 4096 scenarios at once instead of blocks of 256 costs 1.3x and 2.6x more per "
+            "scenario-step: benchmarks/README.md).",
             "",
         ]
     )
