@@ -1,8 +1,8 @@
 """Which devices a batch runs on: every CPU core as its own XLA device, the batch split across them.
 
 XLA runs one scenario batch's kernels on one thread; on an n-core CPU the grid is faster when
-the batch is sharded over n CPU devices (one compiled SPMD program, each device a thread): 2.0x
-on 2 cores (benchmarks/RESULTS.md). JAX decides the CPU device count when its backend starts,
+the batch is sharded over n CPU devices (``shard_map``: one compiled program, each device a thread):
+1.9x on 2 cores (benchmarks/RESULTS.md). JAX decides the CPU device count when its backend starts,
 so :func:`use_cpu_cores` must run before the first computation; the CLI calls it first thing.
 """
 

@@ -160,7 +160,7 @@ def bytes_per_scenario(cfg: SweepConfig) -> int:
     return 8 * (frames + 64 * state)
 
 
-NOMINAL_US_PER_SCENARIO_STEP = 0.20  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md)
+NOMINAL_US_PER_SCENARIO_STEP = 0.11  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md, Xeon 2.6 GHz)
 MAX_AUTO_CHUNK = 512  # for progress and checkpoints: the cost per scenario is flat in the chunk (devices.BLOCK_PER_DEVICE)
 
 
