@@ -50,12 +50,18 @@ def _mesh(devices) -> jax.sharding.Mesh:
     return jax.sharding.Mesh(np.asarray(devices), ("scenario",))
 
 
-def blocked_vmap(f, devices=None, block: int = BLOCK_PER_DEVICE):
+def blocked_vmap(f, devices=None, block: int | None = None):
     """``jax.vmap(f)`` over axis 0 of every argument, split over ``devices`` (``shard_map``, each device
     one equal share) and, on each device, vmapped ``block`` scenarios at a time: a ``lax.map`` over
     blocks inside the same compiled call (the share padded by repeating its last scenario, the padding
     dropped from the result). Results equal ``jax.vmap(f)``'s to rounding (XLA may contract a block's
-    arithmetic differently, ~1e-13 relative); the cache traffic is what differs. The batch length must be a multiple of the device count (see :func:`shard_batch`)."""
+    arithmetic differently, ~1e-13 relative); the cache traffic is what differs. The batch length
+    must be a multiple of the device count (see :func:`shard_batch`). ``block`` defaults to
+    :data:`BLOCK_PER_DEVICE` on CPU devices and to no blocking elsewhere (a GPU wants the whole batch
+    at once)."""
+    if block is None:
+        platform = devices[0].platform if devices else jax.default_backend()
+        block = BLOCK_PER_DEVICE if platform == "cpu" else 2**62
     if block < 1:
         raise ValueError(f"block = {block!r}: must be a positive number of scenarios")
 

@@ -331,6 +331,12 @@ def _grid(n_scen: int, n_dev: int) -> dict:
     }
 
 
+def _backend() -> str:
+    import jax
+
+    return jax.default_backend()
+
+
 def _in_child(fn, *args):
     with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as ex:
         return ex.submit(fn, *args).result()
@@ -340,8 +346,9 @@ def _flops_per_cycle(info: str) -> tuple[int, str]:
     """FP64 flops per cycle and core from /proc/cpuinfo: 2 FMA pipes x vector width x 2.
 
     AVX2 + FMA: 16, also on AVX-512 CPUs: XLA:CPU compiles for 256-bit vectors there
-    ("prefer-vector-width"="256" in its LLVM IR), so 32 is out of its reach; except AMD Zen 1 / Zen+ (family 23, model < 0x30), whose FP pipes
-    are 128 bits wide (a 256-bit op is split in two): 8; no FMA: 4.
+    ("prefer-vector-width"="256" in its LLVM IR), so 32 is out of its reach; except AMD Zen 1 / Zen+
+    (family 23, model < 0x30), whose FP pipes are 128 bits wide (a 256-bit op is split in two): 8;
+    no FMA: 4.
     """
     flags = next((line for line in info.splitlines() if line.startswith("flags")), "")
 
@@ -401,6 +408,7 @@ def main() -> int:
     from balloonjax.devices import cpu_cores
 
     cores = cpu_cores()
+    on_cpu = _in_child(_backend) == "cpu"  # the parent never starts a backend (a GPU's memory stays free)
     rows = {}
     print(f"engines on the same problem: full system, N = {N_SEG}, dt = {DT} s, {STEPS} steps; batch {b}", flush=True)
     for name, fn, arg in [
@@ -410,9 +418,10 @@ def main() -> int:
         (DFX, _jax_batched, (b, N_SEG, STEPS, "diffrax")),
         (DFX_B, _jax_batched, (b, N_SEG, STEPS, "diffrax-batched")),
         (OURS, _jax_batched, (b, N_SEG, STEPS, "balloonjax")),
-        (f"{DFX}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "diffrax", 3, cores)),
-        (f"{DFX_B}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "diffrax-batched", 3, cores)),
-        (f"{OURS}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, "balloonjax", 3, cores)),
+    ] + [
+        (f"{name}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, engine, 3, cores))
+        for name, engine in ((DFX, "diffrax"), (DFX_B, "diffrax-batched"), (OURS, "balloonjax"))
+        if on_cpu and cores > 1
     ]:
         r = _in_child(fn, *arg)
         r["scenario_steps_per_s"] = r["scenarios"] * r["steps"] / r["run_s"]
@@ -471,6 +480,9 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
     # both diffrax forms call the same RHS: a faster RHS speeds them up as well. With the RHS at this
     # core's FP64 peak (r_min per scenario-step) the ratio cannot exceed (r_min + D) / r_min, where D is
     # diffrax's own per-step work (its time minus balloonjax's) in the side-by-side timing.
+    on_cpu = ref.get("device", "cpu") == "cpu"
+    if not on_cpu:  # a CPU's peak says nothing of a GPU's
+        per_core = float("nan")
     r_min = 4 * flops / (per_core * 1e3)  # us per scenario-step
     bound = [(v[0], (r_min + v[1] - v[3]) / r_min, (r_min + v[2] - v[3]) / r_min) for v in versus]
     if rev is None:
@@ -500,7 +512,7 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
     lines += (
         [
             "",
-            f"One device (one core) each: balloonjax vs numpy loop **{rate[OURS] / loop:.0f}x**; vs diffrax on the same "
+            f"One device ({'one core' if on_cpu else ref['device']}) each: balloonjax vs numpy loop **{rate[OURS] / loop:.0f}x**; vs diffrax on the same "
             f"RHS **{rate[OURS] / rate[DFX]:.2f}x** against vmap(diffeqsolve), the batching diffrax documents, and "
             f"**{rate[OURS] / rate[DFX_B]:.2f}x** against one diffeqsolve of the whole batch as one state with the RHS "
             "vmapped inside (possible here because every scenario shares the time grid; diffrax then runs one "
@@ -515,17 +527,23 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
             + f". solve_ivp RK45 (rtol 1e-11, atol 1e-9, max step = dt) used {ivp['nfev_per_scenario']:.0f} RHS "
             f"evaluations per scenario vs {4 * STEPS} for RK4.",
             "",
-            "## balloonjax vs diffrax by batch size (one core, all three in one process, timed in alternation, 200 steps)",
+            f"## balloonjax vs diffrax by batch size ({'one core' if on_cpu else ref['device']}, all three in one "
+            "process, timed in alternation, 200 steps)",
             "",
             "us per scenario-step; the ratios are diffrax's time over balloonjax's. The bound columns: the largest "
-            "ratio possible if the shared RHS ran at this core's FP64 peak "
-            f"({r_min:.2f} us per scenario-step for {flops:.0f} flops x 4 stages), given diffrax's own per-step work.",
+            + (
+                "ratio possible if the shared RHS ran at this core's FP64 peak "
+                f"({r_min:.2f} us per scenario-step for {flops:.0f} flops x 4 stages), given diffrax's own per-step work."
+                if on_cpu
+                else "ratio possible at a CPU core's FP64 peak: n/a on this device."
+            ),
             "",
             "| batch | vmap(diffeqsolve) | batched-state solve | balloonjax | ratio vs vmap(diffeqsolve) | ratio vs batched-state | bound vs vmap(diffeqsolve) | bound vs batched-state |",
             "|---|---|---|---|---|---|---|---|",
         ]
         + [
-            f"| {v[0]} | {v[1]:.2f} | {v[2]:.2f} | {v[3]:.2f} | {v[1] / v[3]:.2f}x | {v[2] / v[3]:.2f}x | {bv:.1f}x | {bb_:.1f}x |"
+            f"| {v[0]} | {v[1]:.2f} | {v[2]:.2f} | {v[3]:.2f} | {v[1] / v[3]:.2f}x | {v[2] / v[3]:.2f}x | "
+            + (f"{bv:.1f}x | {bb_:.1f}x |" if on_cpu else "n/a | n/a |")
             for v, (_, bv, bb_) in zip(versus, bound, strict=True)
         ]
         + [
@@ -566,14 +584,18 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
             "",
             f"XLA cost analysis of one RHS evaluation (N = {N_SEG}): {flops:.0f} flops, {cost.get('transcendentals', float('nan')):.0f} "
             f"transcendentals, {cost.get('bytes accessed', float('nan')):.0f} bytes accessed. At {evals_per_s:.3g} RHS evaluations/s "
-            f"(batch {b}, one device, so one core) that is {achieved:.2f} GFLOP/s: {100 * achieved / per_core:.1f} % of "
-            f"one core's nominal FP64 peak ({per_core:.0f} GFLOP/s; the machine's: {peak:.0f}). The rest goes to "
-            "the two square roots and one division per segment and stage (not pipelined like a multiply: several "
-            "cycles per vector) and to the loads and stores between XLA's kernels: each of the ~180 kernels per "
-            "step reads its operands and writes its result, ~60 array reads and 17 writes per segment and stage "
-            "against ~90 flops, so the core's load/store ports and the cache, not its FMA units, set the pace "
-            "(vmapping 1024 or 4096 scenarios at once instead of blocks of 256 costs 1.3x and 2.6x more per "
-            "scenario-step: benchmarks/README.md).",
+            + (
+                f"(batch {b}, one device, so one core) that is {achieved:.2f} GFLOP/s: {100 * achieved / per_core:.1f} % of "
+                f"one core's nominal FP64 peak ({per_core:.0f} GFLOP/s; the machine's: {peak:.0f}). The rest goes to "
+                "the two square roots and one division per segment and stage (not pipelined like a multiply: several "
+                "cycles per vector) and to the loads and stores between XLA's kernels: each of the ~180 kernels per "
+                "step reads its operands and writes its result, ~60 array reads and 17 writes per segment and stage "
+                "against ~90 flops, so the core's load/store ports and the cache, not its FMA units, set the pace "
+                "(vmapping 1024 or 4096 scenarios at once instead of blocks of 256 costs 1.3x and 2.6x more per "
+                "scenario-step: benchmarks/README.md)."
+                if on_cpu
+                else f"(batch {b}, one {ref['device']}) that is {achieved:.2f} GFLOP/s (the CPU's FP64 peak does not apply)."
+            ),
             "",
         ]
     )

@@ -31,6 +31,16 @@ def test_blocked_vmap_equals_vmap(n_dev, block):
         np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-14, atol=1e-15)
 
 
+def test_default_blocks_on_cpu_equal_vmap():
+    # 300 per device > BLOCK_PER_DEVICE: two padded blocks of 150 each
+    devs = devices.batch_devices()
+    assert devs[0].platform == "cpu" and 300 > devices.BLOCK_PER_DEVICE
+    a, b = np.linspace(-1.0, 2.0, 600), np.linspace(0.3, 0.9, 600)
+    want = jax.vmap(_f)(a, b)["final"]
+    got = jax.jit(devices.blocked_vmap(_f, devs))(*devices.shard_batch([a, b], devs))["final"]
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-14, atol=1e-15)
+
+
 def test_blocked_vmap_rejects_a_bad_block():
     with pytest.raises(ValueError, match="block = 0"):
         devices.blocked_vmap(_f, None, 0)
