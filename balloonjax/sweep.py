@@ -448,7 +448,8 @@ def cli_sweep(args) -> int:
     print(
         f"{cfg.source}: {cfg.n_scenarios} scenarios {cfg.shape} x {cfg.duration_s:g} s at dt "
         f"{cfg.dt_s:g} s, {math.ceil(cfg.n_scenarios / size)} chunk(s) of {size} (~{mem_mb:.0f} MB each) "
-        f"on {n_dev} {jax.default_backend()} device(s), estimated ~{f'{eta_s:.0f} s' if eta_s < 90 else f'{eta_s / 60:.1f} min'} -> {out}",
+        f"on {n_dev} {jax.default_backend()} device(s), estimated ~{f'{eta_s:.0f} s' if eta_s < 90 else f'{eta_s / 60:.1f} min'} "
+        f"+ compilation -> {out}",
         flush=True,
     )
     t0 = time.perf_counter()
