@@ -57,6 +57,7 @@ class Consts:
     may: float
     minv: np.ndarray
     semi_b: float
+    smooth_ramp: bool  # C1 smoothstep ramp instead of the linear one (MODEL.md §10)
 
 
 def consts(p) -> Consts:
@@ -98,6 +99,7 @@ def consts(p) -> Consts:
         may=float(m.mass.added_kg[1]),
         minv=np.asarray(m.mass.mass_matrix_inv),
         semi_b=float(A.semi_axes_m(b)[1]),
+        smooth_ramp=bool(p.wind.smooth_ramp),
     )
 
 
@@ -121,12 +123,15 @@ def _poly(c, x):
     return acc
 
 
-def wind(t, speed, vert, start, ramp):
-    """Linear ramp (MODEL.md §10): returns (wx, wy, awx, awy), each (B,)."""
+def wind(t, speed, vert, start, ramp, smooth=False):
+    """Ramp, linear or C1 smoothstep (MODEL.md §10): returns (wx, wy, awx, awy), each (B,)."""
     s = np.clip((t - start) / ramp, 0.0, 1.0)
     inside = (t >= start) & (t < start + ramp)
-    dr = np.where(inside, 1.0 / ramp, 0.0)
-    return -speed * s, vert * s, -speed * dr, vert * dr
+    if smooth:
+        r, dr = s * s * (3.0 - 2.0 * s), np.where(inside, 6.0 * s * (1.0 - s) / ramp, 0.0)
+    else:
+        r, dr = s, np.where(inside, 1.0 / ramp, 0.0)
+    return -speed * r, vert * r, -speed * dr, vert * dr
 
 
 def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
@@ -183,7 +188,7 @@ def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
     strain = (ln - k.l_u) / k.l_u
     srate = (ex * np.diff(pvx, axis=1) + ey * np.diff(pvy, axis=1)) / k.l_u
     ten = np.where(strain > 0, np.maximum(k.ea * strain + k.eta * srate, 0.0), 0.0)
-    wx, wy, awx, awy = wind(t, *w)
+    wx, wy, awx, awy = wind(t, *w, smooth=k.smooth_ramp)
     rvx = 0.5 * (pvx[:, 1:] + pvx[:, :-1]) - wx[:, None]
     rvy = 0.5 * (pvy[:, 1:] + pvy[:, :-1]) - wy[:, None]
     cr = ex * rvy - ey * rvx  # V_n = cr (-e_y, e_x), |V_n| = |cr| (2-D)

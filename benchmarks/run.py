@@ -26,6 +26,16 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 N_SEG, DT, STEPS = 20, 2.5e-3, 400  # 1 s of simulated time per scenario
 RAMP_S = 0.5
+# C1 ramp: the linear ramp's corner makes fixed-step RK4 first order (benchmarks/DT_STUDY.md), ~6e-6
+# off the adaptive solve_ivp in final tension; with the smooth ramp all engines solve the same ODE to
+# well within the 1e-6 the comparison asks for
+SMOOTH = True
+
+
+def _wind(speed_m_s=10.0):
+    import balloonjax as bj
+
+    return bj.WindParams(speed_m_s=speed_m_s, start_s=0.0, ramp_s=RAMP_S, smooth_ramp=SMOOTH)
 
 
 BATCH = {"full": 256, "quick": 64}
@@ -46,7 +56,7 @@ def _problem(b):
     import balloonjax as bj
     from balloonjax import equilibrium
 
-    p = bj.full_system(N_SEG).replace(wind=bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=RAMP_S))
+    p = bj.full_system(N_SEG).replace(wind=_wind())
     return p, equilibrium.polished_windless_state(p), _speeds(b)
 
 
@@ -177,7 +187,7 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
     import balloonjax as bj
     from balloonjax import cable, devices, dynamics, equilibrium, integrate
 
-    p = bj.full_system(n_seg).replace(wind=bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=RAMP_S))
+    p = bj.full_system(n_seg).replace(wind=_wind())
     dt = DT if n_seg == N_SEG else min(DT, cable.max_stable_dt_s(p.cable) / 3)
     y0 = equilibrium.polished_windless_state(p)
     speeds = jnp.asarray(
@@ -185,7 +195,7 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
     )
 
     def model_for(u):
-        return dynamics.prepare(p.replace(wind=bj.WindParams(speed_m_s=u, start_s=0.0, ramp_s=RAMP_S)))
+        return dynamics.prepare(p.replace(wind=_wind(u)))
 
     devs = devices.batch_devices() if jax.default_backend() == "cpu" else jax.local_devices()[:1]
     (speeds,) = devices.shard_batch([speeds], devs)  # n_dev > 1: the batch split over CPU cores
@@ -497,7 +507,7 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
         "# Benchmark results",
         "",
         f"`python benchmarks/run.py` at commit `{rev}`, {date}; device: {ref['device']}; CPU: {cpu}.",
-        f"Problem: full system, N = {N_SEG} segments, dt = {DT} s, {STEPS} RK4 steps (1 s), winds 6-18 m/s ramped over "
+        f"Problem: full system, N = {N_SEG} segments, dt = {DT} s, {STEPS} RK4 steps (1 s), winds 6-18 m/s ramped (C1 smoothstep) over "
         f"{RAMP_S} s; batch {b} for batched engines, fewer scenarios for the per-scenario loops (rates are per scenario-step).",
         "",
         "| engine | scenarios | scenario-steps/s | sim s per wall s per scenario | compile [s] | peak RSS [MB] | vs numpy loop | max rel. diff of final tension |",

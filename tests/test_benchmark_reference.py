@@ -28,10 +28,13 @@ def _perturbed(y0: dynamics.State, seed: int) -> dynamics.State:
     return y0.replace(**{k: np.asarray(getattr(y0, k)) + s * rng.standard_normal(np.shape(getattr(y0, k))) for k, s in _SCALE.items()})
 
 
-@pytest.mark.parametrize("system, n", [("full", 20), ("full", 7), ("scaled", 10)])
-def test_numpy_reference_rhs_equals_dynamics_rhs(system, n):
+@pytest.mark.parametrize(
+    "system, n, smooth", [("full", 20, False), ("full", 20, True), ("full", 7, False), ("scaled", 10, True)]
+)
+def test_numpy_reference_rhs_equals_dynamics_rhs(system, n, smooth):
     speed, vert, ramp, t = 12.0, 1.5, 0.5, 0.2  # mid-ramp: the wind's time derivative is nonzero
-    p = preset(system, n).replace(wind=bj.WindParams(speed_m_s=speed, vertical_m_s=vert, start_s=0.0, ramp_s=ramp))
+    w = bj.WindParams(speed_m_s=speed, vertical_m_s=vert, start_s=0.0, ramp_s=ramp, smooth_ramp=smooth)
+    p = preset(system, n).replace(wind=w)
     y = _perturbed(equilibrium.polished_windless_state(p), seed=n)
     dy = dynamics.rhs(t, y, dynamics.prepare(p))
     want = nm.flatten_state(dy)
