@@ -61,15 +61,15 @@ def blocked_vmap(f, devices=None, block: int | None = None):
     at once)."""
     if block is None:
         platform = devices[0].platform if devices else jax.default_backend()
-        block = BLOCK_PER_DEVICE if platform == "cpu" else 2**62
-    if block < 1:
+        block = BLOCK_PER_DEVICE if platform == "cpu" else None
+    elif block < 1:
         raise ValueError(f"block = {block!r}: must be a positive number of scenarios")
 
     def local(*args):  # one device's share of the batch
         per = args[0].shape[0]
-        n_blocks = -(-per // block)
-        if n_blocks == 1:
+        if block is None or per <= block:
             return jax.vmap(f)(*args)
+        n_blocks = -(-per // block)
         sub = -(-per // n_blocks)  # equal blocks, less padding than blocks of exactly ``block``
         blocks = [
             jnp.concatenate([a, jnp.repeat(a[-1:], n_blocks * sub - per, axis=0)]).reshape(n_blocks, sub, *a.shape[1:])

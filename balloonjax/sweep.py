@@ -143,13 +143,14 @@ def scenario_metrics(cfg: SweepConfig, y0: dynamics.State, speed, ramp, vertical
     return metrics, history, dynamics.node_positions(p, y_final)
 
 
-def batched_runner(cfg: SweepConfig, devices=None):
+def batched_runner(cfg: SweepConfig, devices=None, block: int | None = None):
     """``jit(vmap(scenario_metrics))`` over (speed, ramp, vertical) with a shared start state, split
-    over ``devices`` and vmapped in cache-sized blocks on each (:func:`balloonjax.devices.blocked_vmap`)."""
+    over ``devices`` and vmapped ``block`` scenarios at a time on each (default: cache-sized on CPU,
+    :func:`balloonjax.devices.blocked_vmap`)."""
     from balloonjax.devices import blocked_vmap
 
     y0 = equilibrium.polished_windless_state(cfg.params)
-    return jax.jit(blocked_vmap(lambda a, b, c: scenario_metrics(cfg, y0, a, b, c), devices))
+    return jax.jit(blocked_vmap(lambda a, b, c: scenario_metrics(cfg, y0, a, b, c), devices, block))
 
 
 def bytes_per_scenario(cfg: SweepConfig) -> int:

@@ -38,8 +38,8 @@ def test_numpy_reference_rhs_equals_dynamics_rhs(system, n, smooth):
     y = _perturbed(equilibrium.polished_windless_state(p), seed=n)
     dy = dynamics.rhs(t, y, dynamics.prepare(p))
     want = nm.flatten_state(dy)
-    w = tuple(np.array([x]) for x in (speed, vert, 0.0, ramp))
-    got, _ = nm.rhs(t, nm.flatten_state(y)[None], nm.consts(p), w)
+    w_np = tuple(np.array([x]) for x in (speed, vert, 0.0, ramp))  # the reference's (B,) wind arrays
+    got, _ = nm.rhs(t, nm.flatten_state(y)[None], nm.consts(p), w_np)
     scale = np.maximum(np.abs(want), 1e-3 * np.max(np.abs(want)))
     np.testing.assert_array_less(np.abs(got[0] - want) / scale, 1e-10)
     assert np.max(np.abs(want[6 + 2 * (n - 1) :])) > 1.0  # the node accelerations are not trivially zero

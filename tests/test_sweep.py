@@ -223,9 +223,8 @@ def test_cache_blocks_change_nothing(cfg, flat):
     from balloonjax import devices
 
     devs = devices.batch_devices()
-    y0 = equilibrium.polished_windless_state(cfg.params)
-    run = jax.jit(devices.blocked_vmap(lambda a, b, c: sweep.scenario_metrics(cfg, y0, a, b, c)[0], devs, block=2))
+    run = sweep.batched_runner(cfg, devs, block=2)
     g = sweep.grid(cfg)[:6]
-    got = run(*devices.shard_batch([g[:, k] for k in range(3)], devs))
+    got, _, _ = run(*devices.shard_batch([g[:, k] for k in range(3)], devs))
     for k, v in got.items():
         np.testing.assert_allclose(np.asarray(v), flat[f"m_{k}"][:6], rtol=1e-10, atol=1e-9, err_msg=k)
