@@ -43,6 +43,7 @@ OURS = "balloonjax lax.scan, vmapped"
 DFX = "diffrax RK4 const. step, vmap(diffeqsolve)"
 DFX_B = "diffrax RK4 const. step, one solve of the batched state (RHS vmapped)"
 SPLIT = "batch split over"
+ENGINES = {DFX: "diffrax", DFX_B: "diffrax-batched", OURS: "balloonjax"}  # row name -> _build engine
 
 
 def _speeds(b):
@@ -222,7 +223,7 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
 
             def one(u):
                 m = model_for(u)
-                yf = solve(lambda t, y, args: dynamics.rhs(t, y, args), y0, m)
+                yf = solve(dynamics.rhs, y0, m)
                 return dynamics.rhs_with_aux(steps * dt, yf, m)[1].main_tension_n
 
             f = jax.jit(jax.vmap(one))
@@ -283,7 +284,7 @@ def _jax_batched(
     return res
 
 
-VERSUS = ("diffrax", "diffrax-batched", "balloonjax")
+VERSUS = tuple(ENGINES.values())
 
 
 def _versus(b: int, steps: int, rounds: int = 5) -> tuple[float, ...]:
@@ -392,7 +393,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="smaller batches and scaling sweep")
     ap.add_argument("--out", type=Path, default=HERE / "RESULTS.md")
-    ap.add_argument("--render", type=Path, help="rewrite --out from a results.json of an earlier run (no timing)")
+    ap.add_argument("--render", type=Path, help="rewrite --out from the .json of an earlier run (no timing)")
     args = ap.parse_args()
     if args.render:
         saved = json.loads(args.render.read_text())
@@ -425,12 +426,9 @@ def main() -> int:
         ("numpy loop (per scenario)", _numpy, (False, b_loop)),
         ("numpy batch-vectorised", _numpy, (True, b)),
         ("scipy solve_ivp RK45 (per scenario)", _scipy, (b_ivp,)),
-        (DFX, _jax_batched, (b, N_SEG, STEPS, "diffrax")),
-        (DFX_B, _jax_batched, (b, N_SEG, STEPS, "diffrax-batched")),
-        (OURS, _jax_batched, (b, N_SEG, STEPS, "balloonjax")),
-    ] + [
+    ] + [(name, _jax_batched, (b, N_SEG, STEPS, engine)) for name, engine in ENGINES.items()] + [
         (f"{name}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, engine, 3, cores))
-        for name, engine in ((DFX, "diffrax"), (DFX_B, "diffrax-batched"), (OURS, "balloonjax"))
+        for name, engine in ENGINES.items()
         if on_cpu and cores > 1
     ]:
         r = _in_child(fn, *arg)
@@ -471,6 +469,8 @@ def main() -> int:
 
 
 def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, rev=None, date=None):
+    """Write the markdown report at ``path`` and, beside it, its plot (.png) and raw numbers (.json):
+    a second report (RESULTS_GPU.md) never overwrites the first one's."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -588,7 +588,7 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
         + [f"| {ns} | {us:.2f} | {c:.1f} | {dt:.4g} |" for ns, us, c, dt in scaling_n]
         + [
             "",
-            "![scaling](../docs/benchmark_scaling.png)",
+            f"![scaling]({Path(path).with_suffix('.png').name})",
             "",
             "## Roofline",
             "",
@@ -620,8 +620,8 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(HERE.parent / "docs" / "benchmark_scaling.png", dpi=100)
-    json.dump(
+    fig.savefig(Path(path).with_suffix(".png"), dpi=100)
+    saved = json.dumps(
         {
             "rows": rows,
             "scaling_batch": scaling_b,
@@ -632,10 +632,10 @@ def write_results(path, rows, scaling_b, scaling_n, peak, cpu, b, grid, versus, 
             "rev": rev,
             "date": date,
         },
-        open(Path(path).with_name("results.json"), "w"),
         indent=1,
         default=str,
     )
+    Path(path).with_suffix(".json").write_text(saved + "\n")
 
 
 if __name__ == "__main__":
