@@ -15,7 +15,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from balloonjax.params import (  # noqa: E402
+from balloonjax.model.params import (  # noqa: E402
     AeroParams,
     BalloonParams,
     CableParams,

@@ -110,8 +110,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_simulate(args) -> int:
-    from balloonjax import io, plots
-    from balloonjax import simulate as sm
+    from balloonjax.io import files as io, plots
+    from balloonjax.solve import simulate as sm
 
     out = io.ensure_dir(args.out)
     hist = sm.scenario(
@@ -142,16 +142,16 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = _parser()
     args = parser.parse_args(argv)
-    from balloonjax.devices import use_cpu_cores
+    from balloonjax.solve.devices import use_cpu_cores
 
     use_cpu_cores(getattr(args, "devices", None))  # before JAX starts its backend
-    from balloonjax.io import OutputError
-    from balloonjax.params import ParameterError
-    from balloonjax.simulate import SimulationError
+    from balloonjax.io.files import OutputError
+    from balloonjax.model.params import ParameterError
+    from balloonjax.solve.simulate import SimulationError
 
     user_errors = (CliError, ParameterError, SimulationError, OutputError)
     try:
-        from balloonjax.config import ConfigError
+        from balloonjax.io.config import ConfigError
 
         user_errors = user_errors + (ConfigError,)
     except ImportError:
@@ -160,11 +160,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "simulate":
             return _cmd_simulate(args)
         if args.command == "sweep":
-            from balloonjax.sweep import cli_sweep
+            from balloonjax.studies.sweep import cli_sweep
 
             return cli_sweep(args)
         if args.command == "sensitivity":
-            from balloonjax.sensitivity import cli_sensitivity
+            from balloonjax.studies.sensitivity import cli_sensitivity
 
             return cli_sensitivity(args)
     except user_errors as e:

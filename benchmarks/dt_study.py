@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 import balloonjax as bj
-from balloonjax import cable
-from balloonjax import simulate as sm
+from balloonjax.model import cable
+from balloonjax.solve import simulate as sm
 
 OUTPUT_DT_S = 0.5
 FRACTIONS = (0.98, 0.9, 0.5, 1 / 3, 1 / 6)  # of the stability limit

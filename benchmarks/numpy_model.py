@@ -15,11 +15,11 @@ import dataclasses
 
 import numpy as np
 
-from balloonjax import aero as A
-from balloonjax import balloon as BL
-from balloonjax import cable as C
-from balloonjax import dynamics
-from balloonjax.constants import G_M_S2
+from balloonjax.model import aero as A
+from balloonjax.model import balloon as BL
+from balloonjax.model import cable as C
+from balloonjax.model import dynamics
+from balloonjax.model.constants import G_M_S2
 
 
 @dataclasses.dataclass

@@ -55,7 +55,7 @@ def _speeds(b):
 
 def _problem(b):
     import balloonjax as bj
-    from balloonjax import equilibrium
+    from balloonjax.solve import equilibrium
 
     p = bj.full_system(N_SEG).replace(wind=_wind())
     return p, equilibrium.polished_windless_state(p), _speeds(b)
@@ -186,7 +186,8 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
     import numpy as np
 
     import balloonjax as bj
-    from balloonjax import cable, devices, dynamics, equilibrium, integrate
+    from balloonjax.model import cable, dynamics
+    from balloonjax.solve import devices, equilibrium, integrate
 
     p = bj.full_system(n_seg).replace(wind=_wind())
     dt = DT if n_seg == N_SEG else min(DT, cable.max_stable_dt_s(p.cable) / 3)
@@ -255,7 +256,7 @@ def _jax_batched(
     jax.config.update("jax_num_cpu_devices", n_dev)  # fresh child: before the backend starts
     import jax.numpy as jnp
 
-    from balloonjax import dynamics
+    from balloonjax.model import dynamics
 
     compiled, speeds, comp, dt, devs, model_for, y0 = _build(engine, b, n_seg, steps)
     out = compiled(speeds).block_until_ready()  # warm-up
@@ -313,7 +314,8 @@ def _grid(n_scen: int, n_dev: int) -> dict:
     import jax
 
     jax.config.update("jax_num_cpu_devices", n_dev)
-    from balloonjax import config, sweep
+    from balloonjax.io import config
+    from balloonjax.studies import sweep
 
     side = round(n_scen ** (1 / 3))
     toml = {
@@ -416,7 +418,7 @@ def main() -> int:
     os.environ["BJ_BENCH_MODE"] = "quick" if args.quick else "full"  # inherited by the children
     b = BATCH[os.environ["BJ_BENCH_MODE"]]
     b_loop, b_ivp = 4, 2
-    from balloonjax.devices import cpu_cores
+    from balloonjax.solve.devices import cpu_cores
 
     cores = cpu_cores()
     on_cpu = _in_child(_backend) == "cpu"  # the parent never starts a backend (a GPU's memory stays free)

@@ -13,7 +13,7 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 import balloonjax as bj  # noqa: E402
-from balloonjax.devices import use_cpu_cores  # noqa: E402
+from balloonjax.solve.devices import use_cpu_cores  # noqa: E402
 
 assert jax.config.jax_enable_x64, "balloonjax must enable float64 on import"
 use_cpu_cores(2)  # as the CLI does on a 2-core machine: sweeps run split over two CPU devices

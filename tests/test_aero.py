@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import aero
+from balloonjax.model import aero
 
 
 @pytest.mark.parametrize(
@@ -39,7 +39,7 @@ def test_polyval_matches_numpy():
 
 def test_alpha_equals_pitch_for_balloon_at_rest_in_horizontal_wind():
     # MODEL.md §3: wind (-U, 0), balloon at rest at pitch theta => alpha = theta
-    from balloonjax.balloon import rotation
+    from balloonjax.model.balloon import rotation
 
     for theta in (-0.3, 0.0, 0.2, 1.0):
         rel = -rotation(theta).inv(jnp.array([-7.0, 0.0]))

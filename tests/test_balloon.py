@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import balloon, equilibrium
+from balloonjax.model import balloon
+from balloonjax.solve import equilibrium
 
 
 def test_mass_matrix_spd_and_model_values(full20):

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import dynamics, equilibrium
-from balloonjax.params import preset
+from balloonjax.model import dynamics
+from balloonjax.solve import equilibrium
+from balloonjax.model.params import preset
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import numpy_model as nm  # noqa: E402

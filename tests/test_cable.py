@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import cable, equilibrium
+from balloonjax.model import cable
+from balloonjax.solve import equilibrium
 
 
 def test_slack_segment_carries_exactly_zero_tension(full20):

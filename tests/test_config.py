@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from balloonjax import config
+from balloonjax.io import config
 
 BASE = {
     "system": {"preset": "full", "segments": 10},

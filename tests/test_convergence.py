@@ -3,7 +3,7 @@
 import pytest
 
 import balloonjax as bj
-from balloonjax import simulate as sm
+from balloonjax.solve import simulate as sm
 
 
 @pytest.mark.slow

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from balloonjax import devices
+from balloonjax.solve import devices
 
 
 def _f(a, b):

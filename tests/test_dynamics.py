@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import dynamics, equilibrium, integrate
-from balloonjax import simulate as sm
+from balloonjax.model import dynamics
+from balloonjax.solve import equilibrium, integrate
+from balloonjax.solve import simulate as sm
 
 
 def test_equilibrium_stays_put_without_wind(full20):

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import cable, dynamics, equilibrium
-from balloonjax.constants import G_M_S2
-from balloonjax.params import net_lift_n
+from balloonjax.model import cable, dynamics
+from balloonjax.solve import equilibrium
+from balloonjax.model.constants import G_M_S2
+from balloonjax.model.params import net_lift_n
 
 
 def _diag(p, y):

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from balloonjax.fusion import materialize
+from balloonjax.model.kernels import materialize
 
 
 def test_values_are_unchanged_bit_for_bit():

@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from balloonjax import integrate
+from balloonjax.solve import integrate
 
 
 def _sho(t, y, args):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax.params import ParameterError, net_lift_n, windless_cable_length_m
+from balloonjax.model.params import ParameterError, net_lift_n, windless_cable_length_m
 
 
 def test_table4_values_exact(full20):

@@ -10,7 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from balloonjax import config, risk, sweep
+from balloonjax.io import config
+
+from balloonjax.studies import risk, sweep
 
 MINI = """
 [system]

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import sensitivity as S
-from balloonjax import simulate as sm
+from balloonjax.studies import sensitivity as S
+from balloonjax.solve import simulate as sm
 
 NAMES = [
     "cd_scale",

@@ -11,8 +11,10 @@ import pytest
 import xarray as xr
 
 import balloonjax as bj
-from balloonjax import config, equilibrium, risk, sweep
-from balloonjax import simulate as sm
+from balloonjax.io import config
+from balloonjax.solve import equilibrium
+from balloonjax.studies import risk, sweep
+from balloonjax.solve import simulate as sm
 
 TOML = {
     "system": {"preset": "full", "segments": 5},
@@ -220,7 +222,7 @@ def test_estimate_before_compiling(cfg):
 def test_cache_blocks_change_nothing(cfg, flat):
     # the sweep vmaps at most devices.BLOCK_PER_DEVICE scenarios at once per device; blocks of 2
     # (3 per device: one padded block) give the same metrics as the plain vmap of each chunk
-    from balloonjax import devices
+    from balloonjax.solve import devices
 
     devs = devices.batch_devices()
     run = sweep.batched_runner(cfg, devs, block=2)

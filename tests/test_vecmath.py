@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from balloonjax import vecmath
+from balloonjax.model import kernels as vecmath
 
 
 def _ulps(got, ref):
@@ -68,7 +68,8 @@ def test_derivatives_are_exact_and_batch():
 def test_compiled_rhs_calls_no_scalar_libm():
     # the point of the module: XLA sees no sine / cosine / atan2 op in the coupled RHS
     import balloonjax as bj
-    from balloonjax import dynamics, equilibrium
+    from balloonjax.model import dynamics
+    from balloonjax.solve import equilibrium
 
     p = bj.full_system(10).replace(wind=bj.WindParams(speed_m_s=8.0))
     y0 = equilibrium.polished_windless_state(p)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax import wind
+from balloonjax.model import wind
 
 
 def test_ramp_values_and_directions():

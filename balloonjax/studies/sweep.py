@@ -19,9 +19,11 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from balloonjax import dynamics, equilibrium
-from balloonjax import simulate as sm
-from balloonjax.config import SweepConfig
+from balloonjax.model import dynamics
+
+from balloonjax.solve import equilibrium
+from balloonjax.solve import simulate as sm
+from balloonjax.io.config import SweepConfig
 
 STATUS = ("ok", "nan", "diverged")
 
@@ -147,7 +149,7 @@ def batched_runner(cfg: SweepConfig, devices=None, block: int | None = None):
     """``jit(vmap(scenario_metrics))`` over (speed, ramp, vertical) with a shared start state, split
     over ``devices`` and vmapped ``block`` scenarios at a time on each (default: cache-sized on CPU,
     :func:`balloonjax.devices.blocked_vmap`)."""
-    from balloonjax.devices import blocked_vmap
+    from balloonjax.solve.devices import blocked_vmap
 
     y0 = equilibrium.polished_windless_state(cfg.params)
     return jax.jit(blocked_vmap(lambda a, b, c: scenario_metrics(cfg, y0, a, b, c), devices, block))
@@ -188,7 +190,7 @@ class ChunkStore:
     """``out/chunks/chunk_XXXXX.npz`` files + ``manifest.json`` keyed by the config hash."""
 
     def __init__(self, out_dir: Path, cfg: SweepConfig, size: int, overwrite: bool):
-        from balloonjax import io
+        from balloonjax.io import files as io
 
         self.dir = io.ensure_dir(Path(out_dir) / "chunks")
         self.size = size
@@ -204,7 +206,7 @@ class ChunkStore:
             old = json.loads(path.read_text())
             if old != manifest:
                 if not overwrite:
-                    from balloonjax.config import ConfigError
+                    from balloonjax.io.config import ConfigError
 
                     what = (
                         "a different config"
@@ -228,7 +230,7 @@ class ChunkStore:
     def save(self, i: int, arrays: dict[str, np.ndarray]) -> None:
         import io as _io
 
-        from balloonjax import io
+        from balloonjax.io import files as io
 
         buf = _io.BytesIO()
         np.savez(buf, **arrays)
@@ -289,7 +291,7 @@ def compute(
     Each chunk is split over ``devices`` devices (default: all of the default backend's, see
     :mod:`balloonjax.devices`); results do not depend on the split.
     """
-    from balloonjax.devices import batch_devices, shard_batch
+    from balloonjax.solve.devices import batch_devices, shard_batch
 
     rows = grid(cfg)
     size = chunk if chunk is not None else chunk_size(cfg)
@@ -424,8 +426,8 @@ def run_sweep(
 ) -> xr.Dataset:
     """Python API: run a sweep (a SweepConfig or a TOML path) and return the labelled Dataset with
     risk classes. With ``out_dir`` finished chunks are stored there and a rerun resumes."""
-    from balloonjax import config as C
-    from balloonjax import risk
+    from balloonjax.io import config as C
+    from balloonjax.studies import risk
 
     cfg = config if isinstance(config, SweepConfig) else C.load(config)
     flat = compute(cfg, out_dir=out_dir, overwrite=overwrite, progress=progress, chunk=chunk, devices=devices)
@@ -434,15 +436,15 @@ def run_sweep(
 
 def cli_sweep(args) -> int:
     """``balloonjax sweep FILE``: run, then write results.nc, risk_table.csv, summary.md, plots."""
-    from balloonjax import config as C
-    from balloonjax import io, report
+    from balloonjax.io import config as C
+    from balloonjax.io import files as io, report
 
     cfg = C.load(args.config)
     if args.chunk_size is not None and args.chunk_size < 1:
         raise C.ConfigError(f"--chunk-size = {args.chunk_size}: must be an integer >= 1")
     out = io.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     size = args.chunk_size if args.chunk_size is not None else chunk_size(cfg)
-    from balloonjax.devices import batch_devices
+    from balloonjax.solve.devices import batch_devices
 
     n_dev = len(batch_devices(args.devices))
     mem_mb, eta_s = estimate(cfg, size, n_dev)

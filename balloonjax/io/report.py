@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from balloonjax import io, plots, risk
-from balloonjax.config import SweepConfig
+from balloonjax.io import files as io, plots
+
+from balloonjax.studies import risk
+from balloonjax.io.config import SweepConfig
 
 MAX_MAPS = 4  # heatmaps per metric when the third axis has several values
 MAX_HISTORIES = 8

@@ -12,9 +12,9 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from balloonjax import balloon, cable, dynamics, wind
-from balloonjax.constants import G_M_S2
-from balloonjax.params import CableParams, Params, net_lift_n
+from balloonjax.model import balloon, cable, dynamics, wind
+from balloonjax.model.constants import G_M_S2
+from balloonjax.model.params import CableParams, Params, net_lift_n
 
 NEWTON_TOL = 1e-13  # step tolerance (relative + absolute), near float64 resolution of 1 km
 
@@ -88,7 +88,7 @@ def unpack(z: jnp.ndarray, n_free: int) -> dynamics.State:
 def force_residual(m: dynamics.Model, y: dynamics.State, t) -> jnp.ndarray:
     """Generalised forces at rest: M (du, dv, domega) [N, N, N m] and m_i a_i [N] (zero at equilibrium)."""
     dy = dynamics.rhs(t, y, m)
-    body = jnp.stack(balloon.matvec3(m.mass.mass_matrix, dy.vel_body_m_s[0], dy.vel_body_m_s[1], dy.rate_rad_s))
+    body = m.mass.mass_matrix @ jnp.concatenate([dy.vel_body_m_s, dy.rate_rad_s[None]])
     nodes = cable.node_mass_kg(m.params.cable) * dy.node_vel_m_s.ravel()
     return jnp.concatenate([body, nodes])
 

@@ -11,9 +11,9 @@ import math
 import jax
 import jax.numpy as jnp
 
-from balloonjax.constants import G_M_S2
-from balloonjax.fusion import materialize
-from balloonjax.params import AeroParams, CableParams
+from balloonjax.model.constants import G_M_S2
+from balloonjax.model import kernels
+from balloonjax.model.params import AeroParams, CableParams
 
 _EPS_V = 1e-8  # [m/s] regularises |V| at zero relative speed (segment_aero)
 RK4_STABILITY = 2.8  # RK4 imaginary-axis limit is 2 sqrt(2) = 2.83; 2.8 keeps a small margin
@@ -96,7 +96,7 @@ def segment_aero(aero: AeroParams, c: CableParams, rho_air, vx_m_s, vy_m_s, wind
     k = -0.5 * rho_air * c.diameter_m * length_m
     kn = k * aero.cable_normal_cd * jnp.abs(cross) * cross
     kf = k * aero.cable_friction_cd * jnp.sqrt(rx * rx + ry * ry + _EPS_V * _EPS_V)
-    kn, kf = materialize(kn, kf)
+    kn, kf = kernels.materialize(kn, kf)
     return kf * rx - kn * ey, kf * ry + kn * ex
 
 

@@ -13,8 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from balloonjax import cable, dynamics, equilibrium, integrate
-from balloonjax.params import Params, net_lift_n
+from balloonjax.model import cable, dynamics
+
+from balloonjax.solve import equilibrium, integrate
+from balloonjax.model.params import Params, net_lift_n
 
 
 class SimulationError(ValueError):
@@ -248,7 +250,7 @@ def scenario(
 ) -> dict[str, np.ndarray]:
     """One wind scenario on a preset, from its windless equilibrium: the Python twin of
     ``balloonjax simulate``. Returns the time-history arrays of :func:`run`."""
-    from balloonjax.params import WindParams, preset
+    from balloonjax.model.params import WindParams, preset
 
     base = params if params is not None else preset(system, n_segments)
     p = base.replace(

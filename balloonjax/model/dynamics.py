@@ -12,10 +12,10 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from balloonjax import aero, balloon, cable, wind
-from balloonjax.constants import G_M_S2
-from balloonjax.fusion import materialize
-from balloonjax.params import Params
+from balloonjax.model import aero, balloon, cable, wind
+from balloonjax.model.constants import G_M_S2
+from balloonjax.model import kernels
+from balloonjax.model.params import Params
 
 
 def _register(cls, data):
@@ -152,7 +152,7 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
     r0 = fx + mp.m_t_kg * om * v + om * om * cx + may * om * rely + max_ * (om * wby + awbx)
     r1 = fy - mp.m_t_kg * om * u + om * om * cy - max_ * om * relx + may * (-om * wbx + awby)
     r2 = moment - cx * om * u - cy * om * v
-    acc = balloon.matvec3(mp.mass_matrix_inv, *materialize(r0, r1, r2))
+    acc = kernels.matvec3(mp.mass_matrix_inv, *kernels.materialize(r0, r1, r2))
     return acc, (wx, wy)
 
 
@@ -161,10 +161,10 @@ def _cable_loads(p: Params, t, pos, vel):
     each: winch, free nodes, knot, ghost nodes)."""
     c = p.cable
     length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
-    ex, ey = materialize(ex, ey)  # the square root is a kernel of its own already (XLA keeps it apart)
-    tension = materialize(cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension))
+    ex, ey = kernels.materialize(ex, ey)  # the square root is a kernel of its own already (XLA keeps it apart)
+    tension = kernels.materialize(cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension))
     wx, wy = wind.components(p.wind, t, 0.5 * (pos[1][1:] + pos[1][:-1]))
-    f_aero = materialize(*cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey))
+    f_aero = kernels.materialize(*cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey))
     return tension, (tension * ex, tension * ey), f_aero
 
 
@@ -180,7 +180,7 @@ ROW_MULTIPLE = 4
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     """dY/dt for one scenario and the diagnostics at (t, Y). Pure; no Python control flow on values.
 
-    Written on separate x / y components with :func:`~balloonjax.fusion.materialize` at the values
+    Written on separate x / y components with :func:`~balloonjax.model.kernels.materialize` at the values
     several kernels share (cos/sin, segment geometry, tension and aero force, balloon forces), segment
     rows padded to a multiple of :data:`ROW_MULTIPLE` (benchmarks/README.md).
     """

@@ -18,7 +18,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from balloonjax.constants import G_M_S2
+from balloonjax.model.constants import G_M_S2
 
 __all__ = [
     "ParameterError",

@@ -20,9 +20,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from balloonjax import dynamics, equilibrium, wind
-from balloonjax import simulate as sm
-from balloonjax.params import N_POLY, Params
+from balloonjax.model import dynamics, wind
+
+from balloonjax.solve import equilibrium
+from balloonjax.solve import simulate as sm
+from balloonjax.model.params import N_POLY, Params
 
 # name -> (section, field). Polynomial coefficients are addressed as "cl[k]".
 _SCALAR = {
@@ -225,8 +227,8 @@ def cli_sensitivity(args) -> int:
     import csv
     import io as _io
 
-    from balloonjax import config as C
-    from balloonjax import io, plots, report
+    from balloonjax.io import config as C
+    from balloonjax.io import files as io, plots, report
 
     cfg = C.load(args.config)
     if cfg.sensitivity is None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from balloonjax.config import RiskLimits
+from balloonjax.io.config import RiskLimits
 
 CLASSES = ("safe", "caution", "unsafe", "unknown")
 LIMITS = ("tension", "clearance", "offset", "pitch")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from balloonjax.params import WindParams
+from balloonjax.model.params import WindParams
 
 
 def ramp(w: WindParams, t_s) -> tuple:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from balloonjax import params as P
+from balloonjax.model import params as P
 
 MAX_SCENARIOS = 1_000_000  # a grid larger than this is refused before anything is compiled
 
@@ -257,8 +257,8 @@ def _build_params(src: _Src, sys_t: dict) -> tuple[str, Any]:
 
 def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None) -> SweepConfig:
     """Validate a parsed TOML document into a SweepConfig (pure: no files touched)."""
-    from balloonjax import cable as C
-    from balloonjax.simulate import DEFAULT_DT_S
+    from balloonjax.model import cable as C
+    from balloonjax.solve.simulate import DEFAULT_DT_S
 
     src = _Src(source)
     if not isinstance(data, dict):
@@ -387,7 +387,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
 
 
 def _sensitivity(src: _Src, t: dict, speeds: tuple[float, ...]) -> SensitivityConfig:
-    from balloonjax.sensitivity import SENS_PARAMS
+    from balloonjax.studies.sensitivity import SENS_PARAMS
 
     names = t.get("params", list(SENS_PARAMS))
     if not isinstance(names, list) or not names:

@@ -13,10 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from balloonjax import aero, vecmath
-from balloonjax.constants import G_M_S2
-from balloonjax.fusion import materialize
-from balloonjax.params import BalloonParams, CableParams, Options
+from balloonjax.model import aero, kernels
+from balloonjax.model.constants import G_M_S2
+from balloonjax.model.params import BalloonParams, CableParams, Options
 
 # Gauss-Legendre nodes for the thin-shell inertia integral over the spheroid's polar angle.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(64)
@@ -32,8 +31,8 @@ class Rotation:
     """
 
     def __init__(self, theta_rad):
-        sin, cos = vecmath.sincos(theta_rad)
-        self.c, self.s = materialize(cos, sin)
+        sin, cos = kernels.sincos(theta_rad)
+        self.c, self.s = kernels.materialize(cos, sin)
 
     def to_inertial(self, x, y):
         """Body -> inertial components."""
@@ -54,11 +53,6 @@ class Rotation:
 
 def rotation(theta_rad) -> Rotation:
     return Rotation(theta_rad)
-
-
-def matvec3(a, x0, x1, x2) -> tuple:
-    """a @ (x0, x1, x2) for a 3x3 matrix, written out (a reduction over 3 would fuse badly)."""
-    return tuple(a[i, 0] * x0 + a[i, 1] * x1 + a[i, 2] * x2 for i in range(3))
 
 
 def cross2(ax, ay, bx, by):
@@ -143,7 +137,7 @@ def knot_position(b: BalloonParams, opts: Options, node_x_m, node_y_m) -> tuple:
     """
     rtx, rty = b.r_t_m[0], b.r_t_m[1]
     tx, ty = rtx - node_x_m, rty - node_y_m  # node -> R_T
-    beta = vecmath.atan2(ty, tx)
+    beta = kernels.atan2(ty, tx)
     if not opts.rotation_switching:
         zero = jnp.zeros_like(tx)
         return rtx + zero, rty + zero, zero, beta

@@ -1,4 +1,24 @@
-"""sin/cos and atan2 in float64 from + - * / only, so XLA vectorises them over a batch.
+"""The performance seam: every compiler-facing trick of the RHS lives here, and only here.
+
+The physics modules call these through the module (``kernels.materialize(...)``), so each trick can
+be switched back to plain JAX in one place; ``benchmarks/tricks.py`` does exactly that, one trick at
+a time, and a trick stays only while its measured win does (table in benchmarks/README.md).
+
+**materialize** (make XLA compute a shared intermediate once).
+
+XLA's loop fusion evaluates each fused producer again inside every consumer kernel (and, for
+a consumer that stacks components, once per component). In the coupled RHS that duplicated
+``cos(theta)`` ten times per evaluation, the balloon's force vector nine times and every cable
+segment's tension four times (benchmarks/README.md). :func:`materialize` ends a fusion: the
+value is written once and read by its consumers.
+
+It is the exact identity x -> prod([x, 1]): a product reduction over a length-2 axis, which
+XLA emits as its own loop kernel (a sum or max reduction is handed to a library kernel that
+costs more than it saves). Values are unchanged bit for bit (x * 1 == x for every float,
+-0.0, inf and NaN included) and the tangent is the identity, so jit, vmap, jvp and grad see a
+no-op.
+
+**sincos, atan2** (sin/cos and atan2 in float64 from + - * / only, so XLA vectorises them over a batch.
 
 XLA:CPU calls scalar libm for ``sin``, ``cos`` and ``atan2`` (one call per element: ~47 cycles for
 atan2 on the benchmark CPU); the coupled RHS needs one sin/cos pair (pitch) and one atan2 (angle
@@ -14,6 +34,9 @@ polynomials after an exact range reduction and agree with libm to <= 2 ulp (test
   as libm (for +0 x); infinite arguments are not supported (they give NaN, never a silent value).
 
 Derivatives are exact (custom JVP: d sin = cos, d atan2 = (x dy - y dx) / (x^2 + y^2)).
+
+**matvec3**: a 3x3 matrix-vector product written out (a reduction over 3 fuses badly).
+
 """
 
 from __future__ import annotations
@@ -22,6 +45,24 @@ import math
 
 import jax
 import jax.numpy as jnp
+
+
+
+
+@jax.custom_jvp
+def _one(x):
+    return jnp.prod(jnp.stack([x, jnp.ones_like(x)]), axis=0)
+
+
+@_one.defjvp
+def _one_jvp(primals, tangents):
+    return _one(primals[0]), tangents[0]
+
+
+def materialize(*xs):
+    """Return ``xs`` unchanged, each computed once by XLA (one array in, one out; several, a tuple)."""
+    out = tuple(_one(jnp.asarray(x)) for x in xs)
+    return out[0] if len(out) == 1 else out
 
 _PIO2 = (1.5707963267341256, 6.077100506303966e-11, 2.0222662487959506e-21)  # 33 + 33 + 53 bits
 _TWO_OVER_PI = 0.6366197723675814
@@ -102,3 +143,8 @@ def _atan2_jvp(primals, tangents):
     r2 = x * x + y * y
     inv = 1.0 / jnp.where(r2 == 0.0, 1.0, r2)
     return atan2(y, x), (x * dy - y * dx) * inv
+
+
+def matvec3(a, x0, x1, x2) -> tuple:
+    """a @ (x0, x1, x2) for a (3, 3) matrix, written out component by component."""
+    return tuple(a[i, 0] * x0 + a[i, 1] * x1 + a[i, 2] * x2 for i in range(3))

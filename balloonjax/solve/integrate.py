@@ -13,7 +13,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from balloonjax.fusion import materialize
+from balloonjax.model import kernels
 
 Pytree = Any
 
@@ -21,7 +21,7 @@ Pytree = Any
 def _axpy(a, x, y):
     """Stage state y + a x, materialised: otherwise XLA recomputes it inside every kernel that reads
     the state (~9x for the cable nodes; benchmarks/README.md)."""
-    return jax.tree_util.tree_map(lambda xi, yi: materialize(yi + a * xi), x, y)
+    return jax.tree_util.tree_map(lambda xi, yi: kernels.materialize(yi + a * xi), x, y)
 
 
 def rk4_step(f: Callable, t, y: Pytree, args: Pytree, dt) -> tuple[Pytree, Pytree]:

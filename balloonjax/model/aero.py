@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from balloonjax import vecmath
-from balloonjax.fusion import materialize
-from balloonjax.params import AeroParams, BalloonParams
+from balloonjax.model import kernels
+from balloonjax.model.params import AeroParams, BalloonParams
 
 _TINY_V2 = 1e-24  # [m^2/s^2] below this the relative air speed is treated as zero
 
@@ -44,7 +43,7 @@ def speed_and_alpha(ua_m_s, va_m_s) -> tuple:
     ua_s = jnp.where(still, 1.0, ua_m_s)
     va_s = jnp.where(still, 0.0, va_m_s)
     speed = jnp.where(still, 0.0, jnp.sqrt(jnp.where(still, 1.0, v2)))
-    return speed, vecmath.atan2(-va_s, ua_s)
+    return speed, kernels.atan2(-va_s, ua_s)
 
 
 def tail_geometry(b: BalloonParams) -> tuple:
@@ -62,7 +61,7 @@ def steady_and_rate_loads(b: BalloonParams, aero: AeroParams, ua_m_s, va_m_s, om
     """
     # materialised: fx, fy and m each end in their own kernel (dynamics), which would otherwise
     # recompute |V_a| and atan2 (benchmarks/README.md)
-    speed, alpha = materialize(*speed_and_alpha(ua_m_s, va_m_s))
+    speed, alpha = kernels.materialize(*speed_and_alpha(ua_m_s, va_m_s))
     cl, cd, cm = coefficients(aero, alpha)
     half_rho = 0.5 * b.rho_air_kg_m3
     q = half_rho * speed * speed
