@@ -1,19 +1,28 @@
-"""Command line: ``balloonjax simulate | sweep | sensitivity``. Errors are one line (``--debug``: traceback)."""
+"""Command line: ``balloonjax simulate | sweep | sensitivity | validate``: every argparse and every command.
+
+Errors are one line (``--debug``: traceback). Progress bars and Ctrl-C handling live here, not in the library.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
+from balloonjax.errors import UserError
+
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 
-class CliError(Exception):
-    """A user-facing error: printed as one line."""
+class CliError(UserError):
+    """A command-line request that cannot be honoured (a missing input file, ...)."""
 
 
 def _positive(name):
@@ -92,7 +101,10 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("config", type=Path, help="sweep file (sweeps/*.toml)")
     w.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     w.add_argument(
-        "--chunk-size", type=int, default=None, help="scenarios per compiled call (default: from memory budget)"
+        "--chunk-size",
+        type=_positive_int("--chunk-size"),
+        default=None,
+        help="scenarios per compiled call (default: from memory budget)",
     )
     w.add_argument("--overwrite", action="store_true", help="replace results of a different config in --out")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -106,14 +118,21 @@ def _parser() -> argparse.ArgumentParser:
     z = sub.add_parser("sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds")
     z.add_argument("config", type=Path, help="sensitivity file (sweeps/*.toml with a [sensitivity] table)")
     z.add_argument("--out", type=Path, default=None, help="output directory")
+
+    v = sub.add_parser("validate", help="the paper's wind-field claims checked on the four paper sweeps")
+    v.add_argument("runs", type=Path, help="directory holding paper_{amplitude,ramp,updraft,downdraft}/results.nc")
     return ap
 
 
+# Each command imports the package's heavy modules (JAX, xarray, matplotlib) itself, so that --help and
+# usage errors answer at once.
+
+
 def _cmd_simulate(args) -> int:
-    from balloonjax.io import files as io, plots
+    from balloonjax.io import files, plots, results
     from balloonjax.solve import simulate as sm
 
-    out = io.ensure_dir(args.out)
+    out = files.ensure_dir(args.out)
     hist = sm.scenario(
         args.system,
         wind_m_s=args.wind,
@@ -125,12 +144,12 @@ def _cmd_simulate(args) -> int:
         dt_s=args.dt,
         output_dt_s=args.output_dt,
     )
-    io.write_history_csv(out / "history.csv", hist)
+    results.write_history_csv(out / "history.csv", hist)
     label = f"{args.system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
     plots.time_histories([(label, hist)], out / "history.png", title=label)
     summary = {k.removeprefix("summary_"): float(v) for k, v in hist.items() if k.startswith("summary_")}
-    io.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    status = "ok" if not np.isfinite(summary["first_nonfinite_s"]) else "nan"
+    status = sm.Status(int(hist["status"])).label
+    files.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     print(
         f"{label}: peak main-node tension {summary['max_main_tension_n']:.1f} N, peak offset "
         f"{summary['max_offset_m']:.1f} m, status {status} -> {out}"
@@ -138,44 +157,157 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+class _StopFlag:
+    """SIGINT/SIGTERM set a flag: the running chunk finishes and is saved, then the sweep stops; a
+    second signal stops at once."""
+
+    def __init__(self):
+        self.stop = False
+        self._old = {}
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread
+                pass
+        return self
+
+    def _handle(self, signum, frame):
+        if self.stop:
+            raise KeyboardInterrupt
+        self.stop = True
+
+    def __exit__(self, *exc):
+        for sig, h in self._old.items():
+            signal.signal(sig, h)
+
+
+class _Progress:
+    """tqdm bar over scenarios (chunks, scenarios/s, ETA); silent when disabled."""
+
+    def __init__(self, enabled: bool, total: int, n_chunks: int):
+        from tqdm import tqdm
+
+        self.bar = (
+            tqdm(total=total, unit="scen", desc=f"sweep ({n_chunks} chunks)", mininterval=1.0) if enabled else None
+        )
+
+    def __call__(self, n: int, resumed: bool) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+            if resumed:
+                self.bar.set_postfix_str("resumed chunk")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _seconds(s: float) -> str:
+    return f"{s:.0f} s" if s < 90 else f"{s / 60:.1f} min"
+
+
+def _cmd_sweep(args) -> int:
+    import jax
+
+    from balloonjax import api
+    from balloonjax.io import files, report
+    from balloonjax.solve import devices
+    from balloonjax.studies import risk, sweep
+
+    cfg = api.load(args.config)
+    spec = cfg.sweep
+    out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
+    size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec)
+    n_dev = len(devices.batch_devices(args.devices))
+    n_chunks = math.ceil(spec.n_scenarios / size)
+    mem_mb, eta_s = sweep.estimate(spec, size, n_dev)
+    print(
+        f"{cfg.source}: {spec.n_scenarios} scenarios {spec.shape} x {spec.sim.duration_s:g} s at dt "
+        f"{spec.sim.dt_s:g} s, {n_chunks} chunk(s) of {size} (~{mem_mb:.0f} MB each) on {n_dev} "
+        f"{jax.default_backend()} device(s), estimated ~{_seconds(eta_s)} + compilation -> {out}",
+        flush=True,
+    )
+    t0 = time.perf_counter()
+    bar = _Progress(not args.no_progress, spec.n_scenarios, n_chunks)
+    try:
+        with _StopFlag() as flag:
+            ds = api.run_sweep(
+                cfg,
+                out_dir=out,
+                chunk=size,
+                overwrite=args.overwrite,
+                devices=args.devices,
+                on_chunk=bar,
+                should_stop=lambda: flag.stop,
+            )
+    except sweep.SweepInterrupted as e:  # finished chunks are in out/chunks
+        bar.close()
+        print(
+            f"balloonjax: interrupted: {e.done} of {e.total} chunks saved in {out}; run the same command to resume"
+        )
+        return EXIT_INTERRUPTED
+    bar.close()
+    wall = time.perf_counter() - t0
+    ds.attrs["wall_time_s"] = wall
+    report.write_sweep(cfg, ds, out)
+    counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
+    print(f"done in {wall:.1f} s ({spec.n_scenarios / wall:.2f} scenarios/s): {counts}; see {out / 'summary.md'}")
+    return 0
+
+
+def _cmd_sensitivity(args) -> int:
+    from balloonjax import api
+    from balloonjax.io import files, report
+    from balloonjax.studies import sensitivity
+
+    cfg = api.load(args.config)
+    out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
+    if cfg.sensitivity is not None:
+        n = int(np.prod([len(a.values) for a in cfg.sweep.axes if a.path not in sensitivity.STEADY_IRRELEVANT]))
+        print(f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {n} steady winds -> {out}", flush=True)
+    ds = api.run_sensitivity(cfg)
+    report.write_sensitivity(cfg, ds, out)
+    bad = int((ds["gradient_finite"] == 0).sum())
+    print(f"done: {ds['residual'].size} winds, {bad} flagged (non-finite or unconverged) -> {out / 'sensitivity.csv'}")
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from balloonjax.io import results
+    from balloonjax.studies import validation
+
+    runs = Path(args.runs)
+    found = {}
+    for name in validation.PRESETS:
+        path = runs / f"paper_{name}" / "results.nc"
+        if not path.exists():
+            raise CliError(f"{path}: missing; run balloonjax sweep sweeps/paper_{name}.toml --out {path.parent}")
+        found[name] = results.open_results(path)
+    print(validation.markdown(found), end="")
+    return 0
+
+
+COMMANDS = {"simulate": _cmd_simulate, "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "validate": _cmd_validate}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = _parser()
-    args = parser.parse_args(argv)
-    from balloonjax.solve.devices import use_cpu_cores
+    args = _parser().parse_args(argv)
+    from balloonjax.solve.devices import use_cpu_cores  # before JAX starts its backend
 
-    use_cpu_cores(getattr(args, "devices", None))  # before JAX starts its backend
-    from balloonjax.io.files import OutputError
-    from balloonjax.model.params import ParameterError
-    from balloonjax.solve.simulate import SimulationError
-
-    user_errors = (CliError, ParameterError, SimulationError, OutputError)
+    use_cpu_cores(getattr(args, "devices", None))
     try:
-        from balloonjax.io.config import ConfigError
-
-        user_errors = user_errors + (ConfigError,)
-    except ImportError:
-        pass
-    try:
-        if args.command == "simulate":
-            return _cmd_simulate(args)
-        if args.command == "sweep":
-            from balloonjax.studies.sweep import cli_sweep
-
-            return cli_sweep(args)
-        if args.command == "sensitivity":
-            from balloonjax.studies.sensitivity import cli_sensitivity
-
-            return cli_sensitivity(args)
-    except user_errors as e:
+        return COMMANDS[args.command](args)
+    except UserError as e:
         if args.debug:
             raise
         print(f"balloonjax: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("balloonjax: interrupted", file=sys.stderr)
-        return 130
-    return EXIT_USAGE
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,14 +1,14 @@
-"""Sweep files (TOML) -> validated, typed :class:`SweepConfig`.
+"""Sweep files (TOML) -> a validated, typed :class:`SweepConfig`.
 
 Every error is a :class:`ConfigError` with one line naming the file, the key, the value and what
-is allowed (with a "did you mean" for unknown keys). The core never sees dicts or strings.
+is allowed (with a "did you mean" for unknown keys and fields). The layers below never see dicts or
+strings: they get a :class:`~balloonjax.studies.sweep.SweepSpec`, risk limits and sensitivity settings.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
-import hashlib
 import json
 import math
 import tomllib
@@ -17,99 +17,31 @@ from typing import Any
 
 import numpy as np
 
+from balloonjax.errors import ConfigError
+from balloonjax.model import cable as C
 from balloonjax.model import params as P
+from balloonjax.model.tree import meta_fields
+from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
+from balloonjax.studies.risk import RiskLimits
+from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig
+from balloonjax.studies.sweep import DERIVED_AXES, RAMP_RATE, Axis, MetricSettings, SweepSpec
 
 MAX_SCENARIOS = 1_000_000  # a grid larger than this is refused before anything is compiled
 
 
-class ConfigError(ValueError):
-    """A sweep file is malformed; the message is one line: source, key, value, what is allowed."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Axis:
-    """One grid axis: ``name`` (dimension name with unit) and its values."""
-
-    name: str
-    values: tuple[float, ...]
-
-
-@dataclasses.dataclass(frozen=True)
-class RiskLimits:
-    """Thresholds of the risk table (see risk.py). Allowed tension = breaking load / safety factor."""
-
-    breaking_load_n: float = 1.2e5
-    safety_factor: float = 3.0
-    min_clearance_m: float = 700.0
-    max_offset_m: float = 300.0
-    max_pitch_excursion_deg: float = 20.0
-    caution_fraction: float = 0.8
-
-    @property
-    def allowed_tension_n(self) -> float:
-        return self.breaking_load_n / self.safety_factor
-
-
-@dataclasses.dataclass(frozen=True)
-class SensitivityConfig:
-    """[sensitivity]: parameters to differentiate, winds for the tornado plots, smoothing."""
-
-    params: tuple[str, ...]
-    tornado_speeds_m_s: tuple[float, ...]
-    smooth: bool
-
-
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """A validated sweep: system, integration settings, grid axes, metrics and risk settings."""
+    """A validated sweep file: what to run (``sweep``), how to judge it (``risk``), optional gradient
+    settings (``sensitivity``), where results go and which scenarios the history plot shows
+    (coordinates in the order of the axes)."""
 
     source: str
     text: str
-    system: str
-    params: Any  # balloonjax.params.Params (wind fields are replaced per scenario)
-    dt_s: float
-    duration_s: float
-    output_dt_s: float
-    unroll: int
-    axes: tuple[Axis, ...]
-    ramp_is_rate: bool
-    start_s: float
-    smooth_ramp: bool
-    shear_exponent: float
-    steady_window_s: float
-    settle_band: float
+    sweep: SweepSpec
     risk: RiskLimits
     out_dir: Path
-    chunk_size: int | None
-    memory_budget_mb: float
-    history_scenarios: tuple[tuple[float, float, float], ...]
+    history_scenarios: tuple[tuple[float, ...], ...] = ()
     sensitivity: SensitivityConfig | None = None
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return tuple(len(a.values) for a in self.axes)
-
-    @property
-    def n_scenarios(self) -> int:
-        return int(np.prod(self.shape))
-
-    def config_hash(self) -> str:
-        """Hash of everything that changes the simulated chunks (not risk thresholds, plots, paths or
-        chunking: changing those reuses finished chunks)."""
-        d = dataclasses.asdict(self)
-        for k in ("source", "text", "out_dir", "chunk_size", "memory_budget_mb", "params", "risk", "history_scenarios"):
-            d.pop(k)
-        d["params"] = _params_fingerprint(self.params)
-        blob = json.dumps(d, sort_keys=True, default=str).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
-
-
-def _params_fingerprint(p) -> str:
-    import jax
-
-    leaves, tree = jax.tree_util.tree_flatten(p)
-    parts = [str(tree)] + [np.asarray(x, dtype=float).tobytes().hex() for x in leaves]
-    return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
 
 # ---- schema ---------------------------------------------------------------------------------
@@ -118,13 +50,14 @@ _SECTIONS = {
     "system": {"preset", "segments", "knot_height_m", "balloon", "cable", "aero", "options"},
     "integration": {"dt_s", "duration_s", "output_dt_s", "unroll"},
     "wind": {"speed_m_s", "ramp_s", "ramp_rate_m_s2", "vertical_m_s", "start_s", "smooth_ramp", "shear_exponent"},
+    "axes": None,  # any "section.field" path, checked against the parameters
     "metrics": {"steady_window_s", "settle_band"},
     "risk": {f.name for f in dataclasses.fields(RiskLimits)},
     "output": {"dir", "history_scenarios"},
     "run": {"chunk_size", "memory_budget_mb"},
     "sensitivity": {"params", "tornado_speeds_m_s", "smooth"},
 }
-_REQUIRED = {"system": {"preset"}, "wind": {"speed_m_s"}}
+_REQUIRED = {"system": {"preset"}}
 
 
 class _Src:
@@ -207,11 +140,11 @@ def _overrides(src: _Src, key: str, table: Any, cls) -> dict:
     if not isinstance(table, dict):
         src.fail(key, table, "must be a table of field = value")
     fields = {f.name for f in dataclasses.fields(cls)}
-    meta_ok = {"rotation_switching", "smooth_switch", "added_mass", "froude_krylov", "smooth_tension"}
+    switches = set(meta_fields(cls)) - {"n_segments"}  # n_segments is [system] segments
     _check_keys(src, table, fields - {"n_segments"}, f"{key}.")
     out = {}
     for k, v in table.items():
-        if k in meta_ok:
+        if k in switches:
             out[k] = _bool(src, f"{key}.{k}", v)
         elif isinstance(v, list):
             arr = [_number(src, f"{key}.{k}[{i}]", x) for i, x in enumerate(v)]
@@ -255,11 +188,95 @@ def _build_params(src: _Src, sys_t: dict) -> tuple[str, Any]:
     return preset, p
 
 
+def _wind_fixed(src: _Src, w: dict) -> dict:
+    """[wind] fields that are the same in every scenario (start, smoothing, shear)."""
+    start = _number(src, "wind.start_s", w.get("start_s", 10.0), minimum=0.0)
+    return {
+        "start_s": start,
+        "smooth_ramp": _bool(src, "wind.smooth_ramp", w.get("smooth_ramp", False)),
+        "shear_exponent": _number(src, "wind.shear_exponent", w.get("shear_exponent", 0.0), minimum=0.0),
+    }
+
+
+# the [wind] keys that were the grid before [axes] existed: (key, path, lower bound, strict)
+_WIND_AXES = (
+    ("speed_m_s", "wind.speed_m_s", 0.0, False),
+    ("ramp_s", "wind.ramp_s", 0.0, True),
+    ("ramp_rate_m_s2", RAMP_RATE, 0.0, True),
+    ("vertical_m_s", "wind.vertical_m_s", None, False),
+)
+
+
+def _legacy_axes(src: _Src, w: dict) -> tuple[Axis, ...]:
+    """No [axes] table: [wind] speed_m_s, ramp_s (or ramp_rate_m_s2) and vertical_m_s are the three axes,
+    each a number, a list or a range (the sweep files' original form; dims speed, ramp, vertical)."""
+    if "speed_m_s" not in w:
+        src.fail("wind.speed_m_s", None, "missing (required unless the grid is given in [axes])")
+    if "ramp_s" in w and "ramp_rate_m_s2" in w:
+        src.fail("wind.ramp_rate_m_s2", w["ramp_rate_m_s2"], "give either ramp_s or ramp_rate_m_s2, not both")
+    ramp_key = "ramp_rate_m_s2" if "ramp_rate_m_s2" in w else "ramp_s"
+    defaults = {"ramp_s": 10.0, "vertical_m_s": 0.0}
+    axes = []
+    for key, path, lo, strict in _WIND_AXES:
+        if key in ("ramp_s", "ramp_rate_m_s2") and key != ramp_key:
+            continue
+        axes.append(Axis(path, _axis(src, f"wind.{key}", w.get(key, defaults.get(key)), minimum=lo, strict=strict)))
+    return tuple(axes)
+
+
+def _grid_axes(src: _Src, t: dict, w: dict, p: P.Params) -> tuple[tuple[Axis, ...], dict]:
+    """[axes] "section.field" = values (in file order: the Dataset's dims). [wind] then holds fixed
+    values only. Returns the axes and the fixed [wind] speed / ramp / vertical values."""
+    fixed = {}
+    for key, path, lo, strict in _WIND_AXES:
+        if key in w:
+            if isinstance(w[key], (list, dict)):
+                src.fail(f"wind.{key}", w[key], f'with an [axes] table, sweep it there as "{path}" = [...]')
+            fixed[key] = _number(src, f"wind.{key}", w[key], minimum=lo, strict=strict)
+    if "ramp_s" in fixed and "ramp_rate_m_s2" in fixed:
+        src.fail("wind.ramp_rate_m_s2", fixed["ramp_rate_m_s2"], "give either ramp_s or ramp_rate_m_s2, not both")
+    if not t:
+        src.fail("axes", t, 'empty: give at least one "section.field" = [values]')
+    axes = []
+    for path, v in t.items():
+        key = f"axes.{_show(path)}"
+        if path not in DERIVED_AXES:
+            try:
+                P.check_path(p, path)
+            except P.ParameterError as e:
+                src.fail(key, v, str(e).split(": ", 1)[1])
+        field = path.split(".", 1)[-1]
+        if field in fixed:
+            src.fail(key, v, f"also given as a fixed value in [wind] {field}; give it in one place")
+        bound = next(((lo, strict) for _, q, lo, strict in _WIND_AXES if q == path), (None, False))
+        vals = _axis(src, key, v, minimum=bound[0], strict=bound[1])
+        axes.append(Axis(path, vals))
+    paths = [a.path for a in axes]
+    if RAMP_RATE in paths and ("wind.ramp_s" in paths or "ramp_s" in fixed):
+        src.fail(f"axes.{_show(RAMP_RATE)}", t[RAMP_RATE], "give either a ramp duration or a ramp rate, not both")
+    return tuple(axes), fixed
+
+
+def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], dt: float) -> None:
+    """Every value of a design axis must give a valid system: a field's own bounds, lift, the RK4 step."""
+    for a in axes:
+        if a.path.startswith("wind.") or a.path in DERIVED_AXES:
+            continue
+        for i, v in enumerate(a.values):
+            key = f"axes.{_show(a.path)}[{i}]"
+            try:
+                q = P.replace_paths(p, {a.path: v})
+            except P.ParameterError as e:
+                src.fail(key, v, str(e))
+            if float(P.net_lift_n(q.balloon)) <= 0:
+                src.fail(key, v, f"net lift {float(P.net_lift_n(q.balloon)):.1f} N <= 0: the balloon cannot fly")
+            limit = C.max_stable_dt_s(q.cable)
+            if dt > limit:
+                src.fail(key, v, f"integration.dt_s = {dt:g} exceeds this variant's RK4 limit {limit:.4g} s")
+
+
 def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None) -> SweepConfig:
     """Validate a parsed TOML document into a SweepConfig (pure: no files touched)."""
-    from balloonjax.model import cable as C
-    from balloonjax.solve.simulate import DEFAULT_DT_S
-
     src = _Src(source)
     if not isinstance(data, dict):
         src.fail("<root>", data, "must be a TOML table")
@@ -267,7 +284,8 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     for sec, t in data.items():
         if not isinstance(t, dict):
             src.fail(sec, t, "must be a table ([" + sec + "])")
-        _check_keys(src, t, _SECTIONS[sec], f"{sec}.")
+        if _SECTIONS[sec] is not None:
+            _check_keys(src, t, _SECTIONS[sec], f"{sec}.")
     for sec, keys in _REQUIRED.items():
         for k in keys:
             if k not in data.get(sec, {}):
@@ -293,33 +311,31 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if duration / dt > 5e7:
         src.fail("integration.duration_s", duration, f"{duration / dt:.3g} steps of dt_s: must be <= 5e7")
     unroll = _integer(src, "integration.unroll", it.get("unroll", 1), 1)
+    sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll)
 
-    w = data["wind"]
-    speed = _axis(src, "wind.speed_m_s", w["speed_m_s"], minimum=0.0)
-    if "ramp_s" in w and "ramp_rate_m_s2" in w:
-        src.fail("wind.ramp_rate_m_s2", w["ramp_rate_m_s2"], "give either ramp_s or ramp_rate_m_s2, not both")
-    is_rate = "ramp_rate_m_s2" in w
-    ramp = (
-        _axis(src, "wind.ramp_rate_m_s2", w["ramp_rate_m_s2"], minimum=0.0, strict=True)
-        if is_rate
-        else _axis(src, "wind.ramp_s", w.get("ramp_s", 10.0), minimum=0.0, strict=True)
-    )
-    vertical = _axis(src, "wind.vertical_m_s", w.get("vertical_m_s", 0.0), minimum=None)
-    start = _number(src, "wind.start_s", w.get("start_s", 10.0), minimum=0.0)
-    if start >= duration:
-        src.fail("wind.start_s", start, f"must be < integration.duration_s = {duration:g}")
-    smooth = _bool(src, "wind.smooth_ramp", w.get("smooth_ramp", False))
-    shear = _number(src, "wind.shear_exponent", w.get("shear_exponent", 0.0), minimum=0.0)
-    axes = (
-        Axis("speed_m_s", speed),
-        Axis("ramp_rate_m_s2" if is_rate else "ramp_s", ramp),
-        Axis("vertical_m_s", vertical),
-    )
+    w = data.get("wind", {})
+    wind = _wind_fixed(src, w)
+    if wind["start_s"] >= duration:
+        src.fail("wind.start_s", wind["start_s"], f"must be < integration.duration_s = {duration:g}")
+    if "axes" in data:
+        axes, fixed = _grid_axes(src, data["axes"], w, p)
+        wind.update({k: v for k, v in fixed.items() if k != "ramp_rate_m_s2"})
+        if "ramp_rate_m_s2" in fixed:  # a fixed rate: the ramp lasts |amplitude| / rate
+            amp = math.hypot(fixed.get("speed_m_s", 0.0), fixed.get("vertical_m_s", 0.0))
+            wind["ramp_s"] = amp / fixed["ramp_rate_m_s2"] if amp > 0 else 1.0
+    else:
+        axes = _legacy_axes(src, w)
+    try:
+        p = p.replace(wind=dataclasses.replace(p.wind, **wind))
+    except P.ParameterError as e:
+        raise ConfigError(f"{source}: [wind] {e}") from None
+    _check_variants(src, p, axes, dt)
     n = int(np.prod([len(a.values) for a in axes]))
     if n > MAX_SCENARIOS:
-        src.fail("wind", f"{n} scenarios", f"grid too large: must be <= {MAX_SCENARIOS} scenarios")
+        src.fail("axes", f"{n} scenarios", f"grid too large: must be <= {MAX_SCENARIOS} scenarios")
 
     m = data.get("metrics", {})
+    start = wind["start_s"]
     window = _number(src, "metrics.steady_window_s", m.get("steady_window_s", duration / 10), minimum=0, strict=True)
     if window > duration - start:
         src.fail("metrics.steady_window_s", window, f"must be <= duration_s - start_s = {duration - start:g}")
@@ -346,48 +362,41 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if not out_dir.is_absolute() and base_dir is not None:
         out_dir = Path.cwd() / out_dir
     hist = o.get("history_scenarios", [])
+    dims = ", ".join(a.dim for a in axes)
     if not isinstance(hist, list):
-        src.fail("output.history_scenarios", hist, "must be a list of [speed_m_s, ramp, vertical_m_s]")
+        src.fail("output.history_scenarios", hist, f"must be a list of [{dims}]")
     hs = []
     for i, h in enumerate(hist):
-        if not (isinstance(h, list) and len(h) == 3):
-            src.fail(f"output.history_scenarios[{i}]", h, "must be [speed_m_s, ramp, vertical_m_s]")
+        if not (isinstance(h, list) and len(h) == len(axes)):
+            src.fail(f"output.history_scenarios[{i}]", h, f"must be [{dims}] (one value per axis)")
         hs.append(tuple(_number(src, f"output.history_scenarios[{i}][{j}]", x) for j, x in enumerate(h)))
 
     rn = data.get("run", {})
     chunk = rn.get("chunk_size")
     chunk = None if chunk is None or chunk == 0 else _integer(src, "run.chunk_size", chunk, 1)
     budget = _number(src, "run.memory_budget_mb", rn.get("memory_budget_mb", 2048.0), minimum=1.0)
-    sens = _sensitivity(src, data["sensitivity"], speed) if "sensitivity" in data else None
+    sens = _sensitivity(src, data["sensitivity"], axes) if "sensitivity" in data else None
     if sens is not None and sens.smooth:
         p = p.replace(options=dataclasses.replace(p.options, smooth_switch=True, smooth_tension=True))
-    return SweepConfig(
-        source=source,
-        text=text,
+    spec = SweepSpec(
         system=system,
         params=p,
-        dt_s=dt,
-        duration_s=duration,
-        output_dt_s=out_dt,
-        unroll=unroll,
+        sim=sim,
         axes=axes,
-        ramp_is_rate=is_rate,
-        start_s=start,
-        smooth_ramp=smooth,
-        shear_exponent=shear,
-        steady_window_s=window,
-        settle_band=band,
-        risk=risk,
-        out_dir=out_dir,
+        metrics=MetricSettings(steady_window_s=window, settle_band=band),
         chunk_size=chunk,
         memory_budget_mb=budget,
-        history_scenarios=tuple(hs),
-        sensitivity=sens,
+    )
+    return SweepConfig(
+        source=source, text=text, sweep=spec, risk=risk, out_dir=out_dir, history_scenarios=tuple(hs), sensitivity=sens
     )
 
 
-def _sensitivity(src: _Src, t: dict, speeds: tuple[float, ...]) -> SensitivityConfig:
-    from balloonjax.studies.sensitivity import SENS_PARAMS
+def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfig:
+    speed_axis = next((a for a in axes if a.path == "wind.speed_m_s"), None)
+    if speed_axis is None:
+        src.fail("sensitivity", t, 'needs a wind speed axis ([wind] speed_m_s or [axes] "wind.speed_m_s")')
+    speeds = speed_axis.values
 
     names = t.get("params", list(SENS_PARAMS))
     if not isinstance(names, list) or not names:

@@ -1,39 +1,21 @@
-"""Sweep outputs on disk: results.nc, risk_table.csv, summary.md, plots, a copy of the sweep file."""
+"""Reports of a study: every file a sweep or a sensitivity run leaves in its output directory
+(result files, summary.md, plots, a copy of the sweep file). Reads Datasets; computes nothing."""
 
 from __future__ import annotations
 
-import csv
-import io as _io
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from balloonjax.io import files as io, plots
-
-from balloonjax.studies import risk
+from balloonjax.io import plots, results
 from balloonjax.io.config import SweepConfig
+from balloonjax.io.files import atomic_write_text, ensure_dir
+from balloonjax.solve.simulate import Status
+from balloonjax.studies import risk, sensitivity
 
 MAX_MAPS = 4  # heatmaps per metric when the third axis has several values
 MAX_HISTORIES = 8
-
-
-def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
-    """NetCDF (scipy engine, netCDF3 64-bit offset) written atomically."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
-    tmp.replace(path)
-    return path
-
-
-def risk_table_csv(ds: xr.Dataset) -> str:
-    cols, rows = risk.table_rows(ds)
-    buf = _io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for r in rows:
-        w.writerow([f"{v:.6g}" if isinstance(v, (float, np.floating)) else v for v in r])
-    return buf.getvalue()
 
 
 def _label(ds, sel: dict) -> str:
@@ -62,16 +44,35 @@ def _history(ds: xr.Dataset, sel: dict) -> dict[str, np.ndarray]:
     return h
 
 
+def _map_layout(ds: xr.Dataset) -> tuple[str, str | None, list[dict]]:
+    """Heatmap axes: x the envelope axis, y the longest other axis (None for a 1-D grid), one map per
+    combination of the remaining axes (at most MAX_MAPS)."""
+    x = risk.envelope_dim(ds)
+    others = sorted((d for d in ds["risk_class"].dims if d != x), key=lambda d: -ds.sizes[d])
+    y = others[0] if others else None
+    rest = others[1:]
+    combos = [
+        {d: float(ds[d].values[i]) for d, i in zip(rest, idx, strict=True)}
+        for idx in np.ndindex(*[ds.sizes[d] for d in rest])
+    ]
+    return x, y, combos[:MAX_MAPS]
+
+
 def _maps(ds: xr.Dataset, out: Path) -> list[Path]:
-    dims = list(ds["risk_class"].dims)
-    speed = dims[0]
-    others = sorted(dims[1:], key=lambda d: -ds.sizes[d])
-    ydim, zdim = others
+    x, y, combos = _map_layout(ds)
     paths = []
-    zvals = ds[zdim].values[:MAX_MAPS]
-    for z in zvals:
-        sub = ds.sel({zdim: z})
-        suffix = f"_{zdim}_{z:g}" if len(ds[zdim]) > 1 else ""
+    for sel in combos:
+        sub = ds.sel(sel)
+        varying = {d: v for d, v in sel.items() if ds.sizes[d] > 1}
+        suffix = "".join(f"_{d}_{v:g}" for d, v in varying.items())
+        where = f" ({_label(ds, sel)})" if sel else ""
+
+        def grid_of(var, sub=sub):
+            v = sub[var]
+            return v.transpose(y, x).values if y is not None else v.values[None, :]
+
+        yvals = ds[y].values if y is not None else np.zeros(1)
+        common = dict(xlabel=x, ylabel=y or "", x=ds[x].values, y=yvals)
         for var, title, unit in (
             ("peak_main_tension_n", "peak main-node tension", "N"),
             ("peak_abs_offset_m", "peak |horizontal offset|", "m"),
@@ -79,43 +80,33 @@ def _maps(ds: xr.Dataset, out: Path) -> list[Path]:
         ):
             paths.append(
                 plots.heatmap(
-                    sub[var].transpose(ydim, speed).values,
-                    ds[speed].values,
-                    ds[ydim].values,
-                    xlabel=speed,
-                    ylabel=ydim,
-                    title=f"{title} ({zdim}={z:g})",
-                    cbar=unit,
-                    path=out / f"map_{var}{suffix}.png",
+                    grid_of(var), title=f"{title}{where}", cbar=unit, path=out / f"map_{var}{suffix}.png", **common
                 )
             )
         paths.append(
             plots.heatmap(
-                sub["risk_class"].transpose(ydim, speed).values,
-                ds[speed].values,
-                ds[ydim].values,
-                xlabel=speed,
-                ylabel=ydim,
-                title=f"risk class ({zdim}={z:g})",
+                grid_of("risk_class"),
+                title=f"risk class{where}",
                 cbar="",
                 path=out / f"map_risk{suffix}.png",
                 categorical=risk.CLASSES,
+                **common,
             )
         )
     return paths
 
 
 def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
-    n = cfg.n_scenarios
+    spec, lim = cfg.sweep, cfg.risk
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
-    status = {s: int((ds["status"] == i).sum()) for i, s in enumerate(("ok", "nan", "diverged"))}
-    lim = cfg.risk
+    status = {s.label: int((ds["status"] == s).sum()) for s in Status}
+    w = spec.params.wind
     lines = [
         f"# Sweep summary: `{cfg.source}`",
         "",
-        f"- system: **{cfg.system}**, {cfg.params.cable.n_segments} cable segments, dt = {cfg.dt_s:g} s, "
-        f"duration {cfg.duration_s:g} s, wind ramp starts at {cfg.start_s:g} s",
-        f"- grid: {' x '.join(f'{a.name} ({len(a.values)})' for a in cfg.axes)} = {n} scenarios",
+        f"- system: **{spec.system}**, {spec.params.cable.n_segments} cable segments, dt = {spec.sim.dt_s:g} s, "
+        f"duration {spec.sim.duration_s:g} s, wind ramp starts at {w.start_s:g} s",
+        f"- grid: {' x '.join(f'{a.dim} ({len(a.values)})' for a in spec.axes)} = {spec.n_scenarios} scenarios",
         f"- config hash `{ds.attrs['config_hash']}`; wall time {ds.attrs.get('wall_time_s', float('nan')):.1f} s",
         f"- status: {status}",
         f"- risk classes: {counts}",
@@ -133,50 +124,54 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
         "| scenario | class | driver | peak tension [N] | steady tension [N] | peak offset [m] | min knot height [m] | pitch exc. [deg] |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    flat = ds.stack(scenario=list(ds["risk_class"].dims))
+    dims = list(ds["risk_class"].dims)
+    flat = ds.stack(scenario=dims)
     order = np.argsort(-np.nan_to_num(flat["peak_main_tension_n"].values, nan=np.inf))[:8]
     for i in order:
-        sel = {d: float(flat[d].values[i]) for d in ds["risk_class"].dims}
+        sel = {d: float(flat[d].values[i]) for d in dims}
         c = int(flat["risk_class"].values[i])
-        drv = risk.LIMITS[int(flat["driving_limit"].values[i])] if c != 3 else "-"
+        drv = risk.LIMITS[int(flat["driving_limit"].values[i])] if c != risk.UNKNOWN else "-"
         lines.append(
             f"| {_label(ds, sel)} | {risk.CLASSES[c]} | {drv} | {flat['peak_main_tension_n'].values[i]:.0f} | "
             f"{flat['steady_main_tension_n'].values[i]:.0f} | {flat['peak_abs_offset_m'].values[i]:.1f} | "
             f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} |"
         )
-    dims = list(ds["risk_class"].dims)
+    along = risk.envelope_dim(ds)
+    others = [d for d in dims if d != along]
     lines += [
         "",
         "## Safe envelope",
         "",
-        f"Largest {dims[0]} such that it and every smaller value are safe:",
+        f"Largest {along} such that it and every smaller value are safe:",
         "",
-        f"| {dims[1]} | {dims[2]} | largest safe {dims[0]} |",
-        "|---|---|---|",
+        "| " + " | ".join(others + [f"largest safe {along}"]) + " |",
+        "|" + "---|" * (len(others) + 1),
     ]
-    for r, v, best in risk.safe_envelope(ds):
-        lines.append(f"| {r:g} | {v:g} | {'none' if best is None else f'{best:g}'} |")
-    bad = flat.where(flat["status"] != 0, drop=True)
+    for sel, best in risk.safe_envelope(ds):
+        lines.append(
+            "| " + " | ".join([f"{sel[d]:g}" for d in others] + ["none" if best is None else f"{best:g}"]) + " |"
+        )
+    bad = flat.where(flat["status"] != Status.OK, drop=True)
     if bad.sizes.get("scenario", 0):
         lines += ["", "## Scenarios flagged (not status ok)", ""]
         for i in range(min(20, bad.sizes["scenario"])):
             sel = {d: float(bad[d].values[i]) for d in dims}
-            st = ("ok", "nan", "diverged")[int(bad["status"].values[i])]
+            st = Status(int(bad["status"].values[i])).label
             lines.append(f"- {_label(ds, sel)}: {st} from t = {bad['first_bad_time_s'].values[i]:.2f} s")
     lines.append("")
     return "\n".join(lines)
 
 
-def write_all(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
+def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     """Write every output of a sweep into ``out``; returns the paths."""
-    out = io.ensure_dir(out)
+    out = ensure_dir(out)
     paths = [
-        write_netcdf(ds, out / "results.nc"),
-        io.atomic_write_text(out / "risk_table.csv", risk_table_csv(ds)),
-        io.atomic_write_text(out / "summary.md", summary_markdown(cfg, ds)),
+        results.write_netcdf(ds, out / "results.nc"),
+        atomic_write_text(out / "risk_table.csv", results.risk_table_csv(ds)),
+        atomic_write_text(out / "summary.md", summary_markdown(cfg, ds)),
     ]
     if cfg.text:
-        paths.append(io.atomic_write_text(out / "sweep.toml", cfg.text))
+        paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
     paths += _maps(ds, out)
     sels = _scenario_sels(ds, cfg)
     paths.append(
@@ -191,4 +186,43 @@ def write_all(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
         sub = ds.sel(s)
         profiles.append((_label(ds, s), np.stack([sub["final_node_x_m"].values, sub["final_node_y_m"].values], -1)))
     paths.append(plots.cable_profiles(profiles, out / "cable_profiles.png", title="final cable shapes"))
+    return paths
+
+
+def write_sensitivity(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
+    """sensitivity.nc, sensitivity.csv, tornado plots at the chosen speeds (the vertical wind nearest 0,
+    other axes at their first value) and the elasticities against wind speed."""
+    out = ensure_dir(out)
+    paths = [
+        results.write_netcdf(ds, out / "sensitivity.nc"),
+        atomic_write_text(out / "sensitivity.csv", results.sensitivity_csv(ds, sensitivity.OUTPUTS)),
+    ]
+    rest = {d: ds[d].values[0] for d in ds["residual"].dims if d not in ("speed_m_s", "vertical_m_s")}
+    if "vertical_m_s" in ds.dims:
+        rest["vertical_m_s"] = ds["vertical_m_s"].values[np.argmin(np.abs(ds["vertical_m_s"].values))]
+    where = "".join(f", {d} {float(v):g}" for d, v in rest.items())
+    e = ds["elasticity_main_tension_n"].sel(rest)
+    names = list(ds["parameter"].values)
+    for u in cfg.sensitivity.tornado_speeds_m_s:
+        paths.append(
+            plots.bars(
+                names,
+                e.sel(speed_m_s=u).values,
+                out / f"tornado_main_tension_{u:g}ms.png",
+                xlabel="elasticity d ln T / d ln c",
+                title=f"steady main-node tension, wind {u:g} m/s{where}",
+            )
+        )
+    curves = e.transpose("speed_m_s", "parameter").values
+    top = np.argsort(-np.max(np.abs(curves), axis=0))[:8]
+    paths.append(
+        plots.curves(
+            ds["speed_m_s"].values,
+            {str(names[j]): curves[:, j] for j in top},
+            out / "elasticity_vs_wind.png",
+            xlabel="wind speed [m/s]",
+            ylabel="d ln T / d ln c",
+            title="steady main-node tension elasticities (8 largest)",
+        )
+    )
     return paths

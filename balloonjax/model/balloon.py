@@ -1,13 +1,10 @@
 """Rigid balloon: mass properties, mass matrix, gravity/buoyancy/tether loads, pivot switching.
 
-Paper eqs 1-11, 29-30 with MODEL.md §1-§2, §6-§7 (typo fixes: B_x -> B_y, eq 11 is M_T, CoM terms
+Paper eqs 1-11, 29-30 with docs/model.md §1-§2, §6-§7 (typo fixes: B_x -> B_y, eq 11 is M_T, CoM terms
 carry the rigid mass only, centripetal x-term, CCW-positive moments).
 """
 
 from __future__ import annotations
-
-import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -15,7 +12,8 @@ import numpy as np
 
 from balloonjax.model import aero, kernels
 from balloonjax.model.constants import G_M_S2
-from balloonjax.model.params import BalloonParams, CableParams, Options
+from balloonjax.model.params import BalloonParams, CableParams, Options, lifted_mass_kg
+from balloonjax.model.tree import Array, pytree
 
 # Gauss-Legendre nodes for the thin-shell inertia integral over the spheroid's polar angle.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(64)
@@ -61,7 +59,7 @@ def cross2(ax, ay, bx, by):
 
 
 def shell_gyration_m2(b: BalloonParams):
-    """Thin prolate-spheroid shell: mean of x^2 + r^2/2 over the surface [m^2] (MODEL.md §6)."""
+    """Thin prolate-spheroid shell: mean of x^2 + r^2/2 over the surface [m^2] (docs/model.md §6)."""
     a, bb = aero.semi_axes_m(b)
     t = (jnp.asarray(_GL_X) + 1.0) * (jnp.pi / 2)
     w = jnp.asarray(_GL_W) * (jnp.pi / 2)
@@ -70,33 +68,20 @@ def shell_gyration_m2(b: BalloonParams):
     return jnp.sum(w * da * (x * x + 0.5 * r * r)) / jnp.sum(w * da)
 
 
-@functools.partial(
-    jax.tree_util.register_dataclass,
-    data_fields=[
-        "m_t_kg",
-        "first_moment_kg_m",
-        "inertia_o_kg_m2",
-        "added_kg",
-        "mass_matrix",
-        "mass_matrix_inv",
-        "m_top_kg",
-    ],
-    meta_fields=[],
-)
-@dataclasses.dataclass(frozen=True)
+@pytree
 class MassProperties:
-    """Rigid-body mass data about O in body axes (MODEL.md §2): m_t, c, I_O, added masses, M, M^-1.
+    """Rigid-body mass data about O in body axes (docs/model.md §2): m_t, c, I_O, added masses, M, M^-1.
 
     Gravity acts on m_ball and m_top only: the gas weight is inside the net buoyancy (static_loads).
     """
 
-    m_t_kg: jnp.ndarray
-    first_moment_kg_m: jnp.ndarray
-    inertia_o_kg_m2: jnp.ndarray
-    added_kg: jnp.ndarray
-    mass_matrix: jnp.ndarray
-    mass_matrix_inv: jnp.ndarray
-    m_top_kg: jnp.ndarray
+    m_t_kg: Array
+    first_moment_kg_m: Array
+    inertia_o_kg_m2: Array
+    added_kg: Array
+    mass_matrix: Array
+    mass_matrix_inv: Array
+    m_top_kg: Array
 
 
 def mass_properties(b: BalloonParams, c: CableParams, opts: Options) -> MassProperties:
@@ -129,7 +114,7 @@ def _inverse3(a):
 
 
 def knot_position(b: BalloonParams, opts: Options, node_x_m, node_y_m) -> tuple:
-    """Active knot K (body axes) from the first free cable node's body position (MODEL.md §7).
+    """Active knot K (body axes) from the first free cable node's body position (docs/model.md §7).
 
     beta = angle of the unit vector from that node toward R_T. beta1 <= beta <= beta2: K = R_T;
     beta < beta1: K = P1 + l1 unit(x_c - P1); beta > beta2: K = P2 + l2 unit(x_c - P2). K is
@@ -169,7 +154,7 @@ def knot_position(b: BalloonParams, opts: Options, node_x_m, node_y_m) -> tuple:
 
 
 def branch_angles_rad(b: BalloonParams) -> tuple:
-    """beta1, beta2: body-axis angles of the branch cables P->P1, P->P2 (MODEL.md §7)."""
+    """beta1, beta2: body-axis angles of the branch cables P->P1, P->P2 (docs/model.md §7)."""
     r_t = jnp.asarray(b.r_t_m)
     u1, u2 = jnp.asarray(b.r_p1_m) - r_t, jnp.asarray(b.r_p2_m) - r_t
     return jnp.arctan2(u1[1], u1[0]), jnp.arctan2(u2[1], u2[0])
@@ -178,10 +163,10 @@ def branch_angles_rad(b: BalloonParams) -> tuple:
 def static_loads(b: BalloonParams, mp: MassProperties, rot: Rotation) -> tuple:
     """Gravity (m_ball at R_G, m_top at R_T) and buoyancy at R_B: body force (x, y) [N], moment [N m].
 
-    eqs 6-9 with the gas weight inside the net buoyancy (MODEL.md §2).
+    eqs 6-9 with the gas weight inside the net buoyancy (docs/model.md §2).
     """
     gx, gy = rot.to_body(0.0, -G_M_S2)  # body components of g
-    m_lift = (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3
+    m_lift = lifted_mass_kg(b)
     m_net = b.mass_kg + mp.m_top_kg - m_lift
     moment = (
         b.mass_kg * cross2(b.r_g_m[0], b.r_g_m[1], gx, gy)

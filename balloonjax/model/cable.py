@@ -11,8 +11,8 @@ import math
 import jax
 import jax.numpy as jnp
 
-from balloonjax.model.constants import G_M_S2
 from balloonjax.model import kernels
+from balloonjax.model.constants import G_M_S2
 from balloonjax.model.params import AeroParams, CableParams
 
 _EPS_V = 1e-8  # [m/s] regularises |V| at zero relative speed (segment_aero)

@@ -1,4 +1,4 @@
-"""The coupled balloon + cable right-hand side for ONE scenario (paper eqs 28-30; MODEL.md §2, §9).
+"""The coupled balloon + cable right-hand side for ONE scenario (paper eqs 28-30; docs/model.md §2, §9).
 
 ``rhs(t, state, model)`` is pure and jittable; batching (vmap) happens in sweep/sensitivity.
 ``model`` is :func:`prepare` applied to :class:`~balloonjax.params.Params`: the params plus the
@@ -7,23 +7,18 @@ quantities that are constant for a parameter set (mass matrix inverse, damping),
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 
-from balloonjax.model import aero, balloon, cable, wind
+from balloonjax.model import aero, balloon, cable, kernels, wind
 from balloonjax.model.constants import G_M_S2
-from balloonjax.model import kernels
-from balloonjax.model.params import Params
+from balloonjax.model.params import Params, buoyancy_n
+from balloonjax.model.tree import Array, pytree
 
 
-def _register(cls, data):
-    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls), data_fields=data, meta_fields=[])
-
-
+@pytree
 class State:
-    """Dynamic state (MODEL.md §1).
+    """Dynamic state (docs/model.md §1).
 
     pos_m (2,): inertial position of the body centre O; pitch_rad: theta (CCW, nose up);
     vel_body_m_s (2,): body-axis (u, v) of O's inertial velocity; rate_rad_s: omega;
@@ -31,20 +26,15 @@ class State:
     (row 0 = x, row 1 = y).
     """
 
-    pos_m: jnp.ndarray
-    pitch_rad: jnp.ndarray
-    vel_body_m_s: jnp.ndarray
-    rate_rad_s: jnp.ndarray
-    node_pos_m: jnp.ndarray
-    node_vel_m_s: jnp.ndarray
-
-    def replace(self, **kw) -> State:
-        return dataclasses.replace(self, **kw)
+    pos_m: Array
+    pitch_rad: Array
+    vel_body_m_s: Array
+    rate_rad_s: Array
+    node_pos_m: Array
+    node_vel_m_s: Array
 
 
-State = _register(State, ["pos_m", "pitch_rad", "vel_body_m_s", "rate_rad_s", "node_pos_m", "node_vel_m_s"])
-
-
+@pytree
 class Diagnostics:
     """Observables at one instant (all float64): tensions [N], knot position [m], angles [rad]...
 
@@ -54,45 +44,25 @@ class Diagnostics:
     cable nodes, the knot and the hull bottom (y_O - b); wind_m_s (2,) at the balloon.
     """
 
-    main_tension_n: jnp.ndarray
-    anchor_tension_n: jnp.ndarray
-    anchor_force_n: jnp.ndarray
-    knot_pos_m: jnp.ndarray
-    pitch_rad: jnp.ndarray
-    rate_rad_s: jnp.ndarray
-    beta_rad: jnp.ndarray
-    pivot: jnp.ndarray
-    min_tension_n: jnp.ndarray
-    min_height_m: jnp.ndarray
-    wind_m_s: jnp.ndarray
+    main_tension_n: Array
+    anchor_tension_n: Array
+    anchor_force_n: Array
+    knot_pos_m: Array
+    pitch_rad: Array
+    rate_rad_s: Array
+    beta_rad: Array
+    pivot: Array
+    min_tension_n: Array
+    min_height_m: Array
+    wind_m_s: Array
 
 
-Diagnostics = _register(
-    Diagnostics,
-    [
-        "main_tension_n",
-        "anchor_tension_n",
-        "anchor_force_n",
-        "knot_pos_m",
-        "pitch_rad",
-        "rate_rad_s",
-        "beta_rad",
-        "pivot",
-        "min_tension_n",
-        "min_height_m",
-        "wind_m_s",
-    ],
-)
-
-
+@pytree
 class Model:
     """Params plus per-parameter-set constants (mass matrix and its inverse, cable damping)."""
 
     params: Params
     mass: balloon.MassProperties
-
-
-Model = _register(Model, ["params", "mass"])
 
 
 def prepare(p: Params) -> Model:
@@ -126,7 +96,7 @@ def _knot_kinematics(p: Params, y: State, rot: balloon.Rotation):
 
 
 def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: balloon.Rotation):
-    """Body-axis (du/dt, dv/dt, domega/dt) from the MODEL.md §2 mass-matrix form of eq 30.
+    """Body-axis (du/dt, dv/dt, domega/dt) from the docs/model.md §2 mass-matrix form of eq 30.
 
     f_cable: inertial (x, y) cable force at the knot; knot_body: (K_x, K_y). Also returns the
     inertial wind at the balloon (x, y).
@@ -230,18 +200,18 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     return dy, diag
 
 
-def node_positions(p: Params, y: State) -> jnp.ndarray:
+def node_positions(p: Params, y: State) -> Array:
     """All cable node positions, winch (origin) to knot K: (n+1, 2) [m]."""
     _, x_k, _, _, _ = _knot_kinematics(p, y, balloon.rotation(y.pitch_rad))
     return jnp.concatenate([jnp.zeros((2, 1)), y.node_pos_m, jnp.stack(x_k)[:, None]], axis=1).T
 
 
 def rhs(t, y: State, m: Model) -> State:
-    """dY/dt = f(t, Y) for one scenario (eq 30 as corrected in MODEL.md §2, eqs 28-29)."""
+    """dY/dt = f(t, Y) for one scenario (eq 30 as corrected in docs/model.md §2, eqs 28-29)."""
     return rhs_with_aux(t, y, m)[0]
 
 
-def mechanical_energy_j(m: Model, y: State) -> jnp.ndarray:
+def mechanical_energy_j(m: Model, y: State) -> Array:
     """Kinetic + gravity/buoyancy potential + elastic energy [J] (rigid masses, no added mass).
 
     Conserved when cable damping, aerodynamics, added mass and wind are all off.
@@ -258,7 +228,7 @@ def mechanical_energy_j(m: Model, y: State) -> jnp.ndarray:
     def height(r):
         return y.pos_m[1] + rot.apply(jnp.asarray(r))[1]
 
-    lift = (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3 * G_M_S2
+    lift = buoyancy_n(b)
     pe = (
         b.mass_kg * G_M_S2 * height(b.r_g_m)
         + mp.m_top_kg * G_M_S2 * height(b.r_t_m)
@@ -268,6 +238,3 @@ def mechanical_energy_j(m: Model, y: State) -> jnp.ndarray:
     px, py = node_positions(p, y).T
     _, _, _, strain, _ = cable.segment_geometry(px, py, 0.0 * px, 0.0 * py, cable.unstretched_segment_m(c))
     return ke_b + ke_c + pe + cable.elastic_energy_j(c, strain)
-
-
-rhs_jit = jax.jit(rhs)  # convenience for tests and single evaluations

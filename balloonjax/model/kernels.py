@@ -47,8 +47,6 @@ import jax
 import jax.numpy as jnp
 
 
-
-
 @jax.custom_jvp
 def _one(x):
     return jnp.prod(jnp.stack([x, jnp.ones_like(x)]), axis=0)
@@ -63,6 +61,7 @@ def materialize(*xs):
     """Return ``xs`` unchanged, each computed once by XLA (one array in, one out; several, a tuple)."""
     out = tuple(_one(jnp.asarray(x)) for x in xs)
     return out[0] if len(out) == 1 else out
+
 
 _PIO2 = (1.5707963267341256, 6.077100506303966e-11, 2.0222662487959506e-21)  # 33 + 33 + 53 bits
 _TWO_OVER_PI = 0.6366197723675814

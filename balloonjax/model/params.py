@@ -12,13 +12,18 @@ the boundary already did.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
+from balloonjax.errors import ParameterError
 from balloonjax.model.constants import G_M_S2
+from balloonjax.model.tree import ArrayLike, data_fields, pytree
 
 __all__ = [
     "ParameterError",
@@ -31,19 +36,20 @@ __all__ = [
     "scaled_system",
     "full_system",
     "windless_cable_length_m",
+    "net_lift_n",
+    "check_path",
+    "get_path",
+    "replace_paths",
+    "data_paths",
     "N_POLY",
 ]
 
 N_POLY = 8  # polynomial coefficient slots a0..a7 (Table 1 has at most 8)
 
-# Table 1 (paper): polynomial coefficients, variable = angle of attack in degrees (MODEL.md §3).
+# Table 1 (paper): polynomial coefficients, variable = angle of attack in degrees (docs/model.md §3).
 TABLE1_CL = (-0.01738, 0.02925, 4.082e-5, -2.148e-6, -2.507e-9, 5.951e-11, 3.765e-14, -6.211e-16)
 TABLE1_CD = (-0.02959, 3.02e-4, 1.169e-4, 1.041e-7, -7.532e-9, -4.566e-12, 1.236e-13, 0.0)
 TABLE1_CM = (7.619e-3, -4.99e-3, -2.246e-5, -3.623e-7, 8.454e-10, 1.641e-11, 0.0, 0.0)
-
-
-class ParameterError(ValueError):
-    """A parameter value is outside what the model allows; the message names the field."""
 
 
 def _is_concrete(value: Any) -> bool:
@@ -68,41 +74,6 @@ def _fmt(value: Any) -> str:
     return repr(float(arr)) if arr.ndim == 0 else np.array2string(arr, precision=6)
 
 
-def _pytree(cls=None, *, meta: tuple[str, ...] = ()):
-    """Frozen dataclass registered as a pytree; ``meta`` fields are static.
-
-    JAX rebuilds instances (tree_map, grad cotangents, vmap) without calling ``__init__``, so the
-    validation in ``__post_init__`` runs only when a user constructs or ``replace``s a value.
-    """
-
-    def wrap(c):
-        c = dataclasses.dataclass(frozen=True)(c)
-        names = [f.name for f in dataclasses.fields(c)]
-        data = [n for n in names if n not in meta]
-
-        def flatten_with_keys(obj):
-            return (
-                [(jax.tree_util.GetAttrKey(n), getattr(obj, n)) for n in data],
-                tuple(getattr(obj, n) for n in meta),
-            )
-
-        def flatten(obj):
-            return [getattr(obj, n) for n in data], tuple(getattr(obj, n) for n in meta)
-
-        def unflatten(aux, children):
-            obj = object.__new__(c)
-            for n, v in zip(data, children, strict=True):
-                object.__setattr__(obj, n, v)
-            for n, v in zip(meta, aux, strict=True):
-                object.__setattr__(obj, n, v)
-            return obj
-
-        jax.tree_util.register_pytree_with_keys(c, flatten_with_keys, unflatten, flatten)
-        return c
-
-    return wrap if cls is None else wrap(cls)
-
-
 def _positive(x):
     return x > 0
 
@@ -111,37 +82,37 @@ def _nonneg(x):
     return x >= 0
 
 
-@_pytree
+@pytree
 class BalloonParams:
-    """Rigid balloon (paper Sec. 2.1, Tables 3-4). Body axes: x_b to the nose, y_b up (MODEL.md §1).
+    """Rigid balloon (paper Sec. 2.1, Tables 3-4). Body axes: x_b to the nose, y_b up (docs/model.md §1).
 
     Vectors are body-axis positions relative to the body centre O, shape (2,) [m].
     """
 
-    volume_m3: Any
-    length_m: Any
-    mass_kg: Any  # m_ball: skin + payload, without the lifting gas
-    r_g_m: Any  # centre of mass of m_ball
-    r_b_m: Any  # centre of buoyancy
-    r_t_m: Any  # main tether point P (sign-fixed, MODEL.md §1)
-    rho_air_kg_m3: Any
-    rho_gas_kg_m3: Any
-    # ASSUMPTION (MODEL.md §3): reference area S = V_b^(2/3).
-    ref_area_m2: Any
-    # ASSUMPTION (MODEL.md §6): envelope share of m_ball (thin shell at O), rest a payload point mass.
-    envelope_mass_fraction: Any = 0.5
-    # ASSUMPTION (MODEL.md §6): gas moves rigidly with the hull (1.0); ideal-fluid value ~0.67.
-    gas_inertia_factor: Any = 1.0
-    # ASSUMPTION (MODEL.md §4): inverted-Y tail, fin root/tip radius, chord, axial station.
-    fin_root_m: Any = 3.40
-    fin_tip_m: Any = 8.50
-    fin_chord_m: Any = 7.00
-    fin_x_m: Any = -13.7
-    # ASSUMPTION (MODEL.md §5): scale on the strip-theory fin added mass.
-    fin_added_mass_scale: Any = 1.0
-    # ASSUMPTION (MODEL.md §7): branch-cable attachment points P1 (head), P2 (tail).
-    r_p1_m: Any = None
-    r_p2_m: Any = None
+    volume_m3: ArrayLike
+    length_m: ArrayLike
+    mass_kg: ArrayLike  # m_ball: skin + payload, without the lifting gas
+    r_g_m: ArrayLike  # centre of mass of m_ball
+    r_b_m: ArrayLike  # centre of buoyancy
+    r_t_m: ArrayLike  # main tether point P (sign-fixed, docs/model.md §1)
+    rho_air_kg_m3: ArrayLike
+    rho_gas_kg_m3: ArrayLike
+    # ASSUMPTION (docs/model.md §3): reference area S = V_b^(2/3).
+    ref_area_m2: ArrayLike
+    # ASSUMPTION (docs/model.md §6): envelope share of m_ball (thin shell at O), rest a payload point mass.
+    envelope_mass_fraction: ArrayLike = 0.5
+    # ASSUMPTION (docs/model.md §6): gas moves rigidly with the hull (1.0); ideal-fluid value ~0.67.
+    gas_inertia_factor: ArrayLike = 1.0
+    # ASSUMPTION (docs/model.md §4): inverted-Y tail, fin root/tip radius, chord, axial station.
+    fin_root_m: ArrayLike = 3.40
+    fin_tip_m: ArrayLike = 8.50
+    fin_chord_m: ArrayLike = 7.00
+    fin_x_m: ArrayLike = -13.7
+    # ASSUMPTION (docs/model.md §5): scale on the strip-theory fin added mass.
+    fin_added_mass_scale: ArrayLike = 1.0
+    # ASSUMPTION (docs/model.md §7): branch-cable attachment points P1 (head), P2 (tail).
+    r_p1_m: ArrayLike = None
+    r_p2_m: ArrayLike = None
 
     def __post_init__(self):
         n = "BalloonParams"
@@ -170,20 +141,20 @@ class BalloonParams:
             if np.any(3 * np.asarray(self.volume_m3) / (4 * np.pi * a) >= a**2):
                 raise ParameterError(
                     f"{n}.volume_m3 = {_fmt(self.volume_m3)}: must be below a sphere of diameter "
-                    f"length_m (the hull is a prolate spheroid, MODEL.md §5)"
+                    f"length_m (the hull is a prolate spheroid, docs/model.md §5)"
                 )
 
 
-@_pytree(meta=("n_segments",))
+@pytree(meta=("n_segments",))
 class CableParams:
     """Lumped-mass main tether (paper Sec. 2.2): unstretched length, linear density, diameter, E."""
 
-    length_m: Any
-    mass_per_length_kg_m: Any
-    diameter_m: Any
-    youngs_modulus_pa: Any
-    # ASSUMPTION (MODEL.md §8): stiffness-proportional damping, ratio on the highest axial mode.
-    damping_ratio: Any = 0.1
+    length_m: ArrayLike
+    mass_per_length_kg_m: ArrayLike
+    diameter_m: ArrayLike
+    youngs_modulus_pa: ArrayLike
+    # ASSUMPTION (docs/model.md §8): stiffness-proportional damping, ratio on the highest axial mode.
+    damping_ratio: ArrayLike = 0.1
     n_segments: int = 20
 
     def __post_init__(self):
@@ -201,25 +172,25 @@ class CableParams:
         return self.youngs_modulus_pa * math.pi * self.diameter_m**2 / 4
 
 
-@_pytree
+@pytree
 class AeroParams:
     """Balloon and cable aerodynamics (eqs 12-15, 24).
 
     ``cl``, ``cd``, ``cm``: Table 1 coefficients a0..a7, shape (8,), variable alpha in degrees,
-    body-axis normal/axial force reading (MODEL.md §3). ``*_scale`` multiply the coefficient.
+    body-axis normal/axial force reading (docs/model.md §3). ``*_scale`` multiply the coefficient.
     """
 
-    cl: Any = TABLE1_CL
-    cd: Any = TABLE1_CD
-    cm: Any = TABLE1_CM
-    cl_scale: Any = 1.0
-    cd_scale: Any = 1.0
-    cm_scale: Any = 1.0
-    rate_factor: Any = 1.8  # eq 15's factor 1.8 (MODEL.md §4)
-    # ASSUMPTION (MODEL.md §4): tail lift-curve slope [1/rad], Helmbold for AR ~ 1.26.
-    tail_lift_slope_rad: Any = 1.82
-    cable_normal_cd: Any = 1.1  # eq 24 C_Dbasic
-    cable_friction_cd: Any = 0.022  # eq 24 C_Df
+    cl: ArrayLike = TABLE1_CL
+    cd: ArrayLike = TABLE1_CD
+    cm: ArrayLike = TABLE1_CM
+    cl_scale: ArrayLike = 1.0
+    cd_scale: ArrayLike = 1.0
+    cm_scale: ArrayLike = 1.0
+    rate_factor: ArrayLike = 1.8  # eq 15's factor 1.8 (docs/model.md §4)
+    # ASSUMPTION (docs/model.md §4): tail lift-curve slope [1/rad], Helmbold for AR ~ 1.26.
+    tail_lift_slope_rad: ArrayLike = 1.82
+    cable_normal_cd: ArrayLike = 1.1  # eq 24 C_Dbasic
+    cable_friction_cd: ArrayLike = 0.022  # eq 24 C_Df
 
     def __post_init__(self):
         n = "AeroParams"
@@ -236,21 +207,21 @@ class AeroParams:
             _check(n, f, getattr(self, f), lambda x: np.ones_like(x, bool), "finite")
 
 
-@_pytree(meta=("smooth_ramp",))
+@pytree(meta=("smooth_ramp",))
 class WindParams:
-    """One wind scenario (MODEL.md §10): W(t) = (-speed r(t), vertical r(t)), x upwind.
+    """One wind scenario (docs/model.md §10): W(t) = (-speed r(t), vertical r(t)), x upwind.
 
     speed_m_s >= 0 blows toward -x (downwind); vertical_m_s > 0 updraft, < 0 downdraft.
     r(t) = clip((t - start_s)/ramp_s, 0, 1), or a C1 smoothstep when ``smooth_ramp``.
     ``shear_exponent`` > 0 gives W_x(y) = W_x (max(y, 1)/ref_height_m)^p (0: uniform, the paper).
     """
 
-    speed_m_s: Any = 0.0
-    vertical_m_s: Any = 0.0
-    start_s: Any = 10.0
-    ramp_s: Any = 10.0
-    shear_exponent: Any = 0.0
-    ref_height_m: Any = 1000.0
+    speed_m_s: ArrayLike = 0.0
+    vertical_m_s: ArrayLike = 0.0
+    start_s: ArrayLike = 10.0
+    ramp_s: ArrayLike = 10.0
+    shear_exponent: ArrayLike = 0.0
+    ref_height_m: ArrayLike = 1000.0
     smooth_ramp: bool = False
 
     def __post_init__(self):
@@ -263,17 +234,17 @@ class WindParams:
         _check(n, "ref_height_m", self.ref_height_m, _positive, "> 0")
 
 
-@_pytree(meta=("rotation_switching", "smooth_switch", "added_mass", "froude_krylov", "smooth_tension"))
+@pytree(meta=("rotation_switching", "smooth_switch", "added_mass", "froude_krylov", "smooth_tension"))
 class Options:
     """Static model switches (they set the traced program, not differentiable values).
 
     rotation_switching: pivot P/P1/P2 by beta (paper Sec. 2); off = knot always at R_T.
-    smooth_switch: sigmoid blend of the pivots over ``switch_width_rad`` (for gradients, MODEL.md §7).
+    smooth_switch: sigmoid blend of the pivots over ``switch_width_rad`` (for gradients, docs/model.md §7).
     added_mass: include eqs 18-20. froude_krylov: add rho_A V_b dW/dt (off, paper omits it).
-    smooth_tension: softplus tension law for gradients near slack (MODEL.md §8).
+    smooth_tension: softplus tension law for gradients near slack (docs/model.md §8).
     """
 
-    switch_width_rad: Any = math.radians(1.0)
+    switch_width_rad: ArrayLike = math.radians(1.0)
     rotation_switching: bool = True
     smooth_switch: bool = False
     added_mass: bool = True
@@ -284,7 +255,7 @@ class Options:
         _check("Options", "switch_width_rad", self.switch_width_rad, _positive, "> 0")
 
 
-@_pytree
+@pytree
 class Params:
     """Everything one scenario needs: the system, its aerodynamics, its wind, the switches."""
 
@@ -294,13 +265,9 @@ class Params:
     wind: WindParams = WindParams()
     options: Options = Options()
 
-    def replace(self, **changes) -> Params:
-        """Copy with top-level fields replaced (validation runs again)."""
-        return dataclasses.replace(self, **changes)
-
 
 def _branch_points(volume_m3: float, length_m: float) -> tuple[tuple, tuple]:
-    """ASSUMPTION (MODEL.md §7): P1/P2 on the lower hull at x_b = +-a/2."""
+    """ASSUMPTION (docs/model.md §7): P1/P2 on the lower hull at x_b = +-a/2."""
     a = length_m / 2
     b = math.sqrt(3 * volume_m3 / (4 * math.pi * a))
     y = -b * math.sqrt(3) / 2
@@ -319,7 +286,7 @@ def _apply_overrides(obj, overrides: dict[str, Any] | None, where: str):
 
 def _balloon(volume, length, mass, r_g, r_b, r_t, rho_a, fin_scale_len, overrides):
     p1, p2 = _branch_points(volume, length)
-    k = fin_scale_len / 36.0  # fin geometry scaled with hull length (MODEL.md §4)
+    k = fin_scale_len / 36.0  # fin geometry scaled with hull length (docs/model.md §4)
     b = BalloonParams(
         volume_m3=volume,
         length_m=length,
@@ -351,7 +318,7 @@ def scaled_system(
 ) -> Params:
     """Table 3: the scaled oscillation-test system (indoor, no wind by default).
 
-    R_T printed as (-1.085, +1.12) is sign-fixed to (+1.085, -1.12) (MODEL.md §1: the printed value
+    R_T printed as (-1.085, +1.12) is sign-fixed to (+1.085, -1.12) (docs/model.md §1: the printed value
     puts the knot above the envelope and has no stable trim).
     """
     b = _balloon(9.4, 5.6, 5.614, (-0.613, -0.367), (0.0, 0.0), (1.085, -1.12), 1.204, 5.6, balloon)
@@ -385,9 +352,9 @@ def full_system(
 ) -> Params:
     """Table 4: the full system stationed at 1 km.
 
-    R_T printed as (1.956, +12.22) is sign-fixed to (1.956, -12.22) (MODEL.md §1). The cable's
+    R_T printed as (1.956, +12.22) is sign-fixed to (1.956, -12.22) (docs/model.md §1). The cable's
     unstretched length defaults to the value that puts the windless knot at ``knot_height_m``
-    (MODEL.md §11: 998.3455 m for 1 km); a ``cable={"length_m": ...}`` override wins.
+    (docs/model.md §11: 998.3455 m for 1 km); a ``cable={"length_m": ...}`` override wins.
     """
     b = _balloon(2439.0, 36.0, 643.4, (-2.754, -3.08), (0.4, 0.973), (1.956, -12.22), 1.112, 36.0, balloon)
     c = CableParams(
@@ -406,13 +373,24 @@ def full_system(
     )
 
 
+def lifted_mass_kg(b: BalloonParams):
+    """Air displaced minus lifting gas, (rho_A - rho_b) V_b [kg]: buoyancy / g net of the gas weight
+    (eq 8; the gas weight is inside the buoyancy, docs/model.md §2)."""
+    return (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * b.volume_m3
+
+
+def buoyancy_n(b: BalloonParams):
+    """Net buoyancy (rho_A - rho_b) g V_b [N] (eq 8)."""
+    return lifted_mass_kg(b) * G_M_S2
+
+
 def net_lift_n(b: BalloonParams):
     """Buoyancy minus balloon weight, (rho_A - rho_b) g V_b - m_ball g [N] (eqs 6, 8)."""
-    return (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * G_M_S2 * b.volume_m3 - b.mass_kg * G_M_S2
+    return buoyancy_n(b) - b.mass_kg * G_M_S2
 
 
 def windless_cable_length_m(b: BalloonParams, c: CableParams, knot_height_m: float) -> float:
-    """Unstretched L0 whose windless stretched length is ``knot_height_m`` (MODEL.md §11).
+    """Unstretched L0 whose windless stretched length is ``knot_height_m`` (docs/model.md §11).
 
     Sum of stretched segment lengths = L0 + L0 (N - rho_c g L0 / 2) / EA, for any n (the top
     half-segment carried by the balloon and the per-node weights add up to exactly this), so L0
@@ -441,3 +419,75 @@ def preset(name: str, n_segments: int | None = None, **overrides) -> Params:
     if name == "scaled":
         return scaled_system(n_segments=n, **overrides)
     return full_system(n, **overrides)
+
+
+# ---- field paths: "section.field" or "section.field[k]" --------------------------------------
+
+SECTIONS = ("balloon", "cable", "aero", "wind", "options")
+
+
+def _parse_path(path: str) -> tuple[str, str, int | None]:
+    if not isinstance(path, str) or path.count(".") != 1:
+        raise ParameterError(f"parameter path {path!r}: must be 'section.field' (sections: {', '.join(SECTIONS)})")
+    section, field = path.split(".")
+    index = None
+    if field.endswith("]") and "[" in field:
+        field, k = field[:-1].split("[", 1)
+        if not k.isdigit():
+            raise ParameterError(f"parameter path {path!r}: the index in [] must be a non-negative integer")
+        index = int(k)
+    return section, field, index
+
+
+def _suggest(word: str, options) -> str:
+    close = difflib.get_close_matches(word, sorted(options), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def data_paths(p: Params) -> tuple[str, ...]:
+    """Every field of ``p`` a sweep axis or a gradient may address (leaf fields, not static switches)."""
+    return tuple(f"{s}.{n}" for s in SECTIONS for n in data_fields(getattr(p, s)))
+
+
+def check_path(p: Params, path: str) -> None:
+    """Raise ParameterError naming the allowed fields (with "did you mean") unless ``path`` addresses a
+    scalar leaf of ``p``: 'section.field', or 'section.field[k]' for a coefficient vector."""
+    section, field, index = _parse_path(path)
+    if section not in SECTIONS:
+        raise ParameterError(f"parameter path {path!r}: unknown section {section!r}{_suggest(section, SECTIONS)}")
+    sub = getattr(p, section)
+    names = [f.name for f in dataclasses.fields(sub)]
+    if field not in names:
+        allowed = ", ".join(f"{section}.{n}" for n in data_fields(sub))
+        raise ParameterError(f"parameter path {path!r}: unknown field{_suggest(field, names)} (allowed: {allowed})")
+    if field not in data_fields(sub):
+        raise ParameterError(
+            f"parameter path {path!r}: a static switch (it sets the compiled program); run one sweep per value"
+        )
+    shape = np.shape(getattr(sub, field))
+    if index is None and shape != ():
+        raise ParameterError(f"parameter path {path!r}: has shape {shape}; address one entry as {path}[k]")
+    if index is not None and (len(shape) != 1 or index >= shape[0]):
+        raise ParameterError(f"parameter path {path!r}: index out of range for shape {shape}")
+
+
+def get_path(p: Params, path: str):
+    """Value of the field at ``path`` (see :func:`check_path`)."""
+    section, field, index = _parse_path(path)
+    value = getattr(getattr(p, section), field)
+    return value if index is None else jnp.asarray(value)[index]
+
+
+def replace_paths(p: Params, changes: Mapping[str, ArrayLike]) -> Params:
+    """``p`` with the fields at the given paths set (traceable: values may be tracers). Only the named
+    fields change; defaults derived from others at construction (reference area from the volume,
+    branch points, the cable length for a knot height) are not recomputed."""
+    by_section: dict[str, dict[str, Any]] = {}
+    for path, value in changes.items():
+        section, field, index = _parse_path(path)
+        fields = by_section.setdefault(section, {})
+        if index is not None:
+            base = fields.get(field, jnp.asarray(getattr(getattr(p, section), field), dtype=jnp.float64))
+            value = base.at[index].set(value)
+        fields[field] = value
+    return p.replace(**{s: dataclasses.replace(getattr(p, s), **f) for s, f in by_section.items()})

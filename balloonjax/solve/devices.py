@@ -65,16 +65,18 @@ def blocked_vmap(f, devices=None, block: int | None = None):
     elif block < 1:
         raise ValueError(f"block = {block!r}: must be a positive number of scenarios")
 
-    def local(*args):  # one device's share of the batch
-        per = args[0].shape[0]
+    def local(*args):  # one device's share of the batch (arguments may be pytrees)
+        per = jax.tree_util.tree_leaves(args)[0].shape[0]
         if block is None or per <= block:
             return jax.vmap(f)(*args)
         n_blocks = -(-per // block)
         sub = -(-per // n_blocks)  # equal blocks, less padding than blocks of exactly ``block``
-        blocks = [
-            jnp.concatenate([a, jnp.repeat(a[-1:], n_blocks * sub - per, axis=0)]).reshape(n_blocks, sub, *a.shape[1:])
-            for a in args
-        ]
+
+        def split(a):
+            padded = jnp.concatenate([a, jnp.repeat(a[-1:], n_blocks * sub - per, axis=0)])
+            return padded.reshape(n_blocks, sub, *a.shape[1:])
+
+        blocks = jax.tree_util.tree_map(split, args)
         out = jax.lax.map(lambda xs: jax.vmap(f)(*xs), blocks)
         return jax.tree_util.tree_map(lambda o: o.reshape(n_blocks * sub, *o.shape[2:])[:per], out)
 
@@ -87,8 +89,10 @@ def blocked_vmap(f, devices=None, block: int | None = None):
 
 
 def shard_batch(arrays, devices):
-    """Place 1-D batch arrays split along axis 0 over ``devices`` (length a multiple of their count)."""
+    """Place batch arrays (a list of arrays or pytrees) split along axis 0 over ``devices`` (length a
+    multiple of their count)."""
     if len(devices) == 1:
-        return [jax.device_put(a, devices[0]) for a in arrays]
-    spec = jax.sharding.NamedSharding(_mesh(devices), jax.sharding.PartitionSpec("scenario"))
-    return [jax.device_put(a, spec) for a in arrays]
+        target = devices[0]
+    else:
+        target = jax.sharding.NamedSharding(_mesh(devices), jax.sharding.PartitionSpec("scenario"))
+    return [jax.tree_util.tree_map(lambda a: jax.device_put(a, target), x) for x in arrays]

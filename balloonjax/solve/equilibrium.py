@@ -14,7 +14,7 @@ import optimistix as optx
 
 from balloonjax.model import balloon, cable, dynamics, wind
 from balloonjax.model.constants import G_M_S2
-from balloonjax.model.params import CableParams, Params, net_lift_n
+from balloonjax.model.params import CableParams, Params, buoyancy_n, net_lift_n
 
 NEWTON_TOL = 1e-13  # step tolerance (relative + absolute), near float64 resolution of 1 km
 
@@ -26,7 +26,7 @@ def windless_pitch_rad(p: Params):
     """
     b = p.balloon
     w = b.mass_kg * G_M_S2
-    lift = (b.rho_air_kg_m3 - b.rho_gas_kg_m3) * G_M_S2 * b.volume_m3
+    lift = buoyancy_n(b)
     down = lift - w  # cable pull + top half-segment weight, both at R_T
     r_g, r_b, r_t = (jnp.asarray(v) for v in (b.r_g_m, b.r_b_m, b.r_t_m))
     a = -w * r_g[0] + lift * r_b[0] - down * r_t[0]

@@ -7,20 +7,18 @@ differentiates it); :func:`run` is the eager, validated Python entry point for o
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from balloonjax.errors import SimulationError
 from balloonjax.model import cable, dynamics
-
+from balloonjax.model.params import Params, WindParams, net_lift_n, preset
+from balloonjax.model.tree import Array, data_fields, pytree
 from balloonjax.solve import equilibrium, integrate
-from balloonjax.model.params import Params, net_lift_n
-
-
-class SimulationError(ValueError):
-    """A simulation request the integrator cannot honour (unstable dt, non-float64 state, ...)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,45 +60,58 @@ class SimConfig:
         return np.arange(self.n_saves + 1) * self.save_every * self.dt_s
 
 
-def _register(cls, data):
-    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls), data_fields=data, meta_fields=[])
-
-
+@pytree
 class Summary:
-    """Running per-step reductions (MODEL.md §13 terms). Offsets are of the knot from its windless
-    position, downwind positive (x_downwind = -x). first_*_s = inf when it never happened."""
+    """Running per-step reductions (docs/model.md §13 terms), scalars. Offsets are of the knot from its
+    windless position, downwind positive (x_downwind = -x). first_*_s = inf when it never happened."""
 
-    max_main_tension_n: jnp.ndarray
-    max_anchor_tension_n: jnp.ndarray
-    max_offset_m: jnp.ndarray  # largest downwind offset
-    min_offset_m: jnp.ndarray  # most upwind (negative) offset
-    min_knot_height_m: jnp.ndarray
-    min_clearance_m: jnp.ndarray  # lowest cable node / knot / hull bottom
-    max_pitch_excursion_rad: jnp.ndarray
-    max_abs_rate_rad_s: jnp.ndarray
-    any_slack: jnp.ndarray
-    any_p1: jnp.ndarray
-    any_p2: jnp.ndarray
-    first_nonfinite_s: jnp.ndarray
-    first_runaway_s: jnp.ndarray
+    max_main_tension_n: Array
+    max_anchor_tension_n: Array
+    max_offset_m: Array  # largest downwind offset
+    min_offset_m: Array  # most upwind (negative) offset
+    min_knot_height_m: Array
+    min_clearance_m: Array  # lowest cable node / knot / hull bottom
+    max_pitch_excursion_rad: Array
+    max_abs_rate_rad_s: Array
+    any_slack: Array
+    any_p1: Array
+    any_p2: Array
+    first_nonfinite_s: Array
+    first_runaway_s: Array
 
 
-SUMMARY_FIELDS = [
-    "max_main_tension_n",
-    "max_anchor_tension_n",
-    "max_offset_m",
-    "min_offset_m",
-    "min_knot_height_m",
-    "min_clearance_m",
-    "max_pitch_excursion_rad",
-    "max_abs_rate_rad_s",
-    "any_slack",
-    "any_p1",
-    "any_p2",
-    "first_nonfinite_s",
-    "first_runaway_s",
-]
-Summary = _register(Summary, SUMMARY_FIELDS)
+SUMMARY_FIELDS = data_fields(Summary)
+
+
+class Status(enum.IntEnum):
+    """Outcome of one scenario: every result carries it, and only OK results are ever judged safe."""
+
+    OK = 0  # finite and bounded to the end
+    NAN = 1  # the state became non-finite (first_nonfinite_s)
+    DIVERGED = 2  # runaway tension or position (first_runaway_s)
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+    @classmethod
+    def describe(cls) -> str:
+        return ", ".join(f"{s.value} {s.label}" for s in cls)
+
+    @classmethod
+    def flag_attrs(cls) -> dict[str, str]:
+        """CF-style attributes of a variable holding these codes."""
+        return {"flag_values": " ".join(str(s.value) for s in cls), "flag_meanings": " ".join(s.label for s in cls)}
+
+
+def status_code(s: Summary) -> Array:
+    """Status of a run from its summary (traceable): NAN before DIVERGED before OK."""
+    return jnp.where(
+        jnp.isfinite(s.first_nonfinite_s),
+        Status.NAN,
+        jnp.where(jnp.isfinite(s.first_runaway_s), Status.DIVERGED, Status.OK),
+    )
+
 
 RUNAWAY_TENSION_FACTOR = 50.0  # runaway: main-node tension above 50x net lift ...
 RUNAWAY_POSITION_FACTOR = 5.0  # ... or the knot farther than 5 cable lengths from the winch
@@ -204,7 +215,8 @@ def run(p: Params, cfg: SimConfig, y0: dynamics.State | None = None) -> dict[str
     """Validated eager entry point: one scenario -> dict of NumPy arrays (time history + summary).
 
     Keys: time_s, main_tension_n, anchor_tension_n, pitch_rad, rate_rad_s, knot_x_downwind_m,
-    knot_y_m, wind_x_m_s, wind_y_m_s, beta_rad, pivot, min_tension_n, and summary_<field>.
+    knot_y_m, wind_x_m_s, wind_y_m_s, beta_rad, pivot, min_tension_n, summary_<field> and status
+    (a :class:`Status` code).
     """
     check_step(p, cfg)
     if y0 is not None:
@@ -226,13 +238,14 @@ def run(p: Params, cfg: SimConfig, y0: dynamics.State | None = None) -> dict[str
     }
     out = {k: np.asarray(v) for k, v in out.items()}
     out.update({f"summary_{k}": np.asarray(getattr(summary, k)) for k in SUMMARY_FIELDS})
+    out["status"] = np.asarray(status_code(summary))
     return out
 
 
 _simulate_jit = jax.jit(simulate, static_argnums=(1,))
 
 
-DEFAULT_DT_S = {"full": 2.5e-3, "scaled": 80e-6}  # ~1/3 of the axial limit (MODEL.md §12)
+DEFAULT_DT_S = {"full": 2.5e-3, "scaled": 80e-6}  # ~1/3 of the axial limit (docs/model.md §12)
 
 
 def scenario(
@@ -250,8 +263,6 @@ def scenario(
 ) -> dict[str, np.ndarray]:
     """One wind scenario on a preset, from its windless equilibrium: the Python twin of
     ``balloonjax simulate``. Returns the time-history arrays of :func:`run`."""
-    from balloonjax.model.params import WindParams, preset
-
     base = params if params is not None else preset(system, n_segments)
     p = base.replace(
         wind=WindParams(

@@ -11,13 +11,32 @@ diverged run is never called safe). The driving limit is the one with the larges
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import xarray as xr
 
-from balloonjax.io.config import RiskLimits
+from balloonjax.solve.simulate import Status
 
 CLASSES = ("safe", "caution", "unsafe", "unknown")
 LIMITS = ("tension", "clearance", "offset", "pitch")
+SAFE, CAUTION, UNSAFE, UNKNOWN = range(len(CLASSES))
+
+
+@dataclasses.dataclass(frozen=True)
+class RiskLimits:
+    """Thresholds of the risk table. Allowed tension = breaking load / safety factor."""
+
+    breaking_load_n: float = 1.2e5
+    safety_factor: float = 3.0
+    min_clearance_m: float = 700.0
+    max_offset_m: float = 300.0
+    max_pitch_excursion_deg: float = 20.0
+    caution_fraction: float = 0.8
+
+    @property
+    def allowed_tension_n(self) -> float:
+        return self.breaking_load_n / self.safety_factor
 
 
 def utilisation(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
@@ -43,19 +62,19 @@ def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     finite = np.where(np.isfinite(stack), stack, np.inf)
     worst = np.max(finite, axis=-1)
     driver = np.argmax(finite, axis=-1)
-    ok = np.asarray(ds["status"]) == 0
+    ok = np.asarray(ds["status"]) == Status.OK
     contact = np.asarray(ds["ground_contact"]) > 0
-    cls = np.where(worst >= 1.0, 2, np.where(worst >= limits.caution_fraction, 1, 0))
-    cls = np.where(contact, 2, cls)
-    cls = np.where(ok, cls, 3)
+    cls = np.where(worst >= 1.0, UNSAFE, np.where(worst >= limits.caution_fraction, CAUTION, SAFE))
+    cls = np.where(contact, UNSAFE, cls)
+    cls = np.where(ok, cls, UNKNOWN)
     dims = ds["status"].dims
     out = ds.copy()
     out["risk_class"] = (
         dims,
         cls.astype(np.int8),
-        {"units": "1", "flag_values": "0 1 2 3", "flag_meanings": " ".join(CLASSES)},
+        {"units": "1", **_flags(CLASSES)},
     )
-    out["driving_limit"] = (dims, driver.astype(np.int8), {"units": "1", "flag_meanings": " ".join(LIMITS)})
+    out["driving_limit"] = (dims, driver.astype(np.int8), {"units": "1", **_flags(LIMITS)})
     for k in LIMITS:
         out[f"margin_{k}"] = (
             dims,
@@ -63,6 +82,10 @@ def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
             {"units": "1", "description": f"1 - utilisation of the {k} limit"},
         )
     return out
+
+
+def _flags(names) -> dict[str, str]:
+    return {"flag_values": " ".join(str(i) for i in range(len(names))), "flag_meanings": " ".join(names)}
 
 
 def table_rows(ds: xr.Dataset) -> tuple[list[str], list[list]]:
@@ -92,31 +115,38 @@ def table_rows(ds: xr.Dataset) -> tuple[list[str], list[list]]:
         for c in cols:
             v = flat[c].values[i]
             if c == "status":
-                v = ("ok", "nan", "diverged")[int(v)]
+                v = Status(int(v)).label
             elif c == "risk_class":
                 v = CLASSES[int(v)]
             elif c == "driving_limit":
-                v = LIMITS[int(v)] if flat["risk_class"].values[i] != 3 else ""
+                v = LIMITS[int(v)] if flat["risk_class"].values[i] != UNKNOWN else ""
             row.append(v)
         rows.append(row)
     return cols, rows
 
 
-def safe_envelope(ds: xr.Dataset) -> list[tuple[float, float, float | None]]:
-    """For each (ramp, vertical): the largest speed such that it and every smaller speed are safe."""
-    out = []
+def envelope_dim(ds: xr.Dataset) -> str:
+    """The axis a safe envelope runs along: the wind speed when it is an axis, else the first axis."""
+    dims = list(ds["risk_class"].dims)
+    return "speed_m_s" if "speed_m_s" in dims else dims[0]
+
+
+def safe_envelope(ds: xr.Dataset) -> list[tuple[dict[str, float], float | None]]:
+    """For each combination of the other axes (C order): the largest value of :func:`envelope_dim` such
+    that it and every smaller value are safe (None: not even the smallest)."""
     cls = ds["risk_class"]
-    speed_dim = cls.dims[0]
-    other = [d for d in cls.dims if d != speed_dim]
-    order = np.argsort(ds[speed_dim].values)
-    speeds = ds[speed_dim].values[order]
-    for r in ds[other[0]].values:
-        for v in ds[other[1]].values:
-            c = cls.sel({other[0]: r, other[1]: v}).values[order]
-            best = None
-            for s, k in zip(speeds, c, strict=True):
-                if k != 0:
-                    break
-                best = float(s)
-            out.append((float(r), float(v), best))
+    along = envelope_dim(ds)
+    other = [d for d in cls.dims if d != along]
+    order = np.argsort(ds[along].values)
+    values = ds[along].values[order]
+    out = []
+    for idx in np.ndindex(*[ds.sizes[d] for d in other]):
+        sel = {d: float(ds[d].values[i]) for d, i in zip(other, idx, strict=True)}
+        c = cls.isel({d: i for d, i in zip(other, idx, strict=True)}).values[order]
+        best = None
+        for v, k in zip(values, c, strict=True):
+            if k != SAFE:
+                break
+            best = float(v)
+        out.append((sel, best))
     return out

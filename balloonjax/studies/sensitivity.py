@@ -19,65 +19,57 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+import xarray as xr
 
 from balloonjax.model import dynamics, wind
-
+from balloonjax.model.params import Params, get_path, replace_paths
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
-from balloonjax.model.params import N_POLY, Params
+from balloonjax.studies import labels, sweep
+from balloonjax.studies.sweep import RAMP_RATE, SweepSpec
 
-# name -> (section, field). Polynomial coefficients are addressed as "cl[k]".
+# name -> parameter path. Polynomial coefficients are addressed as "cl[k]" (aero.cl[k]).
 _SCALAR = {
-    "cl_scale": ("aero", "cl_scale"),
-    "cd_scale": ("aero", "cd_scale"),
-    "cm_scale": ("aero", "cm_scale"),
-    "cable_normal_cd": ("aero", "cable_normal_cd"),  # eq 24: 1.1
-    "cable_friction_cd": ("aero", "cable_friction_cd"),  # eq 24: 0.022
-    "rate_factor": ("aero", "rate_factor"),  # eq 15: 1.8 (dynamic derivative)
-    "tail_lift_slope_rad": ("aero", "tail_lift_slope_rad"),  # eq 15: C_y^alpha
-    "fin_added_mass_scale": ("balloon", "fin_added_mass_scale"),  # eq 19
-    "ref_area_m2": ("balloon", "ref_area_m2"),
+    "cl_scale": "aero.cl_scale",
+    "cd_scale": "aero.cd_scale",
+    "cm_scale": "aero.cm_scale",
+    "cable_normal_cd": "aero.cable_normal_cd",  # eq 24: 1.1
+    "cable_friction_cd": "aero.cable_friction_cd",  # eq 24: 0.022
+    "rate_factor": "aero.rate_factor",  # eq 15: 1.8 (dynamic derivative)
+    "tail_lift_slope_rad": "aero.tail_lift_slope_rad",  # eq 15: C_y^alpha
+    "fin_added_mass_scale": "balloon.fin_added_mass_scale",  # eq 19
+    "ref_area_m2": "balloon.ref_area_m2",
 }
 N_TABLE1 = {"cl": 8, "cd": 7, "cm": 6}  # coefficients Table 1 actually gives
 SENS_PARAMS = tuple([f"{c}[{k}]" for c, n in N_TABLE1.items() for k in range(n)] + list(_SCALAR))
 STEADY_ZERO = ("rate_factor", "tail_lift_slope_rad", "fin_added_mass_scale")  # no effect at rest
 OUTPUTS = ("main_tension_n", "anchor_tension_n", "offset_m", "height_m")
+# axes a steady state does not depend on (the ramp only shapes the transient)
+STEADY_IRRELEVANT = ("wind.ramp_s", RAMP_RATE, "wind.start_s")
 
 
-def _split(name: str) -> tuple[str, int | None]:
-    if "[" in name:
-        base, k = name[:-1].split("[")
-        return base, int(k)
-    return name, None
+@dataclasses.dataclass(frozen=True)
+class SensitivityConfig:
+    """[sensitivity]: parameters to differentiate, winds for the tornado plots, smoothing."""
+
+    params: tuple[str, ...]
+    tornado_speeds_m_s: tuple[float, ...]
+    smooth: bool
+
+
+def path_of(name: str) -> str:
+    """Parameter path of a sensitivity name ("cl[3]" -> "aero.cl[3]", "ref_area_m2" -> "balloon.ref_area_m2")."""
+    return _SCALAR.get(name, f"aero.{name}")
 
 
 def get_values(p: Params, names: Sequence[str]) -> jnp.ndarray:
     """Current values of the named parameters, (len(names),)."""
-    out = []
-    for n in names:
-        base, k = _split(n)
-        if k is not None:
-            out.append(jnp.asarray(getattr(p.aero, base))[k])
-        else:
-            sec, field = _SCALAR[base]
-            out.append(jnp.asarray(getattr(getattr(p, sec), field)))
-    return jnp.stack(out).astype(jnp.float64)
+    return jnp.stack([jnp.asarray(get_path(p, path_of(n))) for n in names]).astype(jnp.float64)
 
 
 def with_values(p: Params, names: Sequence[str], values: jnp.ndarray) -> Params:
     """Params with the named parameters set to ``values`` (traceable)."""
-    aero, bal = {}, {}
-    for i, n in enumerate(names):
-        base, k = _split(n)
-        if k is not None:
-            arr = aero.get(base, jnp.asarray(getattr(p.aero, base), dtype=jnp.float64))
-            aero[base] = arr.at[k].set(values[i])
-        else:
-            sec, field = _SCALAR[base]
-            (aero if sec == "aero" else bal)[field] = values[i]
-    pa = dataclasses.replace(p.aero, **aero) if aero else p.aero
-    pb = dataclasses.replace(p.balloon, **bal) if bal else p.balloon
-    return p.replace(aero=pa, balloon=pb)
+    return replace_paths(p, {path_of(n): values[i] for i, n in enumerate(names)})
 
 
 def check_names(names: Sequence[str]) -> None:
@@ -146,8 +138,7 @@ def grid_jacobians(p: Params, names: Sequence[str], speeds, verticals) -> dict[s
     check_names(names)
 
     def one(u, w):
-        wind = dataclasses.replace(p.wind, speed_m_s=u, vertical_m_s=w)
-        return steady_jacobian(p.replace(wind=wind), names)
+        return steady_jacobian(replace_paths(p, {"wind.speed_m_s": u, "wind.vertical_m_s": w}), names)
 
     out = jax.jit(jax.vmap(one))(jnp.asarray(speeds, dtype=float), jnp.asarray(verticals, dtype=float))
     return {k: np.asarray(v) for k, v in out.items()}
@@ -170,38 +161,28 @@ def scan_gradient(p: Params, names: Sequence[str], cfg: sm.SimConfig) -> tuple[j
     return jax.value_and_grad(lambda c: late_time_tension(p, names, c, cfg, y_start))(c0)
 
 
-__all__ = [
-    "SENS_PARAMS",
-    "OUTPUTS",
-    "N_POLY",
-    "steady_jacobian",
-    "grid_jacobians",
-    "scan_gradient",
-    "steady_outputs",
-    "get_values",
-    "with_values",
-]
+def sensitivity_dataset(spec: SweepSpec, sens: SensitivityConfig, attrs: dict | None = None) -> xr.Dataset:
+    """Gradients over the sweep's grid (every axis but those a steady state ignores) as a labelled
+    Dataset: steady outputs, gradients (``grad_*``) and elasticities per parameter."""
+    axes = tuple(a for a in spec.axes if a.path not in STEADY_IRRELEVANT)
+    sub = dataclasses.replace(spec, axes=axes)
+    rows = sweep.grid(sub)
+    names = list(sens.params)
+    check_names(names)
 
+    def one(*values):
+        return steady_jacobian(sweep.scenario_params(sub, values), names)
 
-def sensitivity_dataset(cfg):
-    """Gradients over the sweep file's (speed, vertical) grid as a labelled Dataset."""
-    import xarray as xr
-
-    names = list(cfg.sensitivity.params)
-    speeds = np.asarray(cfg.axes[0].values)
-    verts = np.asarray(cfg.axes[2].values)
-    uu, ww = np.meshgrid(speeds, verts, indexing="ij")
-    out = grid_jacobians(cfg.params, names, uu.ravel(), ww.ravel())
-    shape = uu.shape
-    dims = ("speed_m_s", "vertical_m_s")
-    units = {"main_tension_n": "N", "anchor_tension_n": "N", "offset_m": "m", "height_m": "m"}
+    out = jax.jit(jax.vmap(one))(*[jnp.asarray(rows[:, k]) for k in range(len(axes))])
+    out = {k: np.asarray(v) for k, v in out.items()}
+    shape, dims = sub.shape, sub.dims
     data = {}
     for i, o in enumerate(OUTPUTS):
-        data[f"steady_{o}"] = (dims, out["outputs"][:, i].reshape(shape), {"units": units[o]})
+        data[f"steady_{o}"] = (dims, out["outputs"][:, i].reshape(shape), {"units": labels.unit(o)})
         data[f"grad_{o}"] = (
             dims + ("parameter",),
             out["jacobian"][:, i, :].reshape(shape + (-1,)),
-            {"units": f"{units[o]} per parameter unit", "method": "implicit function theorem"},
+            {"units": f"{labels.unit(o)} per parameter unit", "method": "implicit function theorem"},
         )
         data[f"elasticity_{o}"] = (
             dims + ("parameter",),
@@ -214,76 +195,11 @@ def sensitivity_dataset(cfg):
         out["finite"].reshape(shape).astype(np.int8),
         {"description": "1 if every gradient is finite and the solve converged"},
     )
-    coords = {"speed_m_s": speeds, "vertical_m_s": verts, "parameter": np.asarray(names)}
-    return xr.Dataset(
-        data,
-        coords=coords,
-        attrs={"sweep_file": cfg.source, "sweep_toml": cfg.text, "smooth": int(cfg.sensitivity.smooth)},
+    coords = {a.dim: labels.axis_coord(a.path, a.values) for a in axes}
+    coords["parameter"] = ("parameter", np.asarray(names), {"parameter_paths": " ".join(path_of(n) for n in names)})
+    coords["parameter_value"] = (
+        "parameter",
+        np.asarray(get_values(spec.params, names)),
+        {"description": "value at which the gradients are taken"},
     )
-
-
-def cli_sensitivity(args) -> int:
-    """``balloonjax sensitivity FILE``: gradient table (CSV + NetCDF), tornado plots, elasticity curves."""
-    import csv
-    import io as _io
-
-    from balloonjax.io import config as C
-    from balloonjax.io import files as io, plots, report
-
-    cfg = C.load(args.config)
-    if cfg.sensitivity is None:
-        raise C.ConfigError(f"{cfg.source}: [sensitivity] table missing (params, tornado_speeds_m_s, smooth)")
-    out = io.ensure_dir(args.out if args.out is not None else cfg.out_dir)
-    print(
-        f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {len(cfg.axes[0].values)} speeds x "
-        f"{len(cfg.axes[2].values)} vertical winds -> {out}",
-        flush=True,
-    )
-    ds = sensitivity_dataset(cfg)
-    report.write_netcdf(ds.assign_coords(parameter=ds["parameter"].astype(str)), out / "sensitivity.nc")
-    buf = _io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(
-        ["speed_m_s", "vertical_m_s", "parameter", "value"]
-        + [f"d_{o}" for o in OUTPUTS]
-        + [f"elasticity_{o}" for o in OUTPUTS]
-        + ["finite"]
-    )
-    values = np.asarray(get_values(cfg.params, list(ds["parameter"].values)))
-    for u in ds["speed_m_s"].values:
-        for v in ds["vertical_m_s"].values:
-            s = ds.sel(speed_m_s=u, vertical_m_s=v)
-            for j, name in enumerate(ds["parameter"].values):
-                w.writerow(
-                    [f"{u:g}", f"{v:g}", name, f"{values[j]:.6g}"]
-                    + [f"{s[f'grad_{o}'].values[j]:.8g}" for o in OUTPUTS]
-                    + [f"{s[f'elasticity_{o}'].values[j]:.8g}" for o in OUTPUTS]
-                    + [int(s["gradient_finite"])]
-                )
-    io.atomic_write_text(out / "sensitivity.csv", buf.getvalue())
-    v0 = float(ds["vertical_m_s"].values[np.argmin(np.abs(ds["vertical_m_s"].values))])
-    for u in cfg.sensitivity.tornado_speeds_m_s:
-        e = ds["elasticity_main_tension_n"].sel(speed_m_s=u, vertical_m_s=v0).values
-        plots.bars(
-            list(ds["parameter"].values),
-            e,
-            out / f"tornado_main_tension_{u:g}ms.png",
-            xlabel="elasticity d ln T / d ln c",
-            title=f"steady main-node tension, wind {u:g} m/s, vertical {v0:g} m/s",
-        )
-    e = ds["elasticity_main_tension_n"].sel(vertical_m_s=v0)
-    top = np.argsort(-np.max(np.abs(e.values), axis=0))[:8]
-    plots.curves(
-        ds["speed_m_s"].values,
-        {str(ds["parameter"].values[j]): e.values[:, j] for j in top},
-        out / "elasticity_vs_wind.png",
-        xlabel="wind speed [m/s]",
-        ylabel="d ln T / d ln c",
-        title="steady main-node tension elasticities (8 largest)",
-    )
-    bad = int((ds["gradient_finite"] == 0).sum())
-    print(
-        f"done: {ds.sizes['speed_m_s'] * ds.sizes['vertical_m_s']} winds, {bad} flagged (non-finite or "
-        f"unconverged) -> {out / 'sensitivity.csv'}"
-    )
-    return 0
+    return xr.Dataset(data, coords=coords, attrs={"smooth": int(sens.smooth), **labels.provenance(), **(attrs or {})})

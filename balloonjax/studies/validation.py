@@ -1,31 +1,27 @@
 """The paper's wind-field claims (Sec. 3.2) checked against the four paper sweeps.
 
-``python -m balloonjax.validation RUNS_DIR`` reads RUNS_DIR/paper_{amplitude,ramp,updraft,
-downdraft}/results.nc (written by ``balloonjax sweep sweeps/paper_*.toml``) and prints the
-markdown table used in docs/validation.md.
+``balloonjax validate RUNS_DIR`` reads RUNS_DIR/paper_{amplitude,ramp,updraft,downdraft}/results.nc
+(written by ``balloonjax sweep sweeps/paper_*.toml``) and prints the markdown table used in
+docs/validation.md; this module only judges the Datasets.
 """
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
+from collections.abc import Mapping
 
 import numpy as np
 import xarray as xr
 
-
-def _open(runs: Path, name: str) -> xr.Dataset:
-    return xr.open_dataset(runs / f"paper_{name}" / "results.nc", engine="scipy").squeeze()
+PRESETS = ("amplitude", "ramp", "updraft", "downdraft")  # sweeps/paper_<name>.toml
 
 
 def _monotone(x) -> bool:
     return bool(np.all(np.diff(np.asarray(x)) > 0))
 
 
-def claims(runs: Path) -> list[tuple[str, str, str, str]]:
-    """(claim, paper, balloonjax, verdict) rows."""
-    a, r = _open(runs, "amplitude"), _open(runs, "ramp")
-    up, dn = _open(runs, "updraft"), _open(runs, "downdraft")
+def claims(results: Mapping[str, xr.Dataset]) -> list[tuple[str, str, str, str]]:
+    """(claim, paper, balloonjax, verdict) rows from the four paper sweeps' Datasets (keys: PRESETS)."""
+    a, r, up, dn = (results[k].squeeze() for k in PRESETS)
     rows = []
     st = a["steady_main_tension_n"].values
     rows.append(
@@ -135,11 +131,7 @@ def claims(runs: Path) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-def markdown(runs: Path) -> str:
+def markdown(results: Mapping[str, xr.Dataset]) -> str:
     lines = ["| claim | paper | balloonjax | verdict |", "|---|---|---|---|"]
-    lines += [f"| {c} | {p} | {b} | {v} |" for c, p, b, v in claims(runs)]
+    lines += [f"| {c} | {p} | {b} | {v} |" for c, p, b, v in claims(results)]
     return "\n".join(lines) + "\n"
-
-
-if __name__ == "__main__":
-    print(markdown(Path(sys.argv[1] if len(sys.argv) > 1 else "runs")))

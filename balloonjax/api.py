@@ -1,0 +1,61 @@
+"""Python entry points that mirror the commands: a sweep file in, a labelled Dataset out.
+
+``run_sweep`` is what ``balloonjax sweep`` runs (without writing the report); ``run_sensitivity``
+what ``balloonjax sensitivity`` runs. Call ``balloonjax.solve.devices.use_cpu_cores()`` first to use
+every core, as the CLI does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import xarray as xr
+
+from balloonjax.io import config
+from balloonjax.io.config import ConfigError, SweepConfig
+from balloonjax.io.store import ChunkStore
+from balloonjax.studies import risk, sensitivity, sweep
+
+
+def load(source: SweepConfig | str | Path) -> SweepConfig:
+    """A validated sweep file (a path is read and checked; a SweepConfig passes through)."""
+    return source if isinstance(source, SweepConfig) else config.load(source)
+
+
+def file_attrs(cfg: SweepConfig) -> dict[str, str]:
+    """Attributes naming the sweep file a result came from (its path and its text)."""
+    return {"sweep_file": cfg.source, "sweep_toml": cfg.text}
+
+
+def run_sweep(
+    source: SweepConfig | str | Path,
+    *,
+    out_dir: Path | None = None,
+    chunk: int | None = None,
+    overwrite: bool = False,
+    devices: int | None = None,
+    on_chunk: Callable[[int, bool], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> xr.Dataset:
+    """Run (or, with ``out_dir``, resume) a sweep and return its Dataset with risk classes.
+
+    With ``out_dir`` finished chunks are stored in ``out_dir/chunks`` and a rerun computes only the
+    rest. ``on_chunk`` / ``should_stop``: see :func:`balloonjax.studies.sweep.compute`.
+    """
+    cfg = load(source)
+    spec = cfg.sweep
+    size = chunk if chunk is not None else sweep.chunk_size(spec)
+    if size < 1:
+        raise ConfigError(f"chunk size = {size}: must be an integer >= 1")
+    store = ChunkStore(out_dir, spec, size, overwrite) if out_dir is not None else None
+    flat = sweep.compute(spec, chunk=size, devices=devices, store=store, on_chunk=on_chunk, should_stop=should_stop)
+    return risk.classify(sweep.to_dataset(spec, flat, file_attrs(cfg)), cfg.risk)
+
+
+def run_sensitivity(source: SweepConfig | str | Path) -> xr.Dataset:
+    """Gradients of the steady outputs over the file's grid (its [sensitivity] table)."""
+    cfg = load(source)
+    if cfg.sensitivity is None:
+        raise ConfigError(f"{cfg.source}: [sensitivity] table missing (params, tornado_speeds_m_s, smooth)")
+    return sensitivity.sensitivity_dataset(cfg.sweep, cfg.sensitivity, file_attrs(cfg))

@@ -1,0 +1,92 @@
+"""Result files: results.nc (NetCDF via xarray), risk_table.csv, history.csv, sensitivity.csv; and the
+reader of results.nc. Writers only read a Dataset or a history; every file is written atomically."""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from balloonjax.io.files import atomic_write_text
+from balloonjax.studies import risk
+
+# (history key, CSV column with unit, scale)
+HISTORY_COLUMNS = (
+    ("time_s", "time_s", 1.0),
+    ("main_tension_n", "main_tension_N", 1.0),
+    ("anchor_tension_n", "anchor_tension_N", 1.0),
+    ("pitch_rad", "pitch_deg", 180.0 / np.pi),
+    ("rate_rad_s", "pitch_rate_deg_s", 180.0 / np.pi),
+    ("knot_x_downwind_m", "main_node_x_downwind_m", 1.0),
+    ("knot_y_m", "main_node_y_m", 1.0),
+    ("wind_x_m_s", "wind_x_downwind_m_s", 1.0),
+    ("wind_y_m_s", "wind_y_up_m_s", 1.0),
+    ("beta_rad", "beta_deg", 180.0 / np.pi),
+    ("pivot", "pivot_index", 1.0),
+)
+
+
+def _csv(header, rows) -> str:
+    buf = _io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
+    """NetCDF (scipy engine, netCDF3 64-bit offset) written atomically."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
+    tmp.replace(path)
+    return path
+
+
+def risk_table_csv(ds: xr.Dataset) -> str:
+    cols, rows = risk.table_rows(ds)
+    return _csv(cols, ([f"{v:.6g}" if isinstance(v, (float, np.floating)) else v for v in r] for r in rows))
+
+
+def open_results(path: Path) -> xr.Dataset:
+    """Read a results.nc (or sensitivity.nc) written by :func:`write_netcdf`, loaded into memory."""
+    with xr.open_dataset(path, engine="scipy") as ds:
+        return ds.load()
+
+
+def history_csv(history: Mapping[str, np.ndarray]) -> str:
+    """CSV text of a time history (units in the column names; angles in degrees)."""
+    cols = [np.asarray(history[k]) * s + 0.0 for k, _, s in HISTORY_COLUMNS]  # + 0.0: no '-0'
+    return _csv([col for _, col, _ in HISTORY_COLUMNS], ([f"{v:.10g}" for v in row] for row in zip(*cols, strict=True)))
+
+
+def write_history_csv(path: Path, history: Mapping[str, np.ndarray]) -> Path:
+    return atomic_write_text(path, history_csv(history))
+
+
+def sensitivity_csv(ds: xr.Dataset, outputs) -> str:
+    """One row per grid point and parameter: coordinates, value, gradient and elasticity of each output."""
+    dims = [d for d in ds["residual"].dims]
+    flat = ds.stack(point=dims)
+    header = (
+        dims
+        + ["parameter", "value"]
+        + [f"grad_{o}" for o in outputs]
+        + [f"elasticity_{o}" for o in outputs]
+        + ["finite"]
+    )
+    rows = []
+    for i in range(flat.sizes["point"]):
+        s = flat.isel(point=i)
+        for j, name in enumerate(ds["parameter"].values):
+            rows.append(
+                [f"{float(s[d]):g}" for d in dims]
+                + [name, f"{float(ds['parameter_value'].values[j]):.6g}"]
+                + [f"{s[f'grad_{o}'].values[j]:.8g}" for o in outputs]
+                + [f"{s[f'elasticity_{o}'].values[j]:.8g}" for o in outputs]
+                + [int(s["gradient_finite"])]
+            )
+    return _csv(header, rows)
