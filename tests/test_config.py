@@ -54,6 +54,9 @@ def dump_toml(d: dict) -> str:
 def mutate(path, value):
     d = copy.deepcopy(BASE)
     *head, last = path
+    if path[0] == "axes":  # an [axes] grid: [wind] then holds fixed values only
+        d["wind"] = {"ramp_s": 10.0, "start_s": 10.0}
+        d["axes"] = {"wind.speed_m_s": [2.0, 10.0]}
     t = d
     for k in head:
         t = t.setdefault(k, {})
@@ -108,7 +111,19 @@ CASES = [
     (("risk", "breaking_load"), 1.0, ["risk.breaking_load", "did you mean 'breaking_load_n'"]),
     (("risk", "caution_fraction"), 1.5, ["risk.caution_fraction", "<= 1"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
-    (("output", "history_scenarios"), [[1.0, 2.0]], ["output.history_scenarios[0]", "[speed_m_s, ramp, vertical_m_s]"]),
+    (("output", "history_scenarios"), [[1.0, 2.0]], ["output.history_scenarios[0]", "[speed_m_s, ramp_s, vertical_m_s]"]),
+    # [axes]: any parameter path, checked against the parameters
+    (("axes", "balloon.ref_area"), [1.0], ["axes.'balloon.ref_area'", "did you mean 'ref_area_m2'", "balloon.volume_m3"]),
+    (("axes", "ballon.ref_area_m2"), [1.0], ["axes.'ballon.ref_area_m2'", "did you mean 'balloon'"]),
+    (("axes", "cable.n_segments"), [5, 10], ["cable.n_segments", "static"]),
+    (("axes", "aero.cl"), [0.1], ["aero.cl", "aero.cl[k]"]),
+    (("axes", "aero.cl[9]"), [0.1], ["aero.cl[9]", "out of range"]),
+    (("axes", "refarea"), [1.0], ["axes.'refarea'", "section.field"]),
+    (("axes", "balloon.ref_area_m2"), [100.0, -5.0], ["axes.'balloon.ref_area_m2'[1]", "ref_area_m2", "> 0"]),
+    (("axes", "balloon.mass_kg"), [5000.0], ["axes.'balloon.mass_kg'[0]", "net lift"]),
+    (("axes", "cable.length_m"), [20.0], ["axes.'cable.length_m'[0]", "RK4 limit"]),
+    (("axes", "wind.ramp_rate_m_s2"), [1.0], ["wind.ramp_rate_m_s2", "not both"]),
+    (("axes", "wind.start_s"), [5.0, 500.0], ["axes.'wind.start_s'[1]", "start_s"]),
     (("run", "chunk_size"), -3, ["run.chunk_size", ">= 1"]),
     (("wnd",), {}, ["wnd", "did you mean 'wind'"]),
 ]
@@ -205,8 +220,8 @@ def test_valid_configs_round_trip_through_toml(d):
     a = config.parse(d, "gen.toml")
     text = dump_toml(d)
     b = config.parse(tomllib.loads(text), "gen.toml")
-    assert a.config_hash() == b.config_hash()
-    assert a.axes == b.axes and a.risk == b.risk and a.n_scenarios == b.n_scenarios
+    assert a.sweep.config_hash() == b.sweep.config_hash()
+    assert a.sweep.axes == b.sweep.axes and a.risk == b.risk and a.sweep.n_scenarios == b.sweep.n_scenarios
 
 
 junk = st.one_of(
@@ -235,6 +250,10 @@ paths = st.sampled_from(
         ("run", "chunk_size"),
         ("metrics", "settle_band"),
         ("system", "balloon"),
+        ("axes", "balloon.ref_area_m2"),
+        ("axes", "cable.length_m"),
+        ("axes", "wind.vertical_m_s"),
+        ("axes", "options.switch_width_rad"),
     ]
 )
 

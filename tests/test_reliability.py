@@ -10,8 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from balloonjax import api
 from balloonjax.io import config
-
+from balloonjax.io.store import ChunkStore, StoreMismatch
+from balloonjax.model.params import replace_paths
 from balloonjax.studies import risk, sweep
 
 MINI = """
@@ -39,7 +41,7 @@ chunk_size = 1
 def small_cfg():
     import tomllib
 
-    return config.parse(tomllib.loads(MINI.format(duration=20.0)), "mini.toml")
+    return config.parse(tomllib.loads(MINI.format(duration=20.0)), "mini.toml").sweep
 
 
 def test_forced_divergence_is_flagged_and_neighbours_unaffected(small_cfg):
@@ -70,7 +72,7 @@ def test_forced_divergence_is_flagged_and_neighbours_unaffected(small_cfg):
     _, h, n = run(speed, ramp, vert)
     flat.update({f"h_{k}": np.asarray(v) for k, v in h.items()})
     flat["nodes"] = np.asarray(n)
-    ds = risk.classify(sweep.to_dataset(cfg4, flat), cfg4.risk)
+    ds = risk.classify(sweep.to_dataset(cfg4.sweep, flat), cfg4.risk)
     assert list(ds["risk_class"].values.ravel()[[1, 3]]) == [3, 3]
 
 
@@ -129,21 +131,45 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
 
 def test_different_config_refuses_to_mix(tmp_path, small_cfg):
     out = tmp_path / "o"
-    sweep.compute(small_cfg, out_dir=out, progress=False, chunk=6)
+    sweep.compute(small_cfg, chunk=6, store=ChunkStore(out, small_cfg, 6))
     import dataclasses
 
-    other = dataclasses.replace(small_cfg, start_s=3.0)
-    with pytest.raises(config.ConfigError, match="different config"):
-        sweep.compute(other, out_dir=out, progress=False, chunk=6)
-    again = sweep.compute(other, out_dir=out, progress=False, chunk=6, overwrite=True)
+    other = dataclasses.replace(small_cfg, params=replace_paths(small_cfg.params, {"wind.start_s": 3.0}))
+    with pytest.raises(StoreMismatch, match="different config"):
+        ChunkStore(out, other, 6)
+    with pytest.raises(StoreMismatch, match="different chunk size"):
+        ChunkStore(out, small_cfg, 3)
+    again = sweep.compute(other, chunk=6, store=ChunkStore(out, other, 6, overwrite=True))
     assert again["m_status"].shape == (6,)
 
 
+def test_store_resumes_in_process_and_stop_request_keeps_finished_chunks(tmp_path, small_cfg):
+    # a stop request after two chunks: they are stored, the rest is computed by the rerun only
+    out, seen = tmp_path / "o", []
+    with pytest.raises(sweep.SweepInterrupted) as e:
+        sweep.compute(
+            small_cfg,
+            chunk=2,
+            store=ChunkStore(out, small_cfg, 2),
+            on_chunk=lambda n, resumed: seen.append((n, resumed)),
+            should_stop=lambda: len(seen) >= 2,
+        )
+    assert (e.value.done, e.value.total) == (2, 3) and seen == [(2, False), (2, False)]
+    seen.clear()
+    resumed = sweep.compute(small_cfg, chunk=2, store=ChunkStore(out, small_cfg, 2), on_chunk=lambda n, r: seen.append((n, r)))
+    assert seen == [(2, True), (2, True), (2, False)]
+    fresh = sweep.compute(small_cfg, chunk=2)
+    for k in fresh:
+        np.testing.assert_array_equal(resumed[k], fresh[k], err_msg=k)
+    ds = api.run_sweep(config.SweepConfig("mini", "", small_cfg, risk.RiskLimits(), out), out_dir=out, chunk=2)
+    assert ds.sizes["speed_m_s"] == 6
+
+
 def test_rerun_is_bitwise_deterministic(small_cfg):
-    a = sweep.compute(small_cfg, progress=False, chunk=3)
-    b = sweep.compute(small_cfg, progress=False, chunk=3)
+    a = sweep.compute(small_cfg, chunk=3)
+    b = sweep.compute(small_cfg, chunk=3)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-    c = sweep.compute(small_cfg, progress=False, chunk=4)
+    c = sweep.compute(small_cfg, chunk=4)
     for k in a:
         np.testing.assert_allclose(c[k], a[k], rtol=1e-10, atol=1e-9, err_msg=k)

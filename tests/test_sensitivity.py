@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
+from balloonjax.model.params import net_lift_n
 from balloonjax.studies import sensitivity as S
 from balloonjax.solve import simulate as sm
 
@@ -110,7 +111,7 @@ def test_closed_form_massless_cable_balloon_alone():
     out = jax.jit(lambda q: S.steady_jacobian(q, names))(p)
     b = p.balloon
     qs = 0.5 * b.rho_air_kg_m3 * u**2 * b.ref_area_m2
-    n = float(bj.params.net_lift_n(b))
+    n = float(net_lift_n(b))
     t = np.hypot(cd0 * qs, n + cl0 * qs)
     assert float(out["outputs"][0]) == pytest.approx(t, rel=1e-9)
     np.testing.assert_allclose(out["jacobian"][0], [cd0 * qs**2 / t, (n + cl0 * qs) * qs / t], rtol=1e-8)

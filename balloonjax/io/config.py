@@ -257,10 +257,11 @@ def _grid_axes(src: _Src, t: dict, w: dict, p: P.Params) -> tuple[tuple[Axis, ..
     return tuple(axes), fixed
 
 
-def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], dt: float) -> None:
-    """Every value of a design axis must give a valid system: a field's own bounds, lift, the RK4 step."""
+def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConfig) -> None:
+    """Every value of an axis must give a valid scenario: the field's own bounds; for a design axis
+    also lift and the RK4 step."""
     for a in axes:
-        if a.path.startswith("wind.") or a.path in DERIVED_AXES:
+        if a.path in DERIVED_AXES:
             continue
         for i, v in enumerate(a.values):
             key = f"axes.{_show(a.path)}[{i}]"
@@ -268,11 +269,15 @@ def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], dt: float) -
                 q = P.replace_paths(p, {a.path: v})
             except P.ParameterError as e:
                 src.fail(key, v, str(e))
+            if a.path == "wind.start_s" and v >= sim.duration_s:
+                src.fail(key, v, f"must be < integration.duration_s = {sim.duration_s:g}")
+            if a.path.startswith("wind."):
+                continue
             if float(P.net_lift_n(q.balloon)) <= 0:
                 src.fail(key, v, f"net lift {float(P.net_lift_n(q.balloon)):.1f} N <= 0: the balloon cannot fly")
             limit = C.max_stable_dt_s(q.cable)
-            if dt > limit:
-                src.fail(key, v, f"integration.dt_s = {dt:g} exceeds this variant's RK4 limit {limit:.4g} s")
+            if sim.dt_s > limit:
+                src.fail(key, v, f"integration.dt_s = {sim.dt_s:g} exceeds this variant's RK4 limit {limit:.4g} s")
 
 
 def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None) -> SweepConfig:
@@ -329,7 +334,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         p = p.replace(wind=dataclasses.replace(p.wind, **wind))
     except P.ParameterError as e:
         raise ConfigError(f"{source}: [wind] {e}") from None
-    _check_variants(src, p, axes, dt)
+    _check_variants(src, p, axes, sim)
     n = int(np.prod([len(a.values) for a in axes]))
     if n > MAX_SCENARIOS:
         src.fail("axes", f"{n} scenarios", f"grid too large: must be <= {MAX_SCENARIOS} scenarios")
