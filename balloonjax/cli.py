@@ -244,9 +244,7 @@ def _cmd_sweep(args) -> int:
             )
     except sweep.SweepInterrupted as e:  # finished chunks are in out/chunks
         bar.close()
-        print(
-            f"balloonjax: interrupted: {e.done} of {e.total} chunks saved in {out}; run the same command to resume"
-        )
+        print(f"balloonjax: interrupted: {e.done} of {e.total} chunks saved in {out}; run the same command to resume")
         return EXIT_INTERRUPTED
     bar.close()
     wall = time.perf_counter() - t0

@@ -424,15 +424,19 @@ def main() -> int:
     on_cpu = _in_child(_backend) == "cpu"  # the parent never starts a backend (a GPU's memory stays free)
     rows = {}
     print(f"engines on the same problem: full system, N = {N_SEG}, dt = {DT} s, {STEPS} steps; batch {b}", flush=True)
-    for name, fn, arg in [
-        ("numpy loop (per scenario)", _numpy, (False, b_loop)),
-        ("numpy batch-vectorised", _numpy, (True, b)),
-        ("scipy solve_ivp RK45 (per scenario)", _scipy, (b_ivp,)),
-    ] + [(name, _jax_batched, (b, N_SEG, STEPS, engine)) for name, engine in ENGINES.items()] + [
-        (f"{name}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, engine, 3, cores))
-        for name, engine in ENGINES.items()
-        if on_cpu and cores > 1
-    ]:
+    for name, fn, arg in (
+        [
+            ("numpy loop (per scenario)", _numpy, (False, b_loop)),
+            ("numpy batch-vectorised", _numpy, (True, b)),
+            ("scipy solve_ivp RK45 (per scenario)", _scipy, (b_ivp,)),
+        ]
+        + [(name, _jax_batched, (b, N_SEG, STEPS, engine)) for name, engine in ENGINES.items()]
+        + [
+            (f"{name}, {SPLIT} {cores} CPU devices", _jax_batched, (b, N_SEG, STEPS, engine, 3, cores))
+            for name, engine in ENGINES.items()
+            if on_cpu and cores > 1
+        ]
+    ):
         r = _in_child(fn, *arg)
         r["scenario_steps_per_s"] = r["scenarios"] * r["steps"] / r["run_s"]
         r["sim_s_per_wall_s_per_scenario"] = r["steps"] * DT * r["scenarios"] / r["run_s"] / r["scenarios"]
@@ -461,7 +465,10 @@ def main() -> int:
     for bb in [64, 256] if args.quick else [256, 512, 1024, 2048]:
         us = _in_child(_versus, bb, 200)
         versus.append((bb, *us))
-        print(f"  batch {bb:5d}: " + ", ".join(f"{e} {u:.2f}" for e, u in zip(VERSUS, us)) + " us per scenario-step", flush=True)
+        print(
+            f"  batch {bb:5d}: " + ", ".join(f"{e} {u:.2f}" for e, u in zip(VERSUS, us)) + " us per scenario-step",
+            flush=True,
+        )
     grid = _in_child(_grid, 100 if args.quick else 1000, cores)
     print(f"  grid {grid['scenarios']} x {grid['duration_s']:g} s: {grid['wall_s']:.1f} s", flush=True)
     peak, cpu = _cpu_peak_gflops()

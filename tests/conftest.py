@@ -16,6 +16,9 @@ import balloonjax as bj  # noqa: E402
 from balloonjax.solve.devices import use_cpu_cores  # noqa: E402
 
 assert jax.config.jax_enable_x64, "balloonjax must enable float64 on import"
+# no silent promotion in the tests: mixing int and float arrays, or implicit rank broadcasting, raises
+jax.config.update("jax_numpy_dtype_promotion", "strict")
+jax.config.update("jax_numpy_rank_promotion", "raise")
 use_cpu_cores(2)  # as the CLI does on a 2-core machine: sweeps run split over two CPU devices
 
 

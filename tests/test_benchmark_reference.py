@@ -13,12 +13,11 @@ import pytest
 
 import balloonjax as bj
 from balloonjax.model import dynamics
-from balloonjax.solve import equilibrium
 from balloonjax.model.params import preset
+from balloonjax.solve import equilibrium
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import numpy_model as nm  # noqa: E402
-
 
 # perturbation scale per state field: [m], [rad], [m/s], [rad/s], [m], [m/s]
 _SCALE = dict(pos_m=0.5, pitch_rad=0.05, vel_body_m_s=1.0, rate_rad_s=0.05, node_pos_m=0.3, node_vel_m_s=0.5)
@@ -26,7 +25,9 @@ _SCALE = dict(pos_m=0.5, pitch_rad=0.05, vel_body_m_s=1.0, rate_rad_s=0.05, node
 
 def _perturbed(y0: dynamics.State, seed: int) -> dynamics.State:
     rng = np.random.default_rng(seed)
-    return y0.replace(**{k: np.asarray(getattr(y0, k)) + s * rng.standard_normal(np.shape(getattr(y0, k))) for k, s in _SCALE.items()})
+    return y0.replace(
+        **{k: np.asarray(getattr(y0, k)) + s * rng.standard_normal(np.shape(getattr(y0, k))) for k, s in _SCALE.items()}
+    )
 
 
 @pytest.mark.parametrize(

@@ -120,7 +120,9 @@ def test_cross_flow_force_is_smooth_through_zero_normal_speed(full20):
     def fx_of(vn):
         vx = jnp.array([vn, vn])
         vy = jnp.array([3.0, 3.0])
-        return cable.segment_aero(full20.aero, full20.cable, 1.1, vx, vy, 0.0, 0.0, jnp.ones(1), jnp.zeros(1), jnp.ones(1))[0][0]
+        return cable.segment_aero(
+            full20.aero, full20.cable, 1.1, vx, vy, 0.0, 0.0, jnp.ones(1), jnp.zeros(1), jnp.ones(1)
+        )[0][0]
 
     g = jax.grad(fx_of)(0.0)
     k = -0.5 * 1.1 * full20.cable.diameter_m

@@ -111,9 +111,17 @@ CASES = [
     (("risk", "breaking_load"), 1.0, ["risk.breaking_load", "did you mean 'breaking_load_n'"]),
     (("risk", "caution_fraction"), 1.5, ["risk.caution_fraction", "<= 1"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
-    (("output", "history_scenarios"), [[1.0, 2.0]], ["output.history_scenarios[0]", "[speed_m_s, ramp_s, vertical_m_s]"]),
+    (
+        ("output", "history_scenarios"),
+        [[1.0, 2.0]],
+        ["output.history_scenarios[0]", "[speed_m_s, ramp_s, vertical_m_s]"],
+    ),
     # [axes]: any parameter path, checked against the parameters
-    (("axes", "balloon.ref_area"), [1.0], ["axes.'balloon.ref_area'", "did you mean 'ref_area_m2'", "balloon.volume_m3"]),
+    (
+        ("axes", "balloon.ref_area"),
+        [1.0],
+        ["axes.'balloon.ref_area'", "did you mean 'ref_area_m2'", "balloon.volume_m3"],
+    ),
     (("axes", "ballon.ref_area_m2"), [1.0], ["axes.'ballon.ref_area_m2'", "did you mean 'balloon'"]),
     (("axes", "cable.n_segments"), [5, 10], ["cable.n_segments", "static"]),
     (("axes", "aero.cl"), [0.1], ["aero.cl", "aero.cl[k]"]),

@@ -159,8 +159,13 @@ def test_ghost_segments_change_nothing(monkeypatch, n):
     def evaluate():
         with jax.disable_jit():
             out = dynamics.rhs_with_aux(0.2, y, m)
-        grad = jax.grad(lambda cd: jnp.sum(dynamics.rhs(0.2, y, dynamics.prepare(p.replace(
-            aero=dataclasses.replace(p.aero, cable_normal_cd=cd)))).node_vel_m_s))(1.1)
+        grad = jax.grad(
+            lambda cd: jnp.sum(
+                dynamics.rhs(
+                    0.2, y, dynamics.prepare(p.replace(aero=dataclasses.replace(p.aero, cable_normal_cd=cd)))
+                ).node_vel_m_s
+            )
+        )(1.1)
         return jax.tree_util.tree_leaves(out), grad
 
     assert -n % dynamics.ROW_MULTIPLE != 0  # these n do get ghosts

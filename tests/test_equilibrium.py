@@ -7,9 +7,9 @@ import pytest
 
 import balloonjax as bj
 from balloonjax.model import cable, dynamics
-from balloonjax.solve import equilibrium
 from balloonjax.model.constants import G_M_S2
 from balloonjax.model.params import net_lift_n
+from balloonjax.solve import equilibrium
 
 
 def _diag(p, y):

@@ -21,7 +21,7 @@ def test_tangent_is_identity_under_grad_jvp_and_vmap():
     np.testing.assert_array_equal(jax.grad(f)(x), jax.grad(lambda x: jnp.sum(jnp.sin(x) ** 2))(x))
     _, t = jax.jvp(materialize, (x,), (jnp.arange(5.0),))
     np.testing.assert_array_equal(t, jnp.arange(5.0))
-    np.testing.assert_array_equal(jax.vmap(materialize)(x[:, None] * jnp.ones(3)), x[:, None] * jnp.ones(3))
+    np.testing.assert_array_equal(jax.vmap(materialize)(x[:, None] * jnp.ones((1, 3))), x[:, None] * jnp.ones((1, 3)))
 
 
 def test_shared_value_is_computed_once_in_the_compiled_program():

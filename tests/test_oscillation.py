@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax.studies import analysis
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
+from balloonjax.studies import analysis
 
 DURATION_S = 30.0
 

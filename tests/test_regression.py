@@ -27,7 +27,9 @@ def _close(got, want, what):
     got, want = np.asarray(got, dtype=float).ravel(), np.asarray(want, dtype=float).ravel()
     assert got.shape == want.shape, what
     same_inf = np.isinf(want) & (got == want)
-    np.testing.assert_allclose(np.where(same_inf, 0.0, got), np.where(same_inf, 0.0, want), rtol=RTOL, atol=1e-9, err_msg=what)
+    np.testing.assert_allclose(
+        np.where(same_inf, 0.0, got), np.where(same_inf, 0.0, want), rtol=RTOL, atol=1e-9, err_msg=what
+    )
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +47,11 @@ def test_quick_sweep_metrics_unchanged(quick):
         _close(quick[k].transpose(*dims).values, want, k)
     for k in ("final_node_x_m", "final_node_y_m"):
         _close(quick[k].transpose(*dims, "node").values, q[k], k)
-    _close(quick["history_main_tension_n"].transpose(*dims, "time_s").values[..., ::20], q["history_main_tension_n"], "history")
+    _close(
+        quick["history_main_tension_n"].transpose(*dims, "time_s").values[..., ::20],
+        q["history_main_tension_n"],
+        "history",
+    )
     np.testing.assert_array_equal(quick["risk_class"].transpose(*dims).values.ravel(), q["risk_class"])
 
 

@@ -156,7 +156,9 @@ def test_store_resumes_in_process_and_stop_request_keeps_finished_chunks(tmp_pat
         )
     assert (e.value.done, e.value.total) == (2, 3) and seen == [(2, False), (2, False)]
     seen.clear()
-    resumed = sweep.compute(small_cfg, chunk=2, store=ChunkStore(out, small_cfg, 2), on_chunk=lambda n, r: seen.append((n, r)))
+    resumed = sweep.compute(
+        small_cfg, chunk=2, store=ChunkStore(out, small_cfg, 2), on_chunk=lambda n, r: seen.append((n, r))
+    )
     assert seen == [(2, True), (2, True), (2, False)]
     fresh = sweep.compute(small_cfg, chunk=2)
     for k in fresh:

@@ -8,8 +8,8 @@ import pytest
 
 import balloonjax as bj
 from balloonjax.model.params import net_lift_n
-from balloonjax.studies import sensitivity as S
 from balloonjax.solve import simulate as sm
+from balloonjax.studies import sensitivity as S
 
 NAMES = [
     "cd_scale",

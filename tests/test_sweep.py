@@ -14,8 +14,7 @@ from balloonjax.io import config
 from balloonjax.model import params as P
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
-from balloonjax.studies import risk, sweep
-from balloonjax.studies.sweep import Axis
+from balloonjax.studies import sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 

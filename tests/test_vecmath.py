@@ -37,8 +37,22 @@ def test_atan2_agrees_with_libm_in_every_octant_and_scale():
     assert np.max(_ulps(got, np.arctan2(y, x))) <= 2.0
 
 
-@pytest.mark.parametrize("y, x", [(0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (1.0, 0.0), (-1.0, 0.0),
-                                  (0.0, -1.0), (-0.0, -1.0), (1.0, 1.0), (1.0, -1.0), (-3.0, -3.0)])
+@pytest.mark.parametrize(
+    "y, x",
+    [
+        (0.0, 0.0),
+        (-0.0, 0.0),
+        (0.0, -0.0),
+        (-0.0, -0.0),
+        (1.0, 0.0),
+        (-1.0, 0.0),
+        (0.0, -1.0),
+        (-0.0, -1.0),
+        (1.0, 1.0),
+        (1.0, -1.0),
+        (-3.0, -3.0),
+    ],
+)
 def test_atan2_signed_zeros_and_axes_match_libm(y, x):
     got = float(vecmath.atan2(jnp.float64(y), jnp.float64(x)))
     ref = float(np.arctan2(y, x))

@@ -13,6 +13,7 @@ import os
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax._src import xla_bridge  # backends_are_initialized: no public API tells it
 
 BLOCK_PER_DEVICE = 256
 """Scenarios vmapped at once on one device. A block of 256 keeps each (256, n) float64 kernel
@@ -31,8 +32,6 @@ def use_cpu_cores(n: int | None = None) -> int | None:
     """Ask JAX for ``n`` CPU devices (default: this machine's cores). Returns the count set, or None
     when JAX's backend has already started (then the existing devices are used) or the user chose
     a count already (``JAX_NUM_CPU_DEVICES`` / ``jax_num_cpu_devices``)."""
-    from jax._src import xla_bridge
-
     if xla_bridge.backends_are_initialized() or jax.config.jax_num_cpu_devices > 0:
         return None
     n = max(1, int(n)) if n is not None else cpu_cores()

@@ -39,7 +39,7 @@ def windless_tensions_n(p: Params) -> jnp.ndarray:
     c = p.cable
     m = cable.node_mass_kg(c)
     top = net_lift_n(p.balloon) - 0.5 * m * G_M_S2
-    below = jnp.arange(c.n_segments - 1, -1, -1)  # segments above segment j, j = 1..n
+    below = jnp.arange(c.n_segments - 1, -1, -1, dtype=jnp.float64)  # segments above segment j, j = 1..n
     return top - below * m * G_M_S2
 
 
@@ -161,8 +161,8 @@ def cable_under_top_force(c: CableParams, top_force_n, *, max_steps: int = 100) 
     l_u = cable.unstretched_segment_m(c)
     f = jnp.asarray(top_force_n)
     direction = f / jnp.linalg.norm(f)
-    s = jnp.arange(1, n + 1)[:, None] * l_u * (1.0 + jnp.linalg.norm(f) / c.ea_n)
-    guess = (s * direction).ravel()
+    s = jnp.arange(1, n + 1, dtype=jnp.float64)[:, None] * l_u * (1.0 + jnp.linalg.norm(f) / c.ea_n)
+    guess = (s * direction[None, :]).ravel()
 
     def fn(z, _):
         pos = jnp.concatenate([jnp.zeros((1, 2)), z.reshape(n, 2)]).T  # (2, n+1)

@@ -61,14 +61,14 @@ def rk4_scan(
 
     def inner(carry, k):
         y, acc = carry
-        t = t0 + k * dt
+        t = t0 + k.astype(jnp.float64) * dt  # k: integer step index
         y_next, aux = rk4_step(f, t, y, args, dt)
         return (y_next, monitor(acc, t, aux)), None
 
     def block(carry, k0):
         carry, _ = jax.lax.scan(inner, carry, k0 + jnp.arange(save_every), unroll=unroll)
         y, acc = carry
-        t_end = t0 + (k0 + save_every) * dt
+        t_end = t0 + (k0 + save_every).astype(jnp.float64) * dt
         _, aux = f(t_end, y, args)
         return (y, monitor(acc, t_end, aux)), aux
 

@@ -170,7 +170,7 @@ def scenario_metrics(spec: SweepSpec, y0: dynamics.State | None, values):
     steady = t >= t[-1] - spec.metrics.steady_window_s
 
     def steady_mean(x):
-        return jnp.sum(jnp.where(steady, x, 0.0)) / jnp.sum(steady)
+        return jnp.sum(jnp.where(steady, x, 0.0)) / jnp.sum(steady).astype(jnp.float64)
 
     offset = -(fr.knot_pos_m[:, 0] - fr.knot_pos_m[0, 0])
     t_steady = steady_mean(fr.main_tension_n)

@@ -1,0 +1,194 @@
+"""The command line, each command on a tiny grid: exit status, the files it promises, their content."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from balloonjax import cli
+from balloonjax.io import results
+from balloonjax.solve import simulate as sm
+
+
+def test_cli_sweep_writes_every_output(tmp_path):
+    toml = tmp_path / "mini.toml"
+    toml.write_text("""
+[system]
+preset = "full"
+segments = 4
+[integration]
+dt_s = 0.01
+duration_s = 20.0
+output_dt_s = 0.5
+[wind]
+speed_m_s = [5.0, 15.0]
+vertical_m_s = [0.0, -4.0]
+start_s = 2.0
+ramp_s = 5.0
+""")
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--out", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "4 scenarios (2, 1, 2)" in r.stdout and "done in" in r.stdout
+    for name in (
+        "results.nc",
+        "risk_table.csv",
+        "summary.md",
+        "sweep.toml",
+        "map_risk.png",
+        "map_peak_main_tension_n.png",
+        "histories.png",
+        "cable_profiles.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    ds = xr.open_dataset(out / "results.nc", engine="scipy")
+    assert ds.sizes["speed_m_s"] == 2 and "sweep_toml" in ds.attrs
+    rows = (out / "risk_table.csv").read_text().splitlines()
+    assert len(rows) == 1 + 4 and rows[0].startswith("speed_m_s,ramp_s,vertical_m_s,status,risk_class")
+    assert "Safe envelope" in (out / "summary.md").read_text()
+
+
+def test_simulate_cli_writes_csv_and_png(tmp_path):
+    out = tmp_path / "sim"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "balloonjax.cli",
+            "simulate",
+            "--system",
+            "full",
+            "--wind",
+            "8",
+            "--updraft",
+            "2",
+            "--duration",
+            "20",
+            "--segments",
+            "4",
+            "--dt",
+            "0.01",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    lines = (out / "history.csv").read_text().splitlines()
+    assert lines[0].split(",")[:7] == [
+        "time_s",
+        "main_tension_N",
+        "anchor_tension_N",
+        "pitch_deg",
+        "pitch_rate_deg_s",
+        "main_node_x_downwind_m",
+        "main_node_y_m",
+    ]
+    assert len(lines) == 1 + 201
+    assert (out / "history.png").stat().st_size > 10_000
+    ref = sm.scenario("full", wind_m_s=8, vertical_m_s=2, duration_s=20, n_segments=4, dt_s=0.01)
+    last = [float(x) for x in lines[-1].split(",")]
+    assert last[1] == pytest.approx(ref["main_tension_n"][-1], rel=1e-9)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["max_main_tension_n"] == pytest.approx(float(ref["summary_max_main_tension_n"]), rel=1e-9)
+
+
+DESIGN_TOML = """
+[system]
+preset = "full"
+segments = 4
+[integration]
+dt_s = 0.01
+duration_s = 20.0
+output_dt_s = 0.5
+[axes]
+"balloon.ref_area_m2" = [150.0, 250.0]
+"wind.speed_m_s" = [5.0, 10.0, 15.0]
+[wind]
+ramp_s = 5.0
+start_s = 2.0
+[risk]
+max_offset_m = 40.0
+"""
+
+
+def test_design_sweep_command_in_process(tmp_path, capsys):
+    toml = tmp_path / "design.toml"
+    toml.write_text(DESIGN_TOML)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(toml), "--out", str(out), "--no-progress"]) == 0
+    ds = results.open_results(out / "results.nc")
+    assert ds["risk_class"].dims == ("balloon_ref_area_m2", "speed_m_s")
+    assert (out / "map_risk.png").stat().st_size > 0 and (out / "histories.png").stat().st_size > 0
+    rows = (out / "risk_table.csv").read_text().splitlines()
+    assert rows[0].startswith("balloon_ref_area_m2,speed_m_s,status,risk_class") and len(rows) == 1 + 6
+    summary = (out / "summary.md").read_text()
+    assert "| balloon_ref_area_m2 | largest safe speed_m_s |" in summary
+    # the envelope in summary.md is the dataset's: largest speed with every smaller one safe
+    for area in (150.0, 250.0):
+        cls = ds["risk_class"].sel(balloon_ref_area_m2=area).values
+        safe = ds["speed_m_s"].values[: np.argmin(cls == 0)] if (cls != 0).any() else ds["speed_m_s"].values
+        want = f"{safe[-1]:g}" if len(safe) else "none"
+        assert f"| {area:g} | {want} |" in summary
+    # a rerun resumes every chunk and writes the same numbers
+    capsys.readouterr()
+    assert cli.main(["sweep", str(toml), "--out", str(out), "--no-progress"]) == 0
+    again = results.open_results(out / "results.nc")
+    np.testing.assert_array_equal(again["peak_main_tension_n"].values, ds["peak_main_tension_n"].values)
+
+
+SENS_TOML = """
+[system]
+preset = "full"
+segments = 4
+[wind]
+speed_m_s = [6.0, 12.0]
+vertical_m_s = [0.0, -2.0]
+[sensitivity]
+params = ["cd_scale", "cl[1]", "cable_normal_cd"]
+tornado_speeds_m_s = [12.0]
+"""
+
+
+def test_sensitivity_command_writes_table_netcdf_and_plots(tmp_path, capsys):
+    toml = tmp_path / "sens.toml"
+    toml.write_text(SENS_TOML)
+    out = tmp_path / "sens"
+    assert cli.main(["sensitivity", str(toml), "--out", str(out)]) == 0
+    assert "3 parameters x 4 steady winds" in capsys.readouterr().out
+    ds = results.open_results(out / "sensitivity.nc")
+    assert ds["grad_main_tension_n"].dims == ("speed_m_s", "vertical_m_s", "parameter")
+    lines = (out / "sensitivity.csv").read_text().splitlines()
+    assert lines[0].split(",")[:4] == ["speed_m_s", "vertical_m_s", "parameter", "value"]
+    assert len(lines) == 1 + 2 * 2 * 3
+    # each CSV row carries the NetCDF's gradient of the same point and parameter
+    row = lines[1 + 3 * 3 + 1].split(",")  # speed 12, vertical -2, cl[1]
+    assert row[:3] == ["12", "-2", "cl[1]"]
+    g = float(ds["grad_main_tension_n"].sel(speed_m_s=12.0, vertical_m_s=-2.0, parameter="cl[1]"))
+    assert float(row[4]) == pytest.approx(g, rel=1e-7)
+    assert (out / "tornado_main_tension_12ms.png").stat().st_size > 0
+    assert (out / "elasticity_vs_wind.png").stat().st_size > 0
+
+
+def test_validate_names_the_missing_sweep(tmp_path, capsys):
+    assert cli.main(["validate", str(tmp_path)]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "paper_amplitude/results.nc: missing" in err and "sweeps/paper_amplitude.toml" in err
+    assert "\n" not in err.strip()
+
+
+def test_help_answers_before_the_heavy_imports():
+    # importing balloonjax enables float64 in JAX; xarray, matplotlib and optimistix wait for a command
+    code = "import sys; from balloonjax import cli; cli._parser(); print([m in sys.modules for m in ('xarray', 'matplotlib', 'optimistix')])"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.stdout.strip() == "[False, False, False]", r.stderr

@@ -1,0 +1,109 @@
+"""The architecture, checked from the source: every package import points down the layers, none hides
+inside a function (except the CLI's deferred command imports), and every module has a place.
+
+Layers, bottom to top (docs/architecture in the README): errors / tree / constants / kernels ->
+params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
+simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {files, plots} ->
+{config, store, results} -> report -> api -> cli. An import must go to a strictly lower rank, so a
+cycle is impossible.
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parents[1] / "balloonjax"
+
+RANK = {
+    "errors": 0,
+    "model.tree": 0,
+    "model.constants": 0,
+    "model.kernels": 0,
+    "model.params": 1,
+    "model.aero": 2,
+    "model.wind": 2,
+    "model.cable": 3,
+    "model.balloon": 3,
+    "model.dynamics": 4,
+    "solve.integrate": 5,
+    "solve.devices": 5,
+    "solve.equilibrium": 6,
+    "solve.simulate": 7,
+    "studies.labels": 8,
+    "studies.analysis": 8,
+    "studies.sweep": 9,
+    "studies.risk": 10,
+    "studies.sensitivity": 10,
+    "studies.validation": 10,
+    "io.files": 11,
+    "io.plots": 11,
+    "io.config": 12,
+    "io.store": 12,
+    "io.results": 12,
+    "io.report": 13,
+    "api": 14,
+    "cli": 15,
+}
+FOLDER_ORDER = ("model", "solve", "studies", "io")  # the folders show the layers
+DEFERRED_OK = {"cli"}  # the CLI imports a command's modules when it runs (fast --help)
+
+
+def _modules():
+    for path in sorted(PKG.rglob("*.py")):
+        rel = path.relative_to(PKG).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        yield ".".join(parts), path
+
+
+def _imports(path: Path):
+    """(target module relative to the package, line, at module level?) for every balloonjax import."""
+    tree = ast.parse(path.read_text())
+    top = {id(n) for n in tree.body}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("balloonjax"):
+            base = node.module.removeprefix("balloonjax").lstrip(".")
+            for alias in node.names:
+                sub = f"{base}.{alias.name}" if base else alias.name
+                target = sub if sub in RANK else base
+                yield target, node.lineno, id(node) in top
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("balloonjax"):
+                    yield alias.name.removeprefix("balloonjax").lstrip("."), node.lineno, id(node) in top
+
+
+def test_every_module_has_a_layer():
+    names = {m for m, _ in _modules() if m and m.split(".")[-1] != "__init__"}
+    packages = {"model", "solve", "studies", "io"}
+    assert names - packages == set(RANK), "place new modules in RANK (and in the right folder)"
+
+
+@pytest.mark.parametrize("module,path", [(m, p) for m, p in _modules() if m in RANK], ids=lambda x: str(x))
+def test_imports_point_down(module, path):
+    for target, line, at_top in _imports(path):
+        assert target in RANK, f"{path.name}:{line} imports balloonjax.{target}, which has no layer"
+        assert RANK[target] < RANK[module], (
+            f"{module} ({RANK[module]}) imports {target} ({RANK[target]}) at line {line}"
+        )
+        assert at_top or module in DEFERRED_OK, f"{module}:{line}: import of {target} inside a function"
+
+
+def test_package_root_imports_only_the_model():
+    for target, line, _ in _imports(PKG / "__init__.py"):
+        assert target.startswith("model."), f"balloonjax/__init__.py:{line} imports {target}"
+
+
+def test_folders_follow_the_layers():
+    # every module of an earlier folder ranks below every module of a later one
+    by_folder = {f: [r for m, r in RANK.items() if m.startswith(f + ".")] for f in FOLDER_ORDER}
+    for lower, upper in zip(FOLDER_ORDER, FOLDER_ORDER[1:], strict=False):
+        assert max(by_folder[lower]) < min(by_folder[upper]), (lower, upper)
+
+
+def test_the_checker_sees_an_upward_import(tmp_path):
+    # the test above would be blind if the parser missed imports: feed it a known bad module
+    bad = tmp_path / "bad.py"
+    bad.write_text("from balloonjax.studies import sweep\n\ndef f():\n    from balloonjax.io import config\n")
+    found = list(_imports(bad))
+    assert found == [("studies.sweep", 1, True), ("io.config", 4, False)]
