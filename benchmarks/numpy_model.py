@@ -3,7 +3,7 @@
 What an engineer would write by hand, written well: vectorised over cable nodes and over a
 leading batch axis (B scenarios), constants (mass matrix inverse, added masses, damping) taken
 once from balloonjax's own ``dynamics.prepare``. Same equations as balloonjax.dynamics (eq 22-30,
-MODEL.md §2-§9); the benchmark checks both give the same final tension to 1e-6.
+docs/model.md §2-§9); the benchmark checks both give the same final tension to 1e-6.
 
 Flat state per scenario (D = 6 + 4 (n-1)): x_O, y_O, theta, u, v, omega, node x (n-1),
 node y (n-1), node vx (n-1), node vy (n-1).
@@ -57,7 +57,7 @@ class Consts:
     may: float
     minv: np.ndarray
     semi_b: float
-    smooth_ramp: bool  # C1 smoothstep ramp instead of the linear one (MODEL.md §10)
+    smooth_ramp: bool  # C1 smoothstep ramp instead of the linear one (docs/model.md §10)
 
 
 def consts(p) -> Consts:
@@ -124,7 +124,7 @@ def _poly(c, x):
 
 
 def wind(t, speed, vert, start, ramp, smooth=False):
-    """Ramp, linear or C1 smoothstep (MODEL.md §10): returns (wx, wy, awx, awy), each (B,)."""
+    """Ramp, linear or C1 smoothstep (docs/model.md §10): returns (wx, wy, awx, awy), each (B,)."""
     s = np.clip((t - start) / ramp, 0.0, 1.0)
     inside = (t >= start) & (t < start + ramp)
     if smooth:
@@ -152,7 +152,7 @@ def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
     dvx, dvy = lvx - vox, lvy - voy
     bdx = c * dvx + s * dvy + om * by
     bdy = -s * dvx + c * dvy - om * bx
-    # knot position (pivot switching, MODEL.md §7) and its rate
+    # knot position (pivot switching, docs/model.md §7) and its rate
     tkx, tky = k.r_t[0] - bx, k.r_t[1] - by
     u1, u2 = k.p1 - k.r_t, k.p2 - k.r_t
     below1 = (u1[0] * tky - u1[1] * tkx) < 0
@@ -202,7 +202,7 @@ def rhs(t: float, y: np.ndarray, k: Consts, w: tuple) -> np.ndarray:
     ay = (ty[:, 1:] - ty[:, :-1] + 0.5 * (fy[:, 1:] + fy[:, :-1])) / k.m_node - G_M_S2
     fcx = -ten[:, -1] * ex[:, -1] + 0.5 * fx[:, -1]
     fcy = -ten[:, -1] * ey[:, -1] + 0.5 * fy[:, -1]
-    # balloon (MODEL.md §2)
+    # balloon (docs/model.md §2)
     wbx, wby = c * wx + s * wy, -s * wx + c * wy
     abx, aby = c * awx + s * awy, -s * awx + c * awy
     ua, va = u - wbx, v - wby

@@ -328,14 +328,14 @@ def _grid(n_scen: int, n_dev: int) -> dict:
             "start_s": 10.0,
         },
     }
-    cfg = config.parse(toml, "benchmark grid")
+    spec = config.parse(toml, "benchmark grid").sweep
     t0 = time.perf_counter()
-    flat = sweep.compute(cfg, progress=False)
+    flat = sweep.compute(spec)
     wall = time.perf_counter() - t0
-    steps = cfg.n_scenarios * round(cfg.duration_s / cfg.dt_s)
+    steps = spec.n_scenarios * spec.sim.n_steps
     return {
-        "scenarios": cfg.n_scenarios,
-        "duration_s": cfg.duration_s,
+        "scenarios": spec.n_scenarios,
+        "duration_s": spec.sim.duration_s,
         "wall_s": wall,
         "n_devices": len(jax.local_devices()),
         "us_per_scenario_step": wall / steps * 1e6,

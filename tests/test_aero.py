@@ -11,7 +11,7 @@ from balloonjax.model import aero
 
 @pytest.mark.parametrize(
     "alpha_deg, cl, cd, cm",
-    # MODEL.md §3 table, evaluated independently from Table 1 (3 decimals there)
+    # docs/model.md §3 table, evaluated independently from Table 1 (3 decimals there)
     [
         (-90, -1.220, 0.413, 0.498),
         (-10, -0.304, -0.021, 0.056),
@@ -38,7 +38,7 @@ def test_polyval_matches_numpy():
 
 
 def test_alpha_equals_pitch_for_balloon_at_rest_in_horizontal_wind():
-    # MODEL.md §3: wind (-U, 0), balloon at rest at pitch theta => alpha = theta
+    # docs/model.md §3: wind (-U, 0), balloon at rest at pitch theta => alpha = theta
     from balloonjax.model.balloon import rotation
 
     for theta in (-0.3, 0.0, 0.2, 1.0):
@@ -67,7 +67,7 @@ def test_rate_terms_damp_pitch(full20):
 
 
 def test_added_mass_matches_model_note(full20):
-    # MODEL.md §5 table (T4): m_1x 307.28, m_1y 2211.14, I_1z 95 468; fins m_2y 1247, I_2z 2.39e5
+    # docs/model.md §5 table (T4): m_1x 307.28, m_1y 2211.14, I_1z 95 468; fins m_2y 1247, I_2z 2.39e5
     m1x, m1y, i1z = aero.hull_added_mass(full20.balloon)
     m2y, i2z = aero.fin_added_mass(full20.balloon)
     np.testing.assert_allclose([m1x, m1y, i1z], [307.28, 2211.14, 95468], rtol=2e-5)

@@ -1,4 +1,4 @@
-"""Rigid balloon: mass matrix, trim, rotation-point switching (MODEL.md §2, §6, §7)."""
+"""Rigid balloon: mass matrix, trim, rotation-point switching (docs/model.md §2, §6, §7)."""
 
 import jax
 import jax.numpy as jnp
@@ -21,7 +21,7 @@ def test_mass_matrix_spd_and_model_values(full20):
 
 
 def test_shell_gyration_matches_model_note(full20):
-    # MODEL.md §6: thin shell x^2 + r^2/2 surface mean, T4 98.36 m^2, T3 2.389 m^2; I_ball,O = 53 610
+    # docs/model.md §6: thin shell x^2 + r^2/2 surface mean, T4 98.36 m^2, T3 2.389 m^2; I_ball,O = 53 610
     assert float(balloon.shell_gyration_m2(full20.balloon)) == pytest.approx(98.36, abs=0.01)
     assert float(balloon.shell_gyration_m2(bj.scaled_system().balloon)) == pytest.approx(2.389, abs=1e-3)
 
@@ -30,7 +30,7 @@ def test_shell_gyration_matches_model_note(full20):
     "make, theta0_deg", [(lambda: bj.full_system(20), -0.815), (lambda: bj.scaled_system(5.0, 8), -3.899)]
 )
 def test_windless_trim_is_stable(make, theta0_deg):
-    # MODEL.md §1 and §11: sign-fixed R_T gives a stable trim near zero pitch
+    # docs/model.md §1 and §11: sign-fixed R_T gives a stable trim near zero pitch
     p = make()
     th = float(equilibrium.windless_pitch_rad(p))
     assert np.rad2deg(th) == pytest.approx(theta0_deg, abs=1e-3)
@@ -82,7 +82,7 @@ def test_knot_is_continuous_across_the_switch(full20):
         lo = _knot(b, o, _node_at(edge - 1e-7, b))[0]
         hi = _knot(b, o, _node_at(edge + 1e-7, b))[0]
         assert float(jnp.linalg.norm(lo - hi)) < 1e-6
-    # on a branch the knot stays at the branch length from its pivot (inextensible, MODEL.md §7)
+    # on a branch the knot stays at the branch length from its pivot (inextensible, docs/model.md §7)
     k = _knot(b, o, _node_at(b1 - 20, b))[0]
     l1 = np.linalg.norm(np.asarray(b.r_p1_m) - np.asarray(b.r_t_m))
     assert float(jnp.linalg.norm(k - jnp.asarray(b.r_p1_m))) == pytest.approx(l1, rel=1e-12)

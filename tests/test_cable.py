@@ -36,12 +36,12 @@ def test_strain_is_accurate_to_rounding_of_the_length(eps):
 
 
 def test_damping_matches_model_note(full20):
-    # MODEL.md §8: eta = 4527 N s for n = 20 with l_u = 49.917 m
+    # docs/model.md §8: eta = 4527 N s for n = 20 with l_u = 49.917 m
     assert float(cable.damping_n_s(full20.cable)) == pytest.approx(4527.4, abs=0.5)
 
 
 def test_stability_limit_matches_model_note(full20):
-    # MODEL.md §12: omega_max = 382 rad/s, dt_max = 7.33 ms for T4 n = 20
+    # docs/model.md §12: omega_max = 382 rad/s, dt_max = 7.33 ms for T4 n = 20
     assert cable.highest_axial_mode_rad_s(full20.cable) == pytest.approx(382.5, abs=0.5)
     assert cable.max_stable_dt_s(full20.cable) == pytest.approx(7.33e-3, rel=2e-3)
 
@@ -68,7 +68,7 @@ def test_cross_flow_force_equals_eq24(full20, alpha_deg):
 
 
 def test_static_cable_matches_elastic_catenary():
-    # MODEL.md §13: lumped top position converges to Irvine's closed form, error O(1/n^2)
+    # docs/model.md §13: lumped top position converges to Irvine's closed form, error O(1/n^2)
     base = bj.full_system(10).cable
     force = jnp.array([2000.0, 14000.0])
     errs = []
@@ -93,7 +93,7 @@ def test_elastic_energy_is_potential_of_tension(full20):
 
 
 def test_cross_product_form_equals_the_projection_form(full20):
-    # |V_n| V_n = |e x V| (e x V) (-e_y, e_x) in 2-D: the MODEL.md §8 projection form, sqrt included
+    # |V_n| V_n = |e x V| (e x V) (-e_y, e_x) in 2-D: the docs/model.md §8 projection form, sqrt included
     rng = np.random.default_rng(7)
     n = 64
     theta = rng.uniform(-np.pi, np.pi, n)

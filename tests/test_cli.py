@@ -13,9 +13,8 @@ from balloonjax.io import results
 from balloonjax.solve import simulate as sm
 
 
-def test_cli_sweep_writes_every_output(tmp_path):
-    toml = tmp_path / "mini.toml"
-    toml.write_text("""
+# the system and integration every tiny grid here shares: 4 segments, 20 s
+TINY = """
 [system]
 preset = "full"
 segments = 4
@@ -23,6 +22,12 @@ segments = 4
 dt_s = 0.01
 duration_s = 20.0
 output_dt_s = 0.5
+"""
+
+
+def test_cli_sweep_writes_every_output(tmp_path):
+    toml = tmp_path / "mini.toml"
+    toml.write_text(TINY + """
 [wind]
 speed_m_s = [5.0, 15.0]
 vertical_m_s = [0.0, -4.0]
@@ -103,14 +108,7 @@ def test_simulate_cli_writes_csv_and_png(tmp_path):
     assert summary["max_main_tension_n"] == pytest.approx(float(ref["summary_max_main_tension_n"]), rel=1e-9)
 
 
-DESIGN_TOML = """
-[system]
-preset = "full"
-segments = 4
-[integration]
-dt_s = 0.01
-duration_s = 20.0
-output_dt_s = 0.5
+DESIGN_TOML = TINY + """
 [axes]
 "balloon.ref_area_m2" = [150.0, 250.0]
 "wind.speed_m_s" = [5.0, 10.0, 15.0]

@@ -8,7 +8,7 @@ from balloonjax.solve import simulate as sm
 
 @pytest.mark.slow
 def test_segments_20_and_40_agree_on_peaks():
-    # anchor tension is independent of n (MODEL.md §13); the main-node tension is not (m_top)
+    # anchor tension is independent of n (docs/model.md §13); the main-node tension is not (m_top)
     out = {}
     for n, dt in ((20, 2.5e-3), (40, 1.25e-3)):
         p = bj.full_system(n).replace(wind=bj.WindParams(speed_m_s=10.0))

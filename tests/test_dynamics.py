@@ -25,7 +25,7 @@ def test_equilibrium_stays_put_without_wind(full20):
 
 
 def _conservative(p):
-    """Cable damping, aerodynamics, added mass and wind off (MODEL.md energy invariant)."""
+    """Cable damping, aerodynamics, added mass and wind off (docs/model.md §2 energy invariant)."""
     zero_aero = bj.AeroParams(
         cl_scale=0.0, cd_scale=0.0, cm_scale=0.0, rate_factor=0.0, cable_normal_cd=0.0, cable_friction_cd=0.0
     )
@@ -67,7 +67,7 @@ def test_energy_is_conserved_without_dissipation(full10):
 
 def test_rk4_observed_order_on_coupled_system():
     # 2 segments keep the stability limit (73 ms) above dts that show truncation error; wind and
-    # updraft ramp from t = 0 on a piece with no corner inside the span (MODEL.md §10).
+    # updraft ramp from t = 0 on a piece with no corner inside the span (docs/model.md §10).
     p = bj.full_system(2).replace(wind=bj.WindParams(speed_m_s=15.0, vertical_m_s=3.0, start_s=0.0, ramp_s=100.0))
     dts = (0.064, 0.032, 0.016, 0.008)
     duration = 16.0

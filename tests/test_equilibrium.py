@@ -1,4 +1,4 @@
-"""Static equilibrium: windless closed form vs the full RHS (MODEL.md §11, §13), steady-wind Newton."""
+"""Static equilibrium: windless closed form vs the full RHS (docs/model.md §11, §13), steady-wind Newton."""
 
 import jax
 import jax.numpy as jnp
@@ -27,7 +27,7 @@ def test_windless_tensions_from_the_rhs(n):
     cable_weight = p.cable.length_m * p.cable.mass_per_length_kg_m * G_M_S2
     assert float(d.main_tension_n) == pytest.approx(lift - m_top * G_M_S2, rel=1e-9)
     assert float(d.anchor_tension_n) == pytest.approx(lift - cable_weight, rel=1e-9)
-    if n == 20:  # MODEL.md §13 discrete numbers
+    if n == 20:  # docs/model.md §13 discrete numbers
         assert float(d.main_tension_n) == pytest.approx(14792.16, abs=0.01)
         assert float(d.anchor_tension_n) == pytest.approx(13885.02, abs=0.01)
 
@@ -65,7 +65,7 @@ def test_steady_wind_equilibrium_residual(full10, steady_solve, u, w):
     assert float(resid) <= equilibrium.RESIDUAL_OK
     d = dynamics.rhs_with_aux(100.0, y, dynamics.prepare(p))[1]
     # global balance: winch reaction + hull/cable loads close; the knot sits downwind for a
-    # horizontal wind and toward the head (upwind, x > 0) under vertical flow (MODEL.md §14)
+    # horizontal wind and toward the head (upwind, x > 0) under vertical flow (docs/model.md §14)
     if w == 0.0:
         assert float(d.knot_pos_m[0]) < 0
     else:

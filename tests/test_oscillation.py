@@ -1,6 +1,6 @@
 """Scaled swing test (paper Sec. 3.1, Table 3): periods and decay of pitch and bottom tension.
 
-Reference (MODEL.md §13): buoyant pendulum T ~ 2 pi sqrt(M_eff l_eff / F_net) = 7.9 s (5 m) and
+Reference (docs/model.md §13): buoyant pendulum T ~ 2 pi sqrt(M_eff l_eff / F_net) = 7.9 s (5 m) and
 10.7 s (10 m); checked to +-20 % (pitch/pendulum coupling shifts it). Trends of Sec. 3.1: a longer
 cable gives a longer period; a smaller release angle gives the same period, smaller amplitude.
 The measured numbers are reported in docs/validation.md.

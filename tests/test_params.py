@@ -16,7 +16,7 @@ def test_table4_values_exact(full20):
     b, c = full20.balloon, full20.cable
     assert (b.volume_m3, b.length_m, b.mass_kg) == (2439.0, 36.0, 643.4)
     assert tuple(b.r_g_m) == (-2.754, -3.08) and tuple(b.r_b_m) == (0.4, 0.973)
-    assert tuple(b.r_t_m) == (1.956, -12.22)  # sign-fixed R_Ty (MODEL.md §1)
+    assert tuple(b.r_t_m) == (1.956, -12.22)  # sign-fixed R_Ty (docs/model.md §1)
     assert (b.rho_air_kg_m3, b.rho_gas_kg_m3) == (1.112, 0.229)
     assert (c.mass_per_length_kg_m, c.diameter_m, c.youngs_modulus_pa) == (0.095, 10.5e-3, 100e9)
 
@@ -31,7 +31,7 @@ def test_table3_values_exact():
 
 
 def test_sanity_numbers_of_model_note(full20):
-    # MODEL.md §13: buoyancy 21127.18 N, weight 6311.75 N, net lift 14815.43 N; S = V^(2/3) = 181.19 m^2
+    # docs/model.md §13: buoyancy 21127.18 N, weight 6311.75 N, net lift 14815.43 N; S = V^(2/3) = 181.19 m^2
     b = full20.balloon
     assert net_lift_n(b) == pytest.approx(14815.43, abs=0.01)
     assert b.ref_area_m2 == pytest.approx(181.19, abs=0.01)
@@ -40,7 +40,7 @@ def test_sanity_numbers_of_model_note(full20):
 
 
 def test_default_cable_length_puts_knot_at_1km():
-    # MODEL.md §11: L0 = 998.3455 m for any n
+    # docs/model.md §11: L0 = 998.3455 m for any n
     for n in (5, 20, 40):
         assert bj.full_system(n).cable.length_m == pytest.approx(998.3455, abs=1e-4)
     p = bj.full_system(20, cable={"length_m": 500.0})

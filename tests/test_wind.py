@@ -1,4 +1,4 @@
-"""Wind ramps: shape, analytic acceleration, sign conventions (MODEL.md §10)."""
+"""Wind ramps: shape, analytic acceleration, sign conventions (docs/model.md §10)."""
 
 import jax
 import jax.numpy as jnp

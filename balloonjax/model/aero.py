@@ -2,7 +2,7 @@
 (eqs 18-20). Pure functions of params and relative air velocity.
 
 Paper: "Analysis of Wind Field Response Characteristics of Tethered Balloon Systems".
-Conventions, typo fixes and assumptions: MODEL.md §3-§5.
+Conventions, typo fixes and assumptions: docs/model.md §3-§5.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def speed_and_alpha(ua_m_s, va_m_s) -> tuple:
     """|V_a| [m/s] and alpha = atan2(-v_a, u_a) [rad] of the body-axis air-relative velocity (u_a, v_a).
 
     Double-where guards keep value and gradient finite at V_a = 0 (windless trim): there the
-    forces vanish through q anyway (MODEL.md §3).
+    forces vanish through q anyway (docs/model.md §3).
     """
     v2 = ua_m_s * ua_m_s + va_m_s * va_m_s
     still = v2 < _TINY_V2
@@ -56,8 +56,8 @@ def steady_and_rate_loads(b: BalloonParams, aero: AeroParams, ua_m_s, va_m_s, om
     """Aerodynamic force (body x, y) [N] and moment about O [N m] (eqs 12, 13, 15).
 
     (ua, va): body-axis velocity of O relative to the air. Body-axis reading of Table 1: C_d along
-    +x_b, C_l along +y_b (MODEL.md §3). Rate terms use the dimensional tail-strip form of eq 15
-    (MODEL.md §4): no 1/V_a singularity.
+    +x_b, C_l along +y_b (docs/model.md §3). Rate terms use the dimensional tail-strip form of eq 15
+    (docs/model.md §4): no 1/V_a singularity.
     """
     # materialised: fx, fy and m each end in their own kernel (dynamics), which would otherwise
     # recompute |V_a| and atan2 (benchmarks/README.md)
@@ -74,7 +74,7 @@ def steady_and_rate_loads(b: BalloonParams, aero: AeroParams, ua_m_s, va_m_s, om
 
 
 def semi_axes_m(b: BalloonParams) -> tuple:
-    """Equivalent prolate spheroid: a = L/2, b = sqrt(3 V / (4 pi a)) (MODEL.md §5)."""
+    """Equivalent prolate spheroid: a = L/2, b = sqrt(3 V / (4 pi a)) (docs/model.md §5)."""
     a = 0.5 * b.length_m
     return a, jnp.sqrt(3.0 * b.volume_m3 / (4.0 * jnp.pi * a))
 
@@ -82,7 +82,7 @@ def semi_axes_m(b: BalloonParams) -> tuple:
 def hull_added_mass(b: BalloonParams) -> tuple:
     """eq 18 (Lamb's coefficients for a prolate spheroid): m_1x, m_1y [kg], I_1z [kg m^2].
 
-    I_1z = k' rho_A V_b (a^2 + b^2)/5: the paper's extra (a^2+b^2)/5 factor double counts (MODEL.md §5).
+    I_1z = k' rho_A V_b (a^2 + b^2)/5: the paper's extra (a^2+b^2)/5 factor double counts (docs/model.md §5).
     """
     a, bb = semi_axes_m(b)
     e = jnp.sqrt(1.0 - (bb / a) ** 2)

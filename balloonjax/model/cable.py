@@ -1,4 +1,4 @@
-"""Lumped-mass elastic cable (paper Sec. 2.2, eqs 21-28; MODEL.md §8).
+"""Lumped-mass elastic cable (paper Sec. 2.2, eqs 21-28; docs/model.md §8).
 
 Nodes 0 (winch, fixed) .. n (knot on the balloon). Segment j joins nodes j-1 and j; its
 unstretched length is l_u = L0 / n and the free nodes 1..n-1 each carry m = rho_c l_u.
@@ -29,12 +29,12 @@ def node_mass_kg(c: CableParams):
 
 
 def damping_n_s(c: CableParams):
-    """ASSUMPTION (MODEL.md §8): eta = zeta_h l_u sqrt(EA rho_c) [N s] (strain-rate coefficient)."""
+    """ASSUMPTION (docs/model.md §8): eta = zeta_h l_u sqrt(EA rho_c) [N s] (strain-rate coefficient)."""
     return c.damping_ratio * unstretched_segment_m(c) * jnp.sqrt(c.ea_n * c.mass_per_length_kg_m)
 
 
 def highest_axial_mode_rad_s(c: CableParams) -> float:
-    """omega_max = 2 c_wave / l_u, c_wave = sqrt(EA / rho_c) (MODEL.md §12), host float."""
+    """omega_max = 2 c_wave / l_u, c_wave = sqrt(EA / rho_c) (docs/model.md §12), host float."""
     wave = math.sqrt(float(c.ea_n) / float(c.mass_per_length_kg_m))
     return 2.0 * wave / float(unstretched_segment_m(c))
 
@@ -69,7 +69,7 @@ def segment_geometry(px_m, py_m, vx_m_s, vy_m_s, l_u_m) -> tuple:
 def segment_tension(c: CableParams, strain, strain_rate, smooth: bool = False):
     """eq 22: T = max(EA eps + eta eps_dot, 0) when eps > 0, else exactly 0 (slack) [N].
 
-    ``smooth``: softplus/sigmoid blend for gradients through slack (MODEL.md §8).
+    ``smooth``: softplus/sigmoid blend for gradients through slack (docs/model.md §8).
     """
     ea = c.ea_n
     raw = ea * strain + damping_n_s(c) * strain_rate
@@ -80,14 +80,14 @@ def segment_tension(c: CableParams, strain, strain_rate, smooth: bool = False):
 
 
 def segment_aero(aero: AeroParams, c: CableParams, rho_air, vx_m_s, vy_m_s, wind_x_m_s, wind_y_m_s, length_m, ex, ey):
-    """eqs 23-27 in cross-flow vector form (MODEL.md §8): force (x, y) on each segment [N], (n,).
+    """eqs 23-27 in cross-flow vector form (docs/model.md §8): force (x, y) on each segment [N], (n,).
 
     F = -1/2 rho d l [C_n |V_n| V_n + C_f |V| V], V = midpoint velocity - wind, V_n its part normal
     to the segment. Equals eq 24's C_D = 0.022 + 1.1 sin^3, C_L = 1.1 sin^2 cos with the lift sign
     following the tangent. Wind is given at the segment midpoints (n,) or as a scalar.
 
     In 2-D, V_n = c (-e_y, e_x) with c = e x V = e_x V_y - e_y V_x, so |V_n| V_n = |c| c (-e_y, e_x):
-    no projection and no square root (|c| c is C^1, so it needs no regularisation; MODEL.md's
+    no projection and no square root (|c| c is C^1, so it needs no regularisation; docs/model.md's
     sqrt(V_n.V_n + eps^2) differs from it by < eps |V_n|). |V| keeps sqrt(V.V + eps^2).
     """
     rx = 0.5 * (vx_m_s[1:] + vx_m_s[:-1]) - wind_x_m_s

@@ -1,7 +1,7 @@
 """Frozen parameter pytrees and the paper's two presets (Tables 3 and 4).
 
 Every value the paper gives is carried exactly; every value it omits is marked
-``ASSUMPTION`` with its source (``MODEL.md`` section) and is a field the user can
+``ASSUMPTION`` with its source (a docs/model.md section) and is a field the user can
 override with :func:`dataclasses.replace` or the ``overrides`` of the presets.
 
 Invalid concrete values raise :class:`ParameterError` at construction, naming the

@@ -1,4 +1,4 @@
-"""Wind fields W(t, y) as pure functions of (time, height, scenario) (MODEL.md §10).
+"""Wind fields W(t, y) as pure functions of (time, height, scenario) (docs/model.md §10).
 
 Inertial x points upwind (where the nose points), so a horizontal wind of speed U is (-U, 0);
 updraft (0, +w), downdraft (0, -w). Ramp shape r(t) in [0, 1] shared by both components.

@@ -1,4 +1,4 @@
-"""Static equilibrium: the windless closed form (MODEL.md §11) and Newton solves under steady wind.
+"""Static equilibrium: the windless closed form (docs/model.md §11) and Newton solves under steady wind.
 
 The Newton solve uses optimistix (implicit-function-theorem adjoint), so the equilibrium is a
 differentiable function of the parameters without unrolling the iterations.
@@ -20,7 +20,7 @@ NEWTON_TOL = 1e-13  # step tolerance (relative + absolute), near float64 resolut
 
 
 def windless_pitch_rad(p: Params):
-    """theta0 from the moment balance about O with a vertical cable at R_T (MODEL.md §11).
+    """theta0 from the moment balance about O with a vertical cable at R_T (docs/model.md §11).
 
     M(theta) = cos(theta) A - sin(theta) B = 0 with dM/dtheta < 0 (stable): theta0 = atan2(A, B).
     """
@@ -155,7 +155,7 @@ def cable_under_top_force(c: CableParams, top_force_n, *, max_steps: int = 100) 
     """Static lumped cable (no aero) with the winch at the origin and a force on the top node.
 
     The top node carries its half-segment weight; returns node positions (n+1, 2) [m]. Used to
-    check the lumped model against the elastic catenary (MODEL.md §13).
+    check the lumped model against the elastic catenary (docs/model.md §13).
     """
     n = c.n_segments
     l_u = cable.unstretched_segment_m(c)
@@ -180,7 +180,7 @@ def cable_under_top_force(c: CableParams, top_force_n, *, max_steps: int = 100) 
 
 
 def irvine_top_position_m(c: CableParams, top_force_n) -> jnp.ndarray:
-    """Elastic catenary (Irvine) end position for force (H, V) on the top, winch at origin (MODEL.md §13)."""
+    """Elastic catenary (Irvine) end position for force (H, V) on the top, winch at origin (docs/model.md §13)."""
     h, v = top_force_n[0], top_force_n[1]
     w = c.mass_per_length_kg_m * G_M_S2
     l0, ea = c.length_m, c.ea_n
@@ -193,7 +193,7 @@ def irvine_top_position_m(c: CableParams, top_force_n) -> jnp.ndarray:
 
 
 def released_state(p: Params, release_deg: float) -> dynamics.State:
-    """Swing-test start (paper Sec. 3.1, MODEL.md §11): the windless cable, straight and rotated by
+    """Swing-test start (paper Sec. 3.1, docs/model.md §11): the windless cable, straight and rotated by
     ``release_deg`` from vertical toward the tail (-x), balloon at its trim pitch, all at rest."""
     y = windless_state(p)
     phi = jnp.deg2rad(release_deg)

@@ -41,7 +41,7 @@ def claims(results: Mapping[str, xr.Dataset]) -> list[tuple[str, str, str, str]]
             "rises",
             f"peak {a['peak_main_tension_n'].values.round(0).tolist()} N; steady {st.round(0).tolist()} N",
             "peak: reproduced; steady: dips by "
-            f"{100 * (1 - st.min() / st[0]):.2f} % before rising (Cl(theta0) < 0 downforce, MODEL.md §14)",
+            f"{100 * (1 - st.min() / st[0]):.2f} % before rising (Cl(theta0) < 0 downforce, docs/model.md §14)",
         )
     )
     rows.append(

@@ -1,0 +1,100 @@
+"""Result files: results.nc and sensitivity.nc round trips, the CSVs read back, the chunk store,
+atomic writes. Made-up Datasets: the writers are tested apart from the physics."""
+
+import csv
+import io as _io
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from balloonjax.errors import OutputError
+from balloonjax.io import files, results
+from balloonjax.io.store import ChunkStore
+from balloonjax.studies import risk
+
+
+def _risk_ds():
+    rng = np.random.default_rng(1)
+    dims = ("speed_m_s", "vertical_m_s")
+    shape = (3, 2)
+    ds = xr.Dataset(coords={"speed_m_s": ("speed_m_s", [2.0, 6.0, 10.0], {"units": "m/s"}), "vertical_m_s": [-1.0, 2.0]})
+    for k in (
+        "peak_main_tension_n",
+        "steady_main_tension_n",
+        "peak_anchor_tension_n",
+        "peak_abs_offset_m",
+        "max_pitch_excursion_deg",
+        "settling_time_s",
+    ):
+        ds[k] = (dims, rng.uniform(1.0, 2e4, shape), {"units": "N"})
+    ds["min_knot_height_m"] = (dims, rng.uniform(900.0, 1000.0, shape))
+    for k in ("pivot_switch", "any_slack", "ground_contact"):
+        ds[k] = (dims, np.zeros(shape))
+    ds["status"] = (dims, np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0]]))
+    ds["history_knot_y_m"] = (dims + ("time_s",), np.full(shape + (2,), 1000.0))
+    ds.attrs["sweep_toml"] = '[wind]\nspeed_m_s = [2.0, 6.0, 10.0]  # "quoted"\n'
+    return risk.classify(ds, risk.RiskLimits())
+
+
+def test_netcdf_round_trip_keeps_values_units_and_attributes(tmp_path):
+    ds = _risk_ds()
+    path = results.write_netcdf(ds, tmp_path / "results.nc")
+    back = results.open_results(path)
+    for k in ds.data_vars:
+        np.testing.assert_array_equal(back[k].values, ds[k].values, err_msg=k)
+        assert back[k].dims == ds[k].dims
+    assert back["speed_m_s"].attrs["units"] == "m/s"
+    assert back["risk_class"].attrs["flag_meanings"] == "safe caution unsafe unknown"
+    assert back.attrs["sweep_toml"] == ds.attrs["sweep_toml"]
+    assert not list(tmp_path.glob(".*tmp*"))  # the temporary file was renamed away
+
+
+def test_risk_table_csv_reads_back_to_the_dataset():
+    ds = _risk_ds()
+    rows = list(csv.DictReader(_io.StringIO(results.risk_table_csv(ds))))
+    assert len(rows) == 6
+    flat = ds.stack(s=["speed_m_s", "vertical_m_s"])
+    for i, r in enumerate(rows):  # C order of the dims, 6 significant digits
+        assert float(r["speed_m_s"]) == flat["speed_m_s"].values[i]
+        assert float(r["peak_main_tension_n"]) == pytest.approx(flat["peak_main_tension_n"].values[i], rel=1e-5)
+        assert r["status"] == ("ok", "nan", "diverged")[int(flat["status"].values[i])]
+        assert r["risk_class"] == risk.CLASSES[int(flat["risk_class"].values[i])]
+    assert rows[2]["risk_class"] == "unknown" and rows[2]["driving_limit"] == ""
+
+
+def test_history_csv_converts_angles_to_degrees():
+    t = np.array([0.0, 0.5])
+    h = {k: np.array([1.0, -2.0]) for k, _, _ in results.HISTORY_COLUMNS}
+    h["time_s"] = t
+    h["pitch_rad"] = np.array([np.pi / 2, -np.pi / 4])
+    rows = list(csv.DictReader(_io.StringIO(results.history_csv(h))))
+    assert [float(r["pitch_deg"]) for r in rows] == pytest.approx([90.0, -45.0], rel=1e-12)
+    assert [float(r["main_tension_N"]) for r in rows] == [1.0, -2.0]
+    assert list(rows[0]) == [c for _, c, _ in results.HISTORY_COLUMNS]
+
+
+def test_chunk_store_round_trip_is_exact(tmp_path):
+    from balloonjax.io.config import parse
+
+    spec = parse({"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": [1.0, 2.0, 3.0]}}, "s").sweep
+    store = ChunkStore(tmp_path, spec, 2)
+    assert store.n_chunks == 2 and not store.done(0)
+    arrays = {"m_x": np.array([np.inf, -0.0, np.nan]), "nodes": np.arange(12.0).reshape(3, 2, 2)}
+    store.save(0, arrays)
+    assert store.done(0) and not store.done(1)
+    back = ChunkStore(tmp_path, spec, 2).load(0)  # a new store on the same directory resumes
+    np.testing.assert_array_equal(back["m_x"], arrays["m_x"])
+    assert np.signbit(back["m_x"][1]) and back["nodes"].shape == (3, 2, 2)
+    assert sorted(p.name for p in (tmp_path / "chunks").iterdir()) == ["chunk_00000.npz", "manifest.json"]
+
+
+def test_atomic_write_replaces_and_unwritable_dir_is_one_line(tmp_path):
+    p = files.atomic_write_text(tmp_path / "a.txt", "one")
+    files.atomic_write_text(p, "two")
+    assert p.read_text() == "two" and [q.name for q in tmp_path.iterdir()] == ["a.txt"]
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(OutputError, match="not writable") as e:
+        files.ensure_dir(blocker / "sub")
+    assert "\n" not in str(e.value)

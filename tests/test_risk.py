@@ -1,0 +1,118 @@
+"""Risk arithmetic checked by hand on a made-up Dataset (no simulation): utilisations, classes at
+their boundaries, ground contact, unknown status, driving limit, margins, the safe envelope."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from balloonjax.solve.simulate import Status
+from balloonjax.studies import risk
+
+LIM = risk.RiskLimits(
+    breaking_load_n=30_000.0,  # allowed tension 10 kN
+    safety_factor=3.0,
+    min_clearance_m=900.0,  # windless knot at 1000 m: 100 m may be lost
+    max_offset_m=200.0,
+    max_pitch_excursion_deg=10.0,
+    caution_fraction=0.8,
+)
+
+# one row per scenario: peak tension [N], min knot height [m], peak |offset| [m], pitch [deg],
+# ground contact, status, and the class and driver worked out by hand
+ROWS = [
+    (5_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "safe", "tension"),  # u = .5, .1, .1, .1
+    (8_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "caution", "tension"),  # u_T = 0.8 exactly: caution
+    (7_999.0, 990.0, 20.0, 1.0, 0, Status.OK, "safe", "tension"),  # just below
+    (5_000.0, 900.0, 20.0, 1.0, 0, Status.OK, "unsafe", "clearance"),  # lost 100 of 100 m: u = 1
+    (5_000.0, 950.0, 190.0, 1.0, 0, Status.OK, "caution", "offset"),  # u_off = 0.95 drives
+    (5_000.0, 990.0, 20.0, 12.0, 0, Status.OK, "unsafe", "pitch"),  # 12 of 10 deg
+    (1_000.0, 999.0, 1.0, 0.1, 1, Status.OK, "unsafe", "tension"),  # all small, but touched ground
+    (1_000.0, 999.0, 1.0, 0.1, 0, Status.NAN, "unknown", None),  # NaN run: never safe
+    (1_000.0, 999.0, 1.0, 0.1, 0, Status.DIVERGED, "unknown", None),
+    (12_000.0, 1005.0, 20.0, 1.0, 0, Status.OK, "unsafe", "tension"),  # above start: nothing lost
+]
+
+
+def _dataset(rows):
+    n = len(rows)
+    col = list(zip(*rows, strict=True))
+    dims = ("case",)
+    hist = np.full((n, 3), 1000.0)  # windless knot height h0 = 1000 m at t = 0
+    return xr.Dataset(
+        {
+            "peak_main_tension_n": (dims, np.array(col[0])),
+            "min_knot_height_m": (dims, np.array(col[1])),
+            "peak_abs_offset_m": (dims, np.array(col[2])),
+            "max_pitch_excursion_deg": (dims, np.array(col[3])),
+            "ground_contact": (dims, np.array(col[4], dtype=float)),
+            "status": (dims, np.array([int(s) for s in col[5]], dtype=float)),
+            "history_knot_y_m": (dims + ("time_s",), hist),
+        },
+        coords={"case": np.arange(n, dtype=float), "time_s": [0.0, 1.0, 2.0]},
+    )
+
+
+def test_utilisation_by_hand():
+    u = risk.utilisation(_dataset(ROWS), LIM)
+    np.testing.assert_allclose(u["tension"].values[:3], [0.5, 0.8, 0.7999])
+    np.testing.assert_allclose(u["clearance"].values[[0, 3, 4]], [0.1, 1.0, 0.5])
+    assert u["clearance"].values[-1] == 0.0  # the knot rose: no height lost
+    np.testing.assert_allclose(u["offset"].values[4], 0.95)
+    np.testing.assert_allclose(u["pitch"].values[5], 1.2)
+
+
+def test_classes_drivers_and_margins_by_hand():
+    ds = risk.classify(_dataset(ROWS), LIM)
+    got = [risk.CLASSES[int(c)] for c in ds["risk_class"].values]
+    assert got == [r[6] for r in ROWS]
+    for i, r in enumerate(ROWS):
+        if r[7] is not None:
+            assert risk.LIMITS[int(ds["driving_limit"].values[i])] == r[7], i
+    # margin = 1 - utilisation, per limit
+    np.testing.assert_allclose(ds["margin_tension"].values[:2], [0.5, 0.2])
+    np.testing.assert_allclose(ds["margin_clearance"].values[3], 0.0, atol=1e-15)
+    assert ds["risk_class"].attrs["flag_meanings"] == "safe caution unsafe unknown"
+    assert ds["driving_limit"].attrs["flag_values"] == "0 1 2 3"
+
+
+def test_the_peak_not_the_steady_tension_is_judged():
+    ds = _dataset(ROWS[:1])
+    ds["steady_main_tension_n"] = ds["peak_main_tension_n"] * 0 + 20_000.0  # would be unsafe
+    assert risk.CLASSES[int(risk.classify(ds, LIM)["risk_class"][0])] == "safe"
+
+
+def test_no_room_above_the_clearance_is_unsafe():
+    ds = _dataset(ROWS[:1])
+    high = risk.RiskLimits(min_clearance_m=1000.0)  # the windless knot is at the limit already
+    assert np.isinf(risk.utilisation(ds, high)["clearance"].values[0])
+    assert int(risk.classify(ds, high)["risk_class"][0]) == risk.UNSAFE
+
+
+def _grid(classes):
+    speeds = [2.0, 4.0, 6.0, 8.0]
+    verts = [-2.0, 0.0, 2.0]
+    return xr.Dataset(
+        {"risk_class": (("vertical_m_s", "speed_m_s"), np.array(classes, dtype=np.int8))},
+        coords={"vertical_m_s": verts, "speed_m_s": speeds},
+    )
+
+
+def test_safe_envelope_stops_at_the_first_not_safe_speed():
+    S, C, U, K = risk.SAFE, risk.CAUTION, risk.UNSAFE, risk.UNKNOWN
+    ds = _grid([[S, S, C, S], [S, S, S, S], [U, S, S, S]])  # a safe value after a caution is not in
+    assert risk.envelope_dim(ds) == "speed_m_s"  # the speed, even when it is not the first axis
+    env = risk.safe_envelope(ds)
+    assert env == [({"vertical_m_s": -2.0}, 4.0), ({"vertical_m_s": 0.0}, 8.0), ({"vertical_m_s": 2.0}, None)]
+    unknown = risk.safe_envelope(_grid([[S, K, S, S], [S, S, S, S], [S, S, S, S]]))
+    assert unknown[0][1] == 2.0  # unknown is not safe
+
+
+def test_table_rows_label_status_class_and_driver():
+    ds = risk.classify(_dataset(ROWS), LIM)
+    for k in ("steady_main_tension_n", "peak_anchor_tension_n", "settling_time_s", "pivot_switch", "any_slack"):
+        ds[k] = ds["peak_main_tension_n"] * 0.0
+    cols, rows = risk.table_rows(ds)
+    assert cols[:4] == ["case", "status", "risk_class", "driving_limit"]
+    assert [r[1] for r in rows][6:9] == ["ok", "nan", "diverged"]
+    assert rows[4][2:4] == ["caution", "offset"] and rows[7][3] == ""  # no driver for an unknown run
+    assert rows[0][cols.index("peak_main_tension_n")] == pytest.approx(5000.0)

@@ -1,0 +1,74 @@
+"""One scenario's entry points: run / scenario outputs, the pre-flight checks, status codes."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import balloonjax as bj
+from balloonjax.errors import SimulationError
+from balloonjax.model import cable
+from balloonjax.model.params import replace_paths
+from balloonjax.solve import equilibrium
+from balloonjax.solve import simulate as sm
+
+CFG = sm.SimConfig(dt_s=0.01, duration_s=6.0, output_dt_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def windy():
+    p = bj.full_system(4)
+    return replace_paths(p, {"wind.speed_m_s": 8.0, "wind.start_s": 1.0, "wind.ramp_s": 2.0})
+
+
+def test_run_returns_float64_histories_on_the_output_grid(windy):
+    out = sm.run(windy, CFG)
+    np.testing.assert_array_equal(out["time_s"], np.arange(13) * 0.5)
+    flags = ("status", "summary_any_slack", "summary_any_p1", "summary_any_p2")
+    for k, v in out.items():
+        assert v.dtype == (np.bool_ if k.startswith("summary_any") else np.float64) or k in flags[:1], k
+    assert int(out["status"]) == sm.Status.OK
+    # the running summary sees every step, the history every 50th: the peak is at least the sampled max
+    assert out["summary_max_main_tension_n"] >= out["main_tension_n"].max()
+    assert out["summary_max_main_tension_n"] < 1.2 * out["main_tension_n"].max()
+    # before the ramp the wind is zero and the balloon sits at its windless equilibrium
+    assert out["wind_x_m_s"][0] == 0.0 and out["wind_x_m_s"][-1] == pytest.approx(8.0)
+    assert out["knot_y_m"][0] == pytest.approx(float(equilibrium.windless_heights_m(windy)[-1]), rel=1e-12)
+
+
+def test_scenario_is_run_on_the_preset(windy):
+    a = sm.scenario("full", wind_m_s=8.0, start_s=1.0, ramp_s=2.0, duration_s=6.0, n_segments=4, dt_s=0.01, output_dt_s=0.5)
+    b = sm.run(windy, CFG)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_unstable_step_and_float32_state_are_refused(windy):
+    limit = cable.max_stable_dt_s(windy.cable)
+    with pytest.raises(SimulationError, match="stability limit"):
+        sm.run(windy, sm.SimConfig(dt_s=1.01 * limit, duration_s=1.0, output_dt_s=0.5))
+    y0 = equilibrium.windless_state(windy)
+    y32 = y0.replace(pitch_rad=jnp.asarray(y0.pitch_rad, jnp.float32))
+    with pytest.raises(SimulationError, match="float64"):
+        sm.run(windy, CFG, y32)
+    with pytest.raises(SimulationError, match="output_dt_s"):
+        sm.SimConfig(dt_s=0.1, duration_s=1.0, output_dt_s=0.05)
+
+
+def _summary(nonfinite, runaway):
+    return sm._initial_summary().replace(first_nonfinite_s=jnp.asarray(nonfinite), first_runaway_s=jnp.asarray(runaway))
+
+
+def test_status_code_precedence():
+    inf = float("inf")
+    assert int(sm.status_code(_summary(inf, inf))) == sm.Status.OK
+    assert int(sm.status_code(_summary(inf, 3.0))) == sm.Status.DIVERGED
+    assert int(sm.status_code(_summary(5.0, 3.0))) == sm.Status.NAN  # non-finite wins
+    assert sm.Status.describe() == "0 ok, 1 nan, 2 diverged"
+
+
+def test_runaway_scenario_is_flagged_with_its_time(windy):
+    p = replace_paths(windy, {"wind.speed_m_s": 3000.0})
+    out = sm.run(p, CFG)
+    assert int(out["status"]) in (sm.Status.NAN, sm.Status.DIVERGED)
+    first = min(out["summary_first_nonfinite_s"], out["summary_first_runaway_s"])
+    assert 1.0 < first < 6.0  # after the ramp starts at 1 s
