@@ -41,7 +41,9 @@ print(json.dumps({"us": best / (256 * bench.STEPS) * 1e6, "tension": [float(x) f
 
 def _run(tree: Path) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    r = subprocess.run([sys.executable, "-c", CHILD, str(tree)], capture_output=True, text=True, env=env, check=True)
+    r = subprocess.run([sys.executable, "-c", CHILD, str(tree)], capture_output=True, text=True, env=env, cwd=tree)
+    if r.returncode != 0:
+        raise SystemExit(f"{tree}: the benchmark child failed:\n{r.stderr[-2000:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 

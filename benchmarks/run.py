@@ -298,7 +298,7 @@ def _versus(b: int, steps: int, rounds: int = 5) -> tuple[float, ...]:
     jax.config.update("jax_num_cpu_devices", 1)
     built = {eng: _build(eng, b, N_SEG, steps) for eng in VERSUS}
     best = {eng: float("inf") for eng in built}
-    for eng, (compiled, speeds, *_) in built.items():
+    for compiled, speeds, *_ in built.values():
         compiled(speeds).block_until_ready()  # warm-up
     for _ in range(rounds):
         for eng, (compiled, speeds, *_) in built.items():
@@ -466,7 +466,9 @@ def main() -> int:
         us = _in_child(_versus, bb, 200)
         versus.append((bb, *us))
         print(
-            f"  batch {bb:5d}: " + ", ".join(f"{e} {u:.2f}" for e, u in zip(VERSUS, us)) + " us per scenario-step",
+            f"  batch {bb:5d}: "
+            + ", ".join(f"{e} {u:.2f}" for e, u in zip(VERSUS, us, strict=True))
+            + " us per scenario-step",
             flush=True,
         )
     grid = _in_child(_grid, 100 if args.quick else 1000, cores)

@@ -25,6 +25,8 @@ sys.path.insert(0, str(HERE))
 import run as bench  # noqa: E402  (the benchmark problem, one definition)
 
 B = bench.BATCH["full"]
+ALL = "all tricks on (as shipped)"
+N10 = "N = 10: all tricks on (as shipped)"
 
 
 def _site(frame) -> str:
@@ -68,14 +70,14 @@ def main() -> None:
         "matvec3": lambda a, x0, x1, x2: tuple(a @ jnp.stack([x0, x1, x2])),
     }
 
-    def build(label, materialize=None, swap=(), rows=row_multiple):
+    def build(label, materialize=None, swap=(), rows=row_multiple, n_seg=bench.N_SEG):
         kernels.materialize = materialize or original["materialize"]
         for name in ("sincos", "atan2", "matvec3"):
             setattr(kernels, name, plain[name] if name in swap else original[name])
         dynamics.ROW_MULTIPLE = rows
         try:
             t0 = time.perf_counter()
-            compiled, speeds, *_ = bench._build("balloonjax", B, bench.N_SEG, bench.STEPS)
+            compiled, speeds, *_ = bench._build("balloonjax", B, n_seg, bench.STEPS)
             print(f"  built {label} ({time.perf_counter() - t0:.1f} s)", flush=True)
             return compiled, speeds
         finally:
@@ -84,16 +86,18 @@ def main() -> None:
                 setattr(kernels, name, original[name])
             dynamics.ROW_MULTIPLE = row_multiple
 
-    variants = {"all tricks on (as shipped)": build("all on", materialize=record)}
+    variants = {ALL: build("all on", materialize=record)}
     variants["materialize off (every site)"] = build("materialize off", materialize_except({"*"}))
     for site in sites:
         variants[f"materialize off at {site}"] = build(site, materialize_except({site}))
     variants["sincos/atan2: jnp (libm) instead of kernels' polynomials"] = build("libm", swap=("sincos", "atan2"))
     variants["matvec3: a @ x instead of written out"] = build("matmul", swap=("matvec3",))
-    variants["segment rows not padded (ROW_MULTIPLE = 1)"] = build("no ghosts", rows=1)
     variants["plain JAX (every trick off)"] = build(
         "plain", materialize_except({"*"}), swap=("sincos", "atan2", "matvec3"), rows=1
     )
+    # the ghost rows only act where N is not a multiple of ROW_MULTIPLE: N = 10, the fast-sweep default
+    variants[N10] = build("N = 10", n_seg=10)
+    variants["N = 10: segment rows not padded (ROW_MULTIPLE = 1)"] = build("N = 10 no ghosts", rows=1, n_seg=10)
 
     outs = {}
     best = {k: float("inf") for k in variants}
@@ -104,8 +108,7 @@ def main() -> None:
             t0 = time.perf_counter()
             compiled(speeds).block_until_ready()
             best[k] = min(best[k], time.perf_counter() - t0)
-    base = best["all tricks on (as shipped)"]
-    ref = outs["all tricks on (as shipped)"]
+    base, ref = best[ALL], outs[ALL]
     lines = [
         "# Compiler tricks, each against plain JAX (`python benchmarks/tricks.py`)",
         "",
@@ -120,6 +123,8 @@ def main() -> None:
         "|---|---|---|---|",
     ]
     for k, t in best.items():
+        if k == N10:  # the N = 10 rows compare with their own baseline
+            base, ref = best[N10], outs[N10]
         diff = float(jnp.max(jnp.abs(outs[k] - ref) / jnp.abs(ref)))
         lines.append(f"| {k} | {t / (B * bench.STEPS) * 1e6:.3f} | {t / base - 1:+.1%} | {diff:.1e} |")
     text = "\n".join(lines) + "\n"

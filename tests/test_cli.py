@@ -12,7 +12,6 @@ from balloonjax import cli
 from balloonjax.io import results
 from balloonjax.solve import simulate as sm
 
-
 # the system and integration every tiny grid here shares: 4 segments, 20 s
 TINY = """
 [system]
@@ -27,13 +26,16 @@ output_dt_s = 0.5
 
 def test_cli_sweep_writes_every_output(tmp_path):
     toml = tmp_path / "mini.toml"
-    toml.write_text(TINY + """
+    toml.write_text(
+        TINY
+        + """
 [wind]
 speed_m_s = [5.0, 15.0]
 vertical_m_s = [0.0, -4.0]
 start_s = 2.0
 ramp_s = 5.0
-""")
+"""
+    )
     out = tmp_path / "out"
     r = subprocess.run(
         [sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--out", str(out), "--no-progress"],
@@ -108,7 +110,9 @@ def test_simulate_cli_writes_csv_and_png(tmp_path):
     assert summary["max_main_tension_n"] == pytest.approx(float(ref["summary_max_main_tension_n"]), rel=1e-9)
 
 
-DESIGN_TOML = TINY + """
+DESIGN_TOML = (
+    TINY
+    + """
 [axes]
 "balloon.ref_area_m2" = [150.0, 250.0]
 "wind.speed_m_s" = [5.0, 10.0, 15.0]
@@ -118,6 +122,7 @@ start_s = 2.0
 [risk]
 max_offset_m = 40.0
 """
+)
 
 
 def test_design_sweep_command_in_process(tmp_path, capsys):
@@ -187,6 +192,7 @@ def test_validate_names_the_missing_sweep(tmp_path, capsys):
 
 def test_help_answers_before_the_heavy_imports():
     # importing balloonjax enables float64 in JAX; xarray, matplotlib and optimistix wait for a command
-    code = "import sys; from balloonjax import cli; cli._parser(); print([m in sys.modules for m in ('xarray', 'matplotlib', 'optimistix')])"
+    heavy = ("xarray", "matplotlib", "optimistix")
+    code = f"import sys; from balloonjax import cli; cli._parser(); print([m in sys.modules for m in {heavy}])"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.stdout.strip() == "[False, False, False]", r.stderr

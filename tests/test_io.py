@@ -18,7 +18,9 @@ def _risk_ds():
     rng = np.random.default_rng(1)
     dims = ("speed_m_s", "vertical_m_s")
     shape = (3, 2)
-    ds = xr.Dataset(coords={"speed_m_s": ("speed_m_s", [2.0, 6.0, 10.0], {"units": "m/s"}), "vertical_m_s": [-1.0, 2.0]})
+    ds = xr.Dataset(
+        coords={"speed_m_s": ("speed_m_s", [2.0, 6.0, 10.0], {"units": "m/s"}), "vertical_m_s": [-1.0, 2.0]}
+    )
     for k in (
         "peak_main_tension_n",
         "steady_main_tension_n",

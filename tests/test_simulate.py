@@ -36,7 +36,9 @@ def test_run_returns_float64_histories_on_the_output_grid(windy):
 
 
 def test_scenario_is_run_on_the_preset(windy):
-    a = sm.scenario("full", wind_m_s=8.0, start_s=1.0, ramp_s=2.0, duration_s=6.0, n_segments=4, dt_s=0.01, output_dt_s=0.5)
+    a = sm.scenario(
+        "full", wind_m_s=8.0, start_s=1.0, ramp_s=2.0, duration_s=6.0, n_segments=4, dt_s=0.01, output_dt_s=0.5
+    )
     b = sm.run(windy, CFG)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)

@@ -24,13 +24,12 @@ class Rotation:
 
     ``to_inertial`` / ``to_body`` take and return components (no stacking: the RHS keeps x and y
     apart so XLA never fuses a stack over a shared producer); ``apply`` / ``inv`` are the same maps
-    on (2, ...) arrays for the callers outside the RHS. cos and sin (vectorisable, :mod:`vecmath`) are
-    materialised once.
+    on (2, ...) arrays for the callers outside the RHS. cos and sin come from the vectorisable
+    :func:`~balloonjax.model.kernels.sincos` (benchmarks/TRICKS.md: materialising them no longer pays).
     """
 
     def __init__(self, theta_rad):
-        sin, cos = kernels.sincos(theta_rad)
-        self.c, self.s = kernels.materialize(cos, sin)
+        self.s, self.c = kernels.sincos(theta_rad)
 
     def to_inertial(self, x, y):
         """Body -> inertial components."""

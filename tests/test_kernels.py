@@ -1,11 +1,14 @@
-"""vecmath: sin/cos and atan2 from arithmetic only, against libm (NumPy) to 2 ulp, exact derivatives."""
+"""The performance seam (model/kernels.py): materialize is an exact identity that XLA computes once;
+sin/cos and atan2 from arithmetic only agree with libm (NumPy) to 2 ulp with exact derivatives;
+matvec3 is a matrix product."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from balloonjax.model import kernels as vecmath
+from balloonjax.model import kernels
+from balloonjax.model.kernels import materialize
 
 
 def _ulps(got, ref):
@@ -23,7 +26,7 @@ def test_sincos_agrees_with_libm_to_two_ulp():
             np.arange(-40, 41) * (np.pi / 4),  # octant boundaries
         ]
     )
-    s, c = jax.jit(vecmath.sincos)(theta)
+    s, c = jax.jit(kernels.sincos)(theta)
     assert np.max(_ulps(s, np.sin(theta))) <= 2.0
     assert np.max(_ulps(c, np.cos(theta))) <= 2.0
 
@@ -33,7 +36,7 @@ def test_atan2_agrees_with_libm_in_every_octant_and_scale():
     n = 50_000
     x = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, n)
     y = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 6, n)
-    got = jax.jit(vecmath.atan2)(y, x)
+    got = jax.jit(kernels.atan2)(y, x)
     assert np.max(_ulps(got, np.arctan2(y, x))) <= 2.0
 
 
@@ -54,29 +57,29 @@ def test_atan2_agrees_with_libm_in_every_octant_and_scale():
     ],
 )
 def test_atan2_signed_zeros_and_axes_match_libm(y, x):
-    got = float(vecmath.atan2(jnp.float64(y), jnp.float64(x)))
+    got = float(kernels.atan2(jnp.float64(y), jnp.float64(x)))
     ref = float(np.arctan2(y, x))
     assert got == ref and np.signbit(got) == np.signbit(ref)
 
 
 def test_nan_propagates():
-    assert np.isnan(float(vecmath.atan2(jnp.nan, 1.0)))
-    assert all(np.isnan(float(v)) for v in vecmath.sincos(jnp.nan))
+    assert np.isnan(float(kernels.atan2(jnp.nan, 1.0)))
+    assert all(np.isnan(float(v)) for v in kernels.sincos(jnp.nan))
 
 
 def test_derivatives_are_exact_and_batch():
     theta = jnp.linspace(-3.0, 3.0, 13)
-    ds = jax.vmap(jax.grad(lambda t: vecmath.sincos(t)[0]))(theta)
-    dc = jax.vmap(jax.grad(lambda t: vecmath.sincos(t)[1]))(theta)
+    ds = jax.vmap(jax.grad(lambda t: kernels.sincos(t)[0]))(theta)
+    dc = jax.vmap(jax.grad(lambda t: kernels.sincos(t)[1]))(theta)
     np.testing.assert_allclose(ds, np.cos(theta), rtol=0, atol=4e-16)
     np.testing.assert_allclose(dc, -np.sin(theta), rtol=0, atol=4e-16)
     y, x = jnp.array([0.3, -2.0, 5.0]), jnp.array([-1.0, 0.5, 2.0])
-    gy, gx = jax.vmap(jax.grad(vecmath.atan2, argnums=(0, 1)))(y, x)
+    gy, gx = jax.vmap(jax.grad(kernels.atan2, argnums=(0, 1)))(y, x)
     r2 = x * x + y * y
     np.testing.assert_allclose(gy, x / r2, rtol=1e-15)
     np.testing.assert_allclose(gx, -y / r2, rtol=1e-15)
     # finite at the origin (the RHS guards V_a = 0 the same way)
-    assert np.all(np.isfinite(jax.grad(vecmath.atan2, argnums=(0, 1))(0.0, 0.0)))
+    assert np.all(np.isfinite(jax.grad(kernels.atan2, argnums=(0, 1))(0.0, 0.0)))
 
 
 def test_compiled_rhs_calls_no_scalar_libm():
@@ -90,3 +93,36 @@ def test_compiled_rhs_calls_no_scalar_libm():
     hlo = jax.jit(dynamics.rhs).lower(11.0, y0, dynamics.prepare(p)).compile().as_text()
     for op in (" sine(", " cosine(", " atan2("):
         assert op not in hlo
+
+
+def test_values_are_unchanged_bit_for_bit():
+    x = jnp.array([0.0, -0.0, 1e-310, -3.5, 1e300, np.inf, -np.inf, np.nan])
+    y = jax.jit(materialize)(x)
+    np.testing.assert_array_equal(np.asarray(y).view(np.int64), np.asarray(x).view(np.int64))
+    a, b = materialize(jnp.float64(2.0), jnp.ones((3, 2)))
+    assert float(a) == 2.0 and b.shape == (3, 2)
+
+
+def test_tangent_is_identity_under_grad_jvp_and_vmap():
+    f = lambda x: jnp.sum(jnp.sin(materialize(x)) ** 2)  # noqa: E731
+    x = jnp.linspace(-1.0, 2.0, 5)
+    np.testing.assert_array_equal(jax.grad(f)(x), jax.grad(lambda x: jnp.sum(jnp.sin(x) ** 2))(x))
+    _, t = jax.jvp(materialize, (x,), (jnp.arange(5.0),))
+    np.testing.assert_array_equal(t, jnp.arange(5.0))
+    np.testing.assert_array_equal(jax.vmap(materialize)(x[:, None] * jnp.ones((1, 3))), x[:, None] * jnp.ones((1, 3)))
+
+
+def test_shared_value_is_computed_once_in_the_compiled_program():
+    # the reason it exists: without it XLA fuses cos into both consumers and evaluates it twice
+    def two_users(x):
+        c = materialize(jnp.cos(x) * x)
+        return c * 2.0, c * 3.0
+
+    hlo = jax.jit(jax.vmap(two_users)).lower(jnp.ones((64, 8))).compile().as_text()
+    assert hlo.count(" cosine(") == 1
+
+
+def test_matvec3_is_the_matrix_product():
+    a = jnp.arange(9.0).reshape(3, 3) - 4.0
+    x = jnp.array([0.5, -2.0, 3.0])
+    np.testing.assert_allclose(jnp.stack(kernels.matvec3(a, *x)), a @ x, rtol=1e-15)
