@@ -4,6 +4,10 @@ tests/data/before_refactor.json was written by that commit: the quick preset's s
 final cable shapes, a decimated tension history, risk classes), one simulate run and a 2 x 2
 sensitivity grid. A restructuring must not change a number: 1e-10 relative (the arithmetic is the
 same; only XLA's fusion choices may reorder a sum, ~1e-13).
+
+One deliberate change: the sensitivity outputs' anchor (winch) tension was evaluated at t = 0, before
+the wind ramp, so it left out half the bottom segment's aero force (3e-5 relative at 20 m/s). The
+independent solver's golden values showed it (tests/test_golden.py); those fields are checked there.
 """
 
 import dataclasses
@@ -71,8 +75,14 @@ def test_sensitivity_unchanged():
     )
     ds = sensitivity.sensitivity_dataset(spec, cfg.sensitivity)
     assert list(ds["parameter"].values) == s["parameters"]
+    fixed = ("steady_anchor_tension_n", "grad_anchor_tension_n", "elasticity_anchor_tension_n")
     for k in ds.data_vars:
-        _close(ds[k].values, s[k], k)
+        if k not in fixed:
+            _close(ds[k].values, s[k], k)
+    # the corrected winch reaction differs from the old by half the bottom segment's aero force only
+    old = np.asarray(s["steady_anchor_tension_n"]).reshape(ds["steady_anchor_tension_n"].shape)
+    rel = np.abs(ds["steady_anchor_tension_n"].values / old - 1.0)
+    assert np.all(rel < 1e-4) and rel[1, 0] > 1e-7  # 12 m/s, no vertical wind: a visible change
 
 
 def test_quick_preset_axes_are_the_legacy_wind_axes(quick):

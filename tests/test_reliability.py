@@ -1,6 +1,7 @@
 """Reliability: broken scenarios are flagged not hidden; sweeps are atomic, resumable after a kill,
 and deterministic."""
 
+import dataclasses
 import signal
 import subprocess
 import sys
@@ -87,8 +88,8 @@ def _chunks(out):
 
 @pytest.mark.parametrize(
     "sig",
-    [
-        signal.SIGKILL,
+    [  # the default suite resumes in-process (test_store_resumes_...); the real signals run as slow
+        pytest.param(signal.SIGKILL, marks=pytest.mark.slow),
         pytest.param(signal.SIGINT, marks=pytest.mark.slow),
         pytest.param(signal.SIGTERM, marks=pytest.mark.slow),
     ],
@@ -131,39 +132,38 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
 
 def test_different_config_refuses_to_mix(tmp_path, small_cfg):
     out = tmp_path / "o"
-    sweep.compute(small_cfg, chunk=6, store=ChunkStore(out, small_cfg, 6))
-    import dataclasses
-
+    sweep.compute(small_cfg, chunk=3, store=ChunkStore(out, small_cfg, 3))
     other = dataclasses.replace(small_cfg, params=replace_paths(small_cfg.params, {"wind.start_s": 3.0}))
     with pytest.raises(StoreMismatch, match="different config"):
-        ChunkStore(out, other, 6)
+        ChunkStore(out, other, 3)
     with pytest.raises(StoreMismatch, match="different chunk size"):
-        ChunkStore(out, small_cfg, 3)
-    again = sweep.compute(other, chunk=6, store=ChunkStore(out, other, 6, overwrite=True))
+        ChunkStore(out, small_cfg, 2)
+    again = sweep.compute(other, chunk=3, store=ChunkStore(out, other, 3, overwrite=True))
     assert again["m_status"].shape == (6,)
 
 
 def test_store_resumes_in_process_and_stop_request_keeps_finished_chunks(tmp_path, small_cfg):
-    # a stop request after two chunks: they are stored, the rest is computed by the rerun only
+    # a stop request after the first chunk: it is stored, the rerun computes only the second
+    # (chunks of 3: the compiled program test_rerun_is_bitwise_deterministic uses)
     out, seen = tmp_path / "o", []
     with pytest.raises(sweep.SweepInterrupted) as e:
         sweep.compute(
             small_cfg,
-            chunk=2,
-            store=ChunkStore(out, small_cfg, 2),
+            chunk=3,
+            store=ChunkStore(out, small_cfg, 3),
             on_chunk=lambda n, resumed: seen.append((n, resumed)),
-            should_stop=lambda: len(seen) >= 2,
+            should_stop=lambda: len(seen) >= 1,
         )
-    assert (e.value.done, e.value.total) == (2, 3) and seen == [(2, False), (2, False)]
+    assert (e.value.done, e.value.total) == (1, 2) and seen == [(3, False)]
     seen.clear()
     resumed = sweep.compute(
-        small_cfg, chunk=2, store=ChunkStore(out, small_cfg, 2), on_chunk=lambda n, r: seen.append((n, r))
+        small_cfg, chunk=3, store=ChunkStore(out, small_cfg, 3), on_chunk=lambda n, r: seen.append((n, r))
     )
-    assert seen == [(2, True), (2, True), (2, False)]
-    fresh = sweep.compute(small_cfg, chunk=2)
+    assert seen == [(3, True), (3, False)]
+    fresh = sweep.compute(small_cfg, chunk=3)
     for k in fresh:
         np.testing.assert_array_equal(resumed[k], fresh[k], err_msg=k)
-    ds = api.run_sweep(config.SweepConfig("mini", "", small_cfg, risk.RiskLimits(), out), out_dir=out, chunk=2)
+    ds = api.run_sweep(config.SweepConfig("mini", "", small_cfg, risk.RiskLimits(), out), out_dir=out, chunk=3)
     assert ds.sizes["speed_m_s"] == 6
 
 

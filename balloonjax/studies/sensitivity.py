@@ -79,7 +79,9 @@ def check_names(names: Sequence[str]) -> None:
 
 
 def _outputs(p: Params, y: dynamics.State) -> jnp.ndarray:
-    d = dynamics.rhs_with_aux(0.0, y, dynamics.prepare(p))[1]
+    # at a time when the steady wind blows: the winch reaction carries half the bottom segment's
+    # aero force (docs/model.md §8), which t = 0 (before the ramp) would leave out
+    d = dynamics.rhs_with_aux(wind.steady_time_s(p.wind), y, dynamics.prepare(p))[1]
     return jnp.stack([d.main_tension_n, d.anchor_tension_n, -d.knot_pos_m[0], d.knot_pos_m[1]])
 
 
