@@ -128,10 +128,12 @@ CASES = [
     (("axes", "aero.cl[9]"), [0.1], ["aero.cl[9]", "out of range"]),
     (("axes", "refarea"), [1.0], ["axes.'refarea'", "section.field"]),
     (("axes", "balloon.ref_area_m2"), [100.0, -5.0], ["axes.'balloon.ref_area_m2'[1]", "ref_area_m2", "> 0"]),
-    (("axes", "balloon.mass_kg"), [5000.0], ["axes.'balloon.mass_kg'[0]", "net lift"]),
-    (("axes", "cable.length_m"), [20.0], ["axes.'cable.length_m'[0]", "RK4 limit"]),
+    (("axes", "balloon.mass_kg"), [5000.0], ["axes = 'balloon.mass_kg = 5000'", "net lift"]),
+    (("axes", "cable.length_m"), [20.0], ["axes = 'cable.length_m = 20'", "RK4 limit"]),
     (("axes", "wind.ramp_rate_m_s2"), [1.0], ["wind.ramp_rate_m_s2", "not both"]),
-    (("axes", "wind.start_s"), [5.0, 500.0], ["axes.'wind.start_s'[1]", "start_s"]),
+    (("axes", "balloon.mass_kg"), [600.0, 2100.0], ["axes = 'balloon.mass_kg = 2100'", "cannot hold"]),
+    (("axes", "wind.start_s"), [5.0, 500.0], ["axes.'wind.start_s'[1]", "steady_window_s"]),
+    (("system", "cable"), {"mass_per_length_kg_m": 20.0}, ["system", "cannot hold", "cable"]),
     (("run", "chunk_size"), -3, ["run.chunk_size", ">= 1"]),
     (("wnd",), {}, ["wnd", "did you mean 'wind'"]),
 ]
@@ -276,3 +278,24 @@ def test_mutated_configs_load_or_fail_cleanly(path, value):
         config.parse(d, "mut.toml")
     except config.ConfigError as e:
         assert "\n" not in str(e) and str(e).startswith("mut.toml: ")
+
+
+def test_design_combinations_are_checked_together():
+    # 2100 kg leaves 526 N of net lift: it holds 400 m of cable (373 N), not 998 m (930 N); each value
+    # alone is valid, only the combination is not
+    d = mutate(("axes", "balloon.mass_kg"), [600.0, 2100.0])
+    d["axes"]["cable.length_m"] = [400.0]
+    assert config.parse(d, "combo.toml").sweep.n_scenarios == 2 * 2
+    d["axes"]["cable.length_m"] = [400.0, 998.0]
+    with pytest.raises(config.ConfigError, match="balloon.mass_kg = 2100, cable.length_m = 998.*cannot hold"):
+        config.parse(d, "combo.toml")
+    d["axes"]["cable.length_m"] = [350.0, 400.0]
+    assert config.parse(d, "combo.toml").sweep.n_scenarios == 2 * 2 * 2
+
+
+def test_fixed_ramp_rate_with_axes_is_refused():
+    d = mutate(("axes", "balloon.ref_area_m2"), [150.0])
+    d["wind"]["ramp_rate_m_s2"] = 1.0
+    del d["wind"]["ramp_s"]
+    with pytest.raises(config.ConfigError, match=r'wind.ramp_rate_m_s2 = 1.0: .*"wind.ramp_rate_m_s2" = \[rate\]'):
+        config.parse(d, "rate.toml")

@@ -20,10 +20,11 @@ import numpy as np
 from balloonjax.errors import ConfigError
 from balloonjax.model import cable as C
 from balloonjax.model import params as P
+from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
 from balloonjax.studies.risk import RiskLimits
-from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig
+from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig, path_of
 from balloonjax.studies.sweep import DERIVED_AXES, RAMP_RATE, Axis, MetricSettings, SweepSpec
 
 MAX_SCENARIOS = 1_000_000  # a grid larger than this is refused before anything is compiled
@@ -179,13 +180,21 @@ def _build_params(src: _Src, sys_t: dict) -> tuple[str, Any]:
             p = p.replace(options=dataclasses.replace(p.options, **opts))
     except P.ParameterError as e:
         raise ConfigError(f"{src.source}: [system] {e}") from None
-    if float(P.net_lift_n(p.balloon)) <= 0:
-        src.fail(
-            "system.balloon",
-            "net lift",
-            f"net lift {float(P.net_lift_n(p.balloon)):.1f} N <= 0: the balloon cannot fly without wind",
-        )
+    problem = _flight_problem(p)
+    if problem:
+        src.fail("system", "net lift", problem)
     return preset, p
+
+
+def _flight_problem(p: P.Params) -> str | None:
+    """Why a system cannot fly without wind (no net lift, or too little for the cable), or None."""
+    lift = float(P.net_lift_n(p.balloon))
+    cable_n = float(p.cable.mass_per_length_kg_m * p.cable.length_m) * G_M_S2
+    if lift <= 0:
+        return f"net lift {lift:.1f} N <= 0: the balloon cannot fly without wind"
+    if lift <= cable_n:
+        return f"net lift {lift:.1f} N cannot hold the {cable_n:.1f} N cable: it would not fly without wind"
+    return None
 
 
 def _wind_fixed(src: _Src, w: dict) -> dict:
@@ -233,8 +242,10 @@ def _grid_axes(src: _Src, t: dict, w: dict, p: P.Params) -> tuple[tuple[Axis, ..
             if isinstance(w[key], (list, dict)):
                 src.fail(f"wind.{key}", w[key], f'with an [axes] table, sweep it there as "{path}" = [...]')
             fixed[key] = _number(src, f"wind.{key}", w[key], minimum=lo, strict=strict)
-    if "ramp_s" in fixed and "ramp_rate_m_s2" in fixed:
-        src.fail("wind.ramp_rate_m_s2", fixed["ramp_rate_m_s2"], "give either ramp_s or ramp_rate_m_s2, not both")
+    if "ramp_rate_m_s2" in fixed:  # the ramp follows each scenario's amplitude: that is an axis
+        src.fail(
+            "wind.ramp_rate_m_s2", fixed["ramp_rate_m_s2"], f'with an [axes] table, give it as "{RAMP_RATE}" = [rate]'
+        )
     if not t:
         src.fail("axes", t, 'empty: give at least one "section.field" = [values]')
     axes = []
@@ -257,27 +268,40 @@ def _grid_axes(src: _Src, t: dict, w: dict, p: P.Params) -> tuple[tuple[Axis, ..
     return tuple(axes), fixed
 
 
-def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConfig) -> None:
-    """Every value of an axis must give a valid scenario: the field's own bounds; for a design axis
-    also lift and the RK4 step."""
+MAX_CHECKED_VARIANTS = 100_000  # design combinations validated one by one on the host
+
+
+def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConfig, window_s: float) -> None:
+    """Every value of an axis must be valid for its field; a swept start must leave the steady window
+    after it; every combination of the design (non-wind) axes must fly and keep the RK4 step stable."""
     for a in axes:
         if a.path in DERIVED_AXES:
             continue
         for i, v in enumerate(a.values):
             key = f"axes.{_show(a.path)}[{i}]"
             try:
-                q = P.replace_paths(p, {a.path: v})
+                P.replace_paths(p, {a.path: v})
             except P.ParameterError as e:
                 src.fail(key, v, str(e))
-            if a.path == "wind.start_s" and v >= sim.duration_s:
-                src.fail(key, v, f"must be < integration.duration_s = {sim.duration_s:g}")
-            if a.path.startswith("wind."):
-                continue
-            if float(P.net_lift_n(q.balloon)) <= 0:
-                src.fail(key, v, f"net lift {float(P.net_lift_n(q.balloon)):.1f} N <= 0: the balloon cannot fly")
-            limit = C.max_stable_dt_s(q.cable)
-            if sim.dt_s > limit:
-                src.fail(key, v, f"integration.dt_s = {sim.dt_s:g} exceeds this variant's RK4 limit {limit:.4g} s")
+            if a.path == "wind.start_s" and v > sim.duration_s - window_s:
+                src.fail(key, v, f"must be <= duration_s - steady_window_s = {sim.duration_s - window_s:g}")
+    design = [a for a in axes if not a.path.startswith("wind.")]
+    n = int(np.prod([len(a.values) for a in design]))
+    if n > MAX_CHECKED_VARIANTS:
+        src.fail("axes", f"{n} design combinations", f"must be <= {MAX_CHECKED_VARIANTS} (each is validated)")
+    for combo in np.ndindex(*[len(a.values) for a in design]):
+        values = {a.path: a.values[i] for a, i in zip(design, combo, strict=True)}
+        where = ", ".join(f"{k} = {v:g}" for k, v in values.items())
+        try:
+            q = P.replace_paths(p, values)
+        except P.ParameterError as e:  # a rule between fields (fin root < tip, gas lighter than air)
+            src.fail("axes", where, str(e))
+        problem = _flight_problem(q)
+        if problem:
+            src.fail("axes", where, problem)
+        limit = C.max_stable_dt_s(q.cable)
+        if sim.dt_s > limit:
+            src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} exceeds this variant's RK4 limit {limit:.4g} s")
 
 
 def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None) -> SweepConfig:
@@ -334,7 +358,6 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         p = p.replace(wind=dataclasses.replace(p.wind, **wind))
     except P.ParameterError as e:
         raise ConfigError(f"{source}: [wind] {e}") from None
-    _check_variants(src, p, axes, sim)
     n = int(np.prod([len(a.values) for a in axes]))
     if n > MAX_SCENARIOS:
         src.fail("axes", f"{n} scenarios", f"grid too large: must be <= {MAX_SCENARIOS} scenarios")
@@ -344,6 +367,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     window = _number(src, "metrics.steady_window_s", m.get("steady_window_s", duration / 10), minimum=0, strict=True)
     if window > duration - start:
         src.fail("metrics.steady_window_s", window, f"must be <= duration_s - start_s = {duration - start:g}")
+    _check_variants(src, p, axes, sim, window)
     band = _number(src, "metrics.settle_band", m.get("settle_band", 0.02), minimum=0, strict=True, maximum=1.0)
 
     r = data.get("risk", {})
@@ -411,6 +435,8 @@ def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfi
             close = difflib.get_close_matches(str(n), SENS_PARAMS, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             src.fail(f"sensitivity.params[{i}]", n, f"unknown parameter (allowed: {', '.join(SENS_PARAMS)}){hint}")
+        if path_of(n) in {a.path for a in axes}:
+            src.fail(f"sensitivity.params[{i}]", n, f"is also the axis {path_of(n)!r}: differentiate it or sweep it")
     tornado = _axis(src, "sensitivity.tornado_speeds_m_s", t.get("tornado_speeds_m_s", [speeds[-1]]), minimum=0.0)
     for i, v in enumerate(tornado):
         if v not in speeds:

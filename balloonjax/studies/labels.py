@@ -52,7 +52,7 @@ def coord(name: str, values) -> tuple:
 def axis_coord(path: str, values) -> tuple:
     """Coordinate of a sweep axis: its dimension name, values, units and the parameter path it sets."""
     name = dim_name(path)
-    return (name, np.asarray(values, dtype=float), {"units": unit(path), "parameter_path": path})
+    return (name, np.asarray(values, dtype=float), {"units": unit(path.split("[")[0]), "parameter_path": path})
 
 
 def variable(dims, values, name: str, description: str) -> tuple:
