@@ -1,10 +1,17 @@
-"""Scaled swing test (paper Sec. 3.1, Table 3): periods and decay of pitch and bottom tension.
+"""Scaled swing test (paper Sec. 3.1, Table 3) against an independent simulator's periods.
 
-Reference (docs/model.md §13): buoyant pendulum T ~ 2 pi sqrt(M_eff l_eff / F_net) = 7.9 s (5 m) and
-10.7 s (10 m); checked to +-20 % (pitch/pendulum coupling shifts it). Trends of Sec. 3.1: a longer
-cable gives a longer period; a smaller release angle gives the same period, smaller amplitude.
-The measured numbers are reported in docs/validation.md.
+tests/data/reference/scaled_periods.json: the windless release of the scaled system from a tilted
+straight cable (5 m / 8 segments / 30 deg, 10 m / 5 segments / 30 and 20 deg), simulated by a
+separate program written from the modelling note alone; the two strongest spectral lines of pitch
+and of the bottom tension of a 60 s record (zero-padded Hann FFT, which resolves about +-0.1 s at
+10.7 s). The periods depend on the masses, the added mass, the buoyancy lever arms and the cable
+stiffness: a dropped added-mass term shortens them by ~20 %, far outside the resolution.
+Trends of Sec. 3.1: a longer cable gives a longer period; a smaller release angle gives the same
+period, smaller amplitude; the swing decays. The numbers are reported in docs/validation.md.
 """
+
+import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -12,16 +19,21 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
+from balloonjax.model import cable
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
 from balloonjax.studies import analysis
 
-DURATION_S = 30.0
+REF = json.loads((Path(__file__).parent / "data" / "reference" / "scaled_periods.json").read_text())
+RESOLUTION_S = 0.1  # the reference's FFT resolution at ~10 s (its README)
 
 
-def _swing(length_m, angles_deg, dt_s):
-    p = bj.scaled_system(length_m, 5)
-    cfg = sm.SimConfig(dt_s=dt_s, duration_s=DURATION_S, output_dt_s=0.01)
+def _swing(length_m, segments, angles_deg, record_s):
+    p = bj.scaled_system(length_m, segments)
+    # at most half the axial step limit, a whole number of steps per 10 ms frame: the ~10 Hz axial
+    # bounce is resolved and the < 1 Hz swing converged
+    steps = np.ceil(0.01 / (0.5 * cable.max_stable_dt_s(p.cable)))
+    cfg = sm.SimConfig(dt_s=0.01 / steps, duration_s=record_s, output_dt_s=0.01)
     sm.check_step(p, cfg)
 
     def one(angle):
@@ -35,9 +47,7 @@ def _swing(length_m, angles_deg, dt_s):
         tension = np.asarray(frames.anchor_tension_n[i])
         out.append(
             {
-                # spectral peak below 1 Hz: the swing is two coupled modes (cable pendulum, hull pitch about
-                # the knot), so zero crossings are irregular; the axial bounce (~10 Hz) is outside the band
-                "pitch_period_s": analysis.dominant_period_s(t, pitch),
+                "pitch_lines": analysis.spectral_lines(t, pitch, 2),
                 "tension_period_s": analysis.dominant_period_s(t, tension),
                 "pitch_amplitude_deg": float(np.ptp(pitch[t > 5.0])) / 2,
                 "pitch_peaks_deg": analysis.peak_amplitudes(pitch),
@@ -49,28 +59,33 @@ def _swing(length_m, angles_deg, dt_s):
 
 @pytest.fixture(scope="module")
 def swings():
-    # n = 5 as the paper; dt ~ 1/3 of the axial limit (128 us for 5 m, 256 us for 10 m)
-    (five,) = _swing(5.0, [30.0], 40e-6)
-    ten30, ten20 = _swing(10.0, [30.0, 20.0], 80e-6)
-    return five, ten30, ten20
+    five, ten = REF["5m30"], REF["10m30"]
+    assert REF["10m20"]["segments"] == ten["segments"] and REF["10m20"]["record_s"] == ten["record_s"]
+    (s5,) = _swing(five["cable_length_m"], five["segments"], [five["release_angle_deg"]], five["record_s"])
+    angles = [ten["release_angle_deg"], REF["10m20"]["release_angle_deg"]]
+    s10, s10_20 = _swing(ten["cable_length_m"], ten["segments"], angles, ten["record_s"])
+    return {"5m30": s5, "10m30": s10, "10m20": s10_20}
 
 
-def test_periods_near_buoyant_pendulum(swings):
-    five, ten30, _ = swings
-    assert five["pitch_period_s"] == pytest.approx(7.9, rel=0.2)
-    assert ten30["pitch_period_s"] == pytest.approx(10.7, rel=0.2)
-    # bottom tension oscillates with the swing, about the windless value ~34.5 N
-    for s in (five, ten30):
-        assert s["tension_period_s"] == pytest.approx(s["pitch_period_s"], rel=0.1)  # Sec. 3.1: close
-        assert s["mean_tension_n"] == pytest.approx(34.5, rel=0.1)
+@pytest.mark.parametrize("case", sorted(REF))
+def test_periods_match_the_independent_simulator(swings, case):
+    ref, got = REF[case], swings[case]
+    (p1, _), (p2, a2) = got["pitch_lines"]
+    (r1, _), (r2, ra2) = ref["pitch_fft_peaks_period_s_rel_amp"]
+    assert p1 == pytest.approx(r1, abs=RESOLUTION_S), "pitch: strongest line (the swing)"
+    assert p2 == pytest.approx(r2, abs=RESOLUTION_S), "pitch: second line (hull pitch about the knot)"
+    assert a2 == pytest.approx(ra2, abs=0.05), "relative strength of the second line"
+    assert got["tension_period_s"] == pytest.approx(ref["bottom_tension_period_fft_s"], abs=RESOLUTION_S)
+    # the bottom tension swings about the windless value ~34.5 N (docs/model.md §13)
+    assert got["mean_tension_n"] == pytest.approx(34.5, rel=0.1)
 
 
 def test_trends_of_section_3_1(swings):
-    five, ten30, ten20 = swings
-    assert ten30["pitch_period_s"] > five["pitch_period_s"]  # longer cable, longer period
-    assert ten20["pitch_period_s"] == pytest.approx(ten30["pitch_period_s"], rel=0.05)  # same period
+    five, ten30, ten20 = swings["5m30"], swings["10m30"], swings["10m20"]
+    assert ten30["pitch_lines"][0][0] > five["pitch_lines"][0][0]  # longer cable, longer period
+    assert ten20["pitch_lines"][0][0] == pytest.approx(ten30["pitch_lines"][0][0], rel=0.01)  # same period
     assert ten20["pitch_amplitude_deg"] < ten30["pitch_amplitude_deg"]  # smaller amplitude
     # the swing decays (aerodynamic damping): later positive peaks are smaller than the largest
-    for s in swings:
+    for s in swings.values():
         peaks = s["pitch_peaks_deg"]
         assert len(peaks) >= 2 and peaks[-1] < np.max(peaks)
