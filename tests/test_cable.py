@@ -22,6 +22,23 @@ def test_slack_segment_carries_exactly_zero_tension(full20):
     assert float(t[3]) == 0.0  # eq 22: never compressive
 
 
+def test_smooth_tension_is_its_formula_and_the_hard_law_away_from_slack(full20):
+    # docs/model.md §8: T = s softplus((EA eps + eta eps_dot) / s) sigmoid(eps / 1e-6), s = 1e-6 EA
+    c = full20.cable
+    strain = np.array([-1e-3, -1e-6, 0.0, 1e-7, 1e-6, 1e-5, 1e-3])
+    rate = np.array([0.0, 0.0, 0.0, 0.0, 1e-4, 0.0, 1e-3])
+    s = 1e-6 * float(c.ea_n)
+    raw = float(c.ea_n) * strain + float(cable.damping_n_s(c)) * rate
+    want = s * np.logaddexp(0.0, raw / s) / (1.0 + np.exp(-strain / 1e-6))
+    got = np.asarray(cable.segment_tension(c, jnp.asarray(strain), jnp.asarray(rate), smooth=True))
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-300)
+    hard = np.asarray(cable.segment_tension(c, jnp.asarray(strain), jnp.asarray(rate)))
+    np.testing.assert_allclose(got[-1], hard[-1], rtol=1e-14)  # taut: the hard law exactly
+    assert got[0] < 1e-200 and 0.0 < got[2] < s  # deep slack: nothing; at eps = 0: below the scale
+    g = jax.grad(lambda e: cable.segment_tension(c, e, 0.0, smooth=True))(0.0)
+    assert np.isfinite(float(g)) and float(g) > 0.0  # a gradient through the slack threshold
+
+
 @pytest.mark.parametrize("eps", [1.234567e-6, 1e-3, -2e-4, 0.3])
 def test_strain_is_accurate_to_rounding_of_the_length(eps):
     # (l - l_u) / l_u: the subtraction is exact here (Sterbenz), so the error is l's rounding

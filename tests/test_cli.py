@@ -3,14 +3,19 @@
 import json
 import subprocess
 import sys
+import tomllib
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import xarray as xr
 
 from balloonjax import cli
-from balloonjax.io import results
+from balloonjax.io import config, results
+from balloonjax.model import params as P
 from balloonjax.solve import simulate as sm
+from balloonjax.studies import sensitivity
 
 # the system and integration every tiny grid here shares: 4 segments, 20 s
 TINY = """
@@ -160,6 +165,7 @@ vertical_m_s = [0.0, -2.0]
 [sensitivity]
 params = ["cd_scale", "cl[1]", "cable_normal_cd"]
 tornado_speeds_m_s = [12.0]
+smooth = true
 """
 
 
@@ -175,11 +181,34 @@ def test_sensitivity_command_writes_table_netcdf_and_plots(tmp_path, capsys):
     assert lines[0].split(",")[:4] == ["speed_m_s", "vertical_m_s", "parameter", "value"]
     assert len(lines) == 1 + 2 * 2 * 3
     # each CSV row carries the NetCDF's gradient of the same point and parameter
-    row = lines[1 + 3 * 3 + 1].split(",")  # speed 12, vertical -2, cl[1]
+    row = lines[1 + 2 * 3 + 0 * 3 + 1].split(",")  # speed 12 (2nd), vertical -2 (1st: ascending), cl[1]
     assert row[:3] == ["12", "-2", "cl[1]"]
     g = float(ds["grad_main_tension_n"].sel(speed_m_s=12.0, vertical_m_s=-2.0, parameter="cl[1]"))
     assert float(row[4]) == pytest.approx(g, rel=1e-7)
     assert (out / "tornado_main_tension_12ms.png").stat().st_size > 0
+    # the values: central differences of the plain (not smoothed) steady state, at a point far
+    # from slack and the pivot switch, where the smoothing changes nothing
+    assert ds.attrs["smooth"] == 1
+    base = config.parse(tomllib.loads(SENS_TOML.replace("smooth = true", "")), "plain.toml").sweep.params
+    assert not base.options.smooth_tension
+    point = {"speed_m_s": 12.0, "vertical_m_s": -2.0}
+    f = jax.jit(
+        lambda c: sensitivity.steady_outputs(
+            sensitivity.with_values(
+                P.replace_paths(
+                    base, {"wind.speed_m_s": point["speed_m_s"], "wind.vertical_m_s": point["vertical_m_s"]}
+                ),
+                ["cable_normal_cd"],
+                c,
+            )
+        )[0]
+    )
+    c0 = float(ds["parameter_value"].sel(parameter="cable_normal_cd"))
+    h = 1e-3 * c0
+    fd = (np.asarray(f(jnp.array([c0 + h]))) - np.asarray(f(jnp.array([c0 - h])))) / (2 * h)
+    for i, o in enumerate(sensitivity.OUTPUTS):
+        got = float(ds[f"grad_{o}"].sel(**point, parameter="cable_normal_cd"))
+        assert got == pytest.approx(fd[i], rel=1e-5, abs=1e-6 * abs(float(ds[f"steady_{o}"].sel(**point)))), o
     assert (out / "elasticity_vs_wind.png").stat().st_size > 0
 
 

@@ -110,6 +110,7 @@ CASES = [
     (("risk", "safety_factor"), 0.5, ["risk.safety_factor", ">= 1"]),
     (("risk", "breaking_load"), 1.0, ["risk.breaking_load", "did you mean 'breaking_load_n'"]),
     (("risk", "caution_fraction"), 1.5, ["risk.caution_fraction", "<= 1"]),
+    (("risk", "min_clearance_m"), 1000.0, ["risk.min_clearance_m", "below the windless knot height 1000.0 m"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
     (
         ("output", "history_scenarios"),

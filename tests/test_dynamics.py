@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax.model import dynamics
+from balloonjax.model import balloon, cable, dynamics, wind
 from balloonjax.solve import equilibrium, integrate
 from balloonjax.solve import simulate as sm
 
@@ -175,3 +175,57 @@ def test_ghost_segments_change_nothing(monkeypatch, n):
     for a, b in zip(padded, plain, strict=True):
         np.testing.assert_array_equal(a, b)
     assert np.isfinite(float(g_padded)) and float(g_padded) == pytest.approx(float(g_plain), rel=1e-13)
+
+
+@pytest.mark.parametrize("froude_krylov", [False, True])
+def test_accelerating_wind_pushes_the_hull_by_added_mass_and_froude_krylov(full10, froude_krylov):
+    # Two winds with the same velocity at time t but different accelerations dW/dt (linear ramps of
+    # different amplitude and length): every velocity-dependent load is identical, so the RHS differs
+    # only by the wind-acceleration force on the hull, (m_added + [FK] rho V) dW/dt per body axis
+    # (Morison's inertia force; docs/model.md §2), and the cable nodes do not feel it.
+    p = full10.replace(options=bj.Options(froude_krylov=froude_krylov))
+    y = equilibrium.polished_windless_state(p)
+    t = 2.0  # both ramps at W = (-4, 1) m/s here
+    slow = bj.WindParams(speed_m_s=8.0, vertical_m_s=2.0, start_s=0.0, ramp_s=4.0)  # dW/dt = (-2, 0.5)
+    fast = bj.WindParams(speed_m_s=4.0 * 1.5, vertical_m_s=1.5, start_s=2.0 - 2.0 / 1.5, ramp_s=2.0)  # (-3, 0.75)
+    dy = [dynamics.rhs(t, y, dynamics.prepare(p.replace(wind=w))) for w in (slow, fast)]
+    w_slow, w_fast = (np.asarray(wind.velocity(w, t, y.pos_m[1])) for w in (slow, fast))
+    np.testing.assert_allclose(w_slow, w_fast, rtol=1e-14)
+    mp = dynamics.prepare(p).mass
+    rot = balloon.rotation(y.pitch_rad)
+    da = np.array(rot.to_body(-1.0, 0.25))  # dW/dt difference (fast - slow), body axes
+    b = p.balloon
+    fk = b.rho_air_kg_m3 * b.volume_m3 if froude_krylov else 0.0
+    force = np.array([(mp.added_kg[0] + fk) * da[0], (mp.added_kg[1] + fk) * da[1], 0.0])
+    acc = np.array([*(dy[1].vel_body_m_s - dy[0].vel_body_m_s), dy[1].rate_rad_s - dy[0].rate_rad_s])
+    np.testing.assert_allclose(np.asarray(mp.mass_matrix) @ acc, force, rtol=1e-9, atol=1e-9 * np.abs(force).max())
+    assert np.abs(force[:2]).min() > 100.0  # a real force (N), not two zeros agreeing
+    np.testing.assert_allclose(dy[1].node_vel_m_s, dy[0].node_vel_m_s, rtol=0, atol=1e-9)
+
+
+def test_sheared_wind_is_applied_at_each_height(full10):
+    # power-law shear referenced at the hull's height: the hull sees the same wind as uniform, every
+    # cable segment less, (y_mid / y_ref)^p; so the RHS differs from the uniform one only through the
+    # cable's aero forces, each at its own segment's height
+    y = equilibrium.polished_windless_state(full10)
+    t, u, expo = 30.0, 10.0, 0.2
+    y_ref = float(y.pos_m[1])
+    uniform = bj.WindParams(speed_m_s=u)
+    sheared = dataclasses.replace(uniform, shear_exponent=expo, ref_height_m=y_ref)
+    m_u, m_s = (dynamics.prepare(full10.replace(wind=w)) for w in (uniform, sheared))
+    (d_u, diag_u), (d_s, diag_s) = (dynamics.rhs_with_aux(t, y, m) for m in (m_u, m_s))
+    np.testing.assert_allclose(diag_s.wind_m_s, diag_u.wind_m_s, rtol=1e-14)  # the hull's wind
+    nodes = np.asarray(dynamics.node_positions(full10, y))
+    mid = 0.5 * (nodes[1:, 1] + nodes[:-1, 1])
+    length = np.diff(nodes[:, 1])  # the cable is vertical at rest: pure cross-flow, the wind is V
+    a = full10.aero
+
+    def drag(w):  # eq 24 per segment at rest (docs/model.md §8; |V| regularised by eps)
+        return length * w * (a.cable_normal_cd * w + a.cable_friction_cd * np.sqrt(w * w + cable._EPS_V**2))
+
+    f_u, f_s = drag(u * np.ones_like(mid)), drag(u * (mid / y_ref) ** expo)
+    # free node i carries half of segments i and i+1
+    ratio = (f_s[:-1] + f_s[1:]) / (f_u[:-1] + f_u[1:])
+    ax_u, ax_s = np.asarray(d_u.node_vel_m_s[0]), np.asarray(d_s.node_vel_m_s[0])
+    np.testing.assert_allclose(ax_s, ax_u * ratio, rtol=1e-12)
+    assert np.all(ratio < 1.0) and ratio[0] < 0.6  # low on the cable the wind is much weaker

@@ -24,6 +24,8 @@ from balloonjax.studies.sweep import Axis
 
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = json.loads((ROOT / "tests" / "data" / "before_refactor.json").read_text())
+# metrics renamed since (same values): the lowest point is not the clearance limit's quantity
+RENAMED = {"min_clearance_m": "min_cable_height_m"}
 RTOL = 1e-10
 
 
@@ -48,9 +50,10 @@ def test_quick_sweep_metrics_unchanged(quick):
         np.testing.assert_array_equal(quick[d].values, q["coords"][d])
     dims = q["dims"]
     for k, want in q["metrics"].items():
+        k = RENAMED.get(k, k)
         _close(quick[k].transpose(*dims).values, want, k)
-    for k in ("final_node_x_m", "final_node_y_m"):
-        _close(quick[k].transpose(*dims, "node").values, q[k], k)
+    _close(-quick["final_node_x_downwind_m"].transpose(*dims, "node").values, q["final_node_x_m"], "node x (upwind +)")
+    _close(quick["final_node_y_m"].transpose(*dims, "node").values, q["final_node_y_m"], "node y")
     _close(
         quick["history_main_tension_n"].transpose(*dims, "time_s").values[..., ::20],
         q["history_main_tension_n"],
@@ -63,6 +66,8 @@ def test_simulate_unchanged():
     s = BEFORE["simulate"]
     h = sm.scenario(**s["args"])
     for k, want in s["history"].items():
+        k = RENAMED.get(k.removeprefix("summary_"), k.removeprefix("summary_"))
+        k = k if k in h else f"summary_{k}"
         _close(h[k], want, k)
 
 

@@ -30,6 +30,9 @@ ROWS = [
     (1_000.0, 999.0, 1.0, 0.1, 0, Status.NAN, "unknown", None),  # NaN run: never safe
     (1_000.0, 999.0, 1.0, 0.1, 0, Status.DIVERGED, "unknown", None),
     (12_000.0, 1005.0, 20.0, 1.0, 0, Status.OK, "unsafe", "tension"),  # above start: nothing lost
+    (5_000.0, 990.0, 210.0, 1.0, 0, Status.OK, "unsafe", "offset"),  # 210 of 200 m
+    (5_000.0, 990.0, 20.0, 8.5, 0, Status.OK, "caution", "pitch"),  # 8.5 of 10 deg
+    (5_000.0, 915.0, 20.0, 1.0, 0, Status.OK, "caution", "clearance"),  # lost 85 of 100 m
 ]
 
 
@@ -56,7 +59,10 @@ def test_utilisation_by_hand():
     u = risk.utilisation(_dataset(ROWS), LIM)
     np.testing.assert_allclose(u["tension"].values[:3], [0.5, 0.8, 0.7999])
     np.testing.assert_allclose(u["clearance"].values[[0, 3, 4]], [0.1, 1.0, 0.5])
-    assert u["clearance"].values[-1] == 0.0  # the knot rose: no height lost
+    assert u["clearance"].values[9] == 0.0  # the knot rose: no height lost
+    np.testing.assert_allclose(u["offset"].values[10], 1.05)
+    np.testing.assert_allclose(u["pitch"].values[11], 0.85)
+    np.testing.assert_allclose(u["clearance"].values[12], 0.85)
     np.testing.assert_allclose(u["offset"].values[4], 0.95)
     np.testing.assert_allclose(u["pitch"].values[5], 1.2)
 
@@ -79,6 +85,12 @@ def test_the_peak_not_the_steady_tension_is_judged():
     ds = _dataset(ROWS[:1])
     ds["steady_main_tension_n"] = ds["peak_main_tension_n"] * 0 + 20_000.0  # would be unsafe
     assert risk.CLASSES[int(risk.classify(ds, LIM)["risk_class"][0])] == "safe"
+
+
+def test_severity_orders_by_the_largest_utilisation():
+    sev = risk.severity(risk.classify(_dataset(ROWS), LIM))
+    np.testing.assert_allclose(sev[[0, 1, 3, 4, 5, 9, 10, 11, 12]], [0.5, 0.8, 1.0, 0.95, 1.2, 1.2, 1.05, 0.85, 0.85])
+    assert np.isinf(sev[[6, 7, 8]]).all()  # ground contact and runs that are not ok come first
 
 
 def test_no_room_above_the_clearance_is_unsafe():

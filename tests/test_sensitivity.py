@@ -2,7 +2,6 @@
 vanishing gradients, scan-path agreement, a closed-form reduced case, finite on a grid."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -54,7 +53,7 @@ def test_implicit_gradients_match_central_differences(windy, implicit):
 
         fd = (4 * d(h / 2) - d(h)) / 3
         y = np.abs(np.asarray(implicit["outputs"]))
-        for i in (0, 1, 2):  # main tension, anchor tension, offset
+        for i in range(len(S.OUTPUTS)):  # main and anchor tension, offset, height
             # tiny gradients (e.g. main tension vs cable drag, ~0.1 N per unit) sit at the FD noise
             # floor 3 eps_f / h: there the absolute bound is the check
             noise = 3 * 1e-12 * max(y[i], 1.0) / h
@@ -68,10 +67,18 @@ def test_rate_and_added_mass_inputs_do_not_move_the_steady_state(implicit):
     assert np.all(np.abs(jac) <= 1e-12 * np.maximum(scale, 1.0))
 
 
-def test_elasticity_definition(implicit, windy):
-    c0 = np.asarray(S.get_values(windy, NAMES + list(S.STEADY_ZERO)))
-    e = np.asarray(implicit["elasticity"])[0]
-    np.testing.assert_allclose(e, np.asarray(implicit["jacobian"])[0] * c0 / float(implicit["outputs"][0]))
+def test_elasticity_is_the_log_log_slope(implicit, windy):
+    # d ln y / d ln c by central differences in ln c (steps c e^{+-h}), independent of the Jacobian
+    f = jax.jit(lambda c: S.steady_outputs(S.with_values(windy, NAMES, c))[0])
+    c0 = np.asarray(S.get_values(windy, NAMES))
+    e = np.asarray(implicit["elasticity"])[:, : len(NAMES)]
+    h = 1e-3
+    for j, name in enumerate(NAMES):
+        up, down = c0.copy(), c0.copy()
+        up[j], down[j] = c0[j] * np.exp(h), c0[j] * np.exp(-h)
+        ya, yb = np.abs(np.asarray(f(up))), np.abs(np.asarray(f(down)))
+        slope = (np.log(ya) - np.log(yb)) / (2 * h)  # O(h^2) ~ 1e-6 relative
+        np.testing.assert_allclose(e[:, j], slope, rtol=1e-4, atol=1e-7, err_msg=name)
 
 
 @pytest.mark.slow
@@ -118,16 +125,15 @@ def test_closed_form_massless_cable_balloon_alone():
 
 
 def test_gradients_finite_over_a_grid_or_flagged(full10):
-    speeds = [0.0, 4.0, 10.0, 20.0, 8.0, 6.0]
-    verts = [0.0, 0.0, 0.0, 0.0, 4.0, -4.0]
+    speeds = [0.0, 4.0, 10.0, 20.0, 8.0, 6.0, np.nan]
+    verts = [0.0, 0.0, 0.0, 0.0, 4.0, -4.0, 0.0]
     out = S.grid_jacobians(full10, ["cd_scale", "cl_scale", "cm_scale", "cl[1]"], speeds, verts)
-    assert out["finite"].all()
-    assert np.all(np.isfinite(out["jacobian"])) and np.all(np.isfinite(out["elasticity"]))
+    good = slice(0, 6)
+    assert out["finite"][good].all()
+    assert np.all(np.isfinite(out["jacobian"][good])) and np.all(np.isfinite(out["elasticity"][good]))
     # the windless point: aero gradients vanish (q = 0), offset elasticity reported as 0, not NaN
     assert np.all(np.abs(out["jacobian"][0, 0]) < 1e-6) and np.all(out["elasticity"][0] == out["elasticity"][0])
-    bad = S.grid_jacobians(full10, ["cd_scale"], [jnp.nan, 10.0], [0.0, 0.0])
-    assert not bad["finite"][0]  # a NaN gradient is flagged, never silent ...
-    assert bad["finite"][1] and np.isfinite(bad["jacobian"][1]).all()  # ... and spares its neighbours
+    assert not out["finite"][6]  # a NaN gradient is flagged, never silent, and spares its neighbours
 
 
 def test_unknown_parameter_name_is_refused(full10):
@@ -135,8 +141,10 @@ def test_unknown_parameter_name_is_refused(full10):
         S.grid_jacobians(full10, ["cd_scael"], [1.0], [0.0])
 
 
+@pytest.mark.slow
 def test_manual_implicit_equals_optimistix_adjoint(windy, implicit):
-    # two implementations of the implicit function theorem agree
+    # two implementations of the implicit function theorem agree (a cross-check of the method, blind
+    # to model errors: the central-difference and closed-form tests are the default suite's)
     names = ["cd_scale", "cl[0]", "cm_scale"]
     auto = jax.jit(lambda p: S.steady_jacobian_autodiff(p, names))(windy)
     idx = [NAMES.index(n) for n in names]

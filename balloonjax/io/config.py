@@ -22,6 +22,7 @@ from balloonjax.model import cable as C
 from balloonjax.model import params as P
 from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
+from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
 from balloonjax.studies.risk import RiskLimits
 from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig, path_of
@@ -368,6 +369,9 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if window > duration - start:
         src.fail("metrics.steady_window_s", window, f"must be <= duration_s - start_s = {duration - start:g}")
     _check_variants(src, p, axes, sim, window)
+    # checked in file order (messages cite the file's index), stored ascending: results, maps and
+    # tables read in order whatever order the file gave
+    axes = tuple(dataclasses.replace(a, values=tuple(sorted(a.values))) for a in axes)
     band = _number(src, "metrics.settle_band", m.get("settle_band", 0.02), minimum=0, strict=True, maximum=1.0)
 
     r = data.get("risk", {})
@@ -382,6 +386,14 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     risk = RiskLimits(
         **{k: _number(src, f"risk.{k}", r.get(k, getattr(RiskLimits, k)), **b) for k, b in bounds.items()}
     )
+    h0 = float(windless_heights_m(p)[-1])
+    if risk.min_clearance_m >= h0:
+        src.fail(
+            "risk.min_clearance_m",
+            risk.min_clearance_m,
+            f"must be below the windless knot height {h0:.1f} m: it is the lowest allowed knot height, "
+            "so at or above it every scenario is unsafe",
+        )
 
     o = data.get("output", {})
     out = o.get("dir", f"runs/{Path(source).stem}")

@@ -82,10 +82,10 @@ def heatmap(
 
 
 def cable_profiles(profiles: Sequence[tuple[str, np.ndarray]], path: Path, title: str = "") -> Path:
-    """Steady-state cable shapes (x downwind, y) as the paper's Figures 13 and 15."""
+    """Steady-state cable shapes ((n, 2) rows of x downwind, height [m]) as the paper's Figures 13 and 15."""
     fig, ax = plt.subplots(figsize=(6, 6))
     for label, pos in profiles:
-        ax.plot(-pos[:, 0], pos[:, 1], marker=".", ms=3, lw=1.2, label=label)
+        ax.plot(pos[:, 0], pos[:, 1], marker=".", ms=3, lw=1.2, label=label)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("x downwind [m]")
     ax.set_ylabel("height [m]")

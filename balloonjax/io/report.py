@@ -121,18 +121,23 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
         "",
         "## Worst cases",
         "",
-        "| scenario | class | driver | peak tension [N] | steady tension [N] | peak offset [m] | min knot height [m] | pitch exc. [deg] |",
-        "|---|---|---|---|---|---|---|---|",
+        "Largest utilisation first (u = demand / limit for each limit; margin = 1 - u; a ground contact or",
+        "a run that is not ok comes first):",
+        "",
+        "| scenario | class | driver | utilisation | peak tension [N] | steady tension [N] | peak offset [m] | min knot height [m] | pitch exc. [deg] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     dims = list(ds["risk_class"].dims)
     flat = ds.stack(scenario=dims)
-    order = np.argsort(-np.nan_to_num(flat["peak_main_tension_n"].values, nan=np.inf))[:8]
+    worst = risk.severity(flat)
+    order = np.argsort(-worst, kind="stable")[:8]
     for i in order:
         sel = {d: float(flat[d].values[i]) for d in dims}
         c = int(flat["risk_class"].values[i])
         drv = risk.LIMITS[int(flat["driving_limit"].values[i])] if c != risk.UNKNOWN else "-"
+        u = "-" if np.isinf(worst[i]) else f"{worst[i]:.2f}"
         lines.append(
-            f"| {_label(ds, sel)} | {risk.CLASSES[c]} | {drv} | {flat['peak_main_tension_n'].values[i]:.0f} | "
+            f"| {_label(ds, sel)} | {risk.CLASSES[c]} | {drv} | {u} | {flat['peak_main_tension_n'].values[i]:.0f} | "
             f"{flat['steady_main_tension_n'].values[i]:.0f} | {flat['peak_abs_offset_m'].values[i]:.1f} | "
             f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} |"
         )
@@ -184,7 +189,9 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     profiles = []
     for s in sels:
         sub = ds.sel(s)
-        profiles.append((_label(ds, s), np.stack([sub["final_node_x_m"].values, sub["final_node_y_m"].values], -1)))
+        profiles.append(
+            (_label(ds, s), np.stack([sub["final_node_x_downwind_m"].values, sub["final_node_y_m"].values], -1))
+        )
     paths.append(plots.cable_profiles(profiles, out / "cable_profiles.png", title="final cable shapes"))
     return paths
 

@@ -70,7 +70,7 @@ class Summary:
     max_offset_m: Array  # largest downwind offset
     min_offset_m: Array  # most upwind (negative) offset
     min_knot_height_m: Array
-    min_clearance_m: Array  # lowest cable node / knot / hull bottom
+    min_cable_height_m: Array  # lowest cable node / knot / hull bottom
     max_pitch_excursion_rad: Array
     max_abs_rate_rad_s: Array
     any_slack: Array
@@ -144,7 +144,7 @@ def _monitor(theta0, x0, tension_bound, distance_bound):
             max_offset_m=mx(s.max_offset_m, offset),
             min_offset_m=mn(s.min_offset_m, offset),
             min_knot_height_m=mn(s.min_knot_height_m, d.knot_pos_m[1]),
-            min_clearance_m=mn(s.min_clearance_m, d.min_height_m),
+            min_cable_height_m=mn(s.min_cable_height_m, d.min_height_m),
             max_pitch_excursion_rad=mx(s.max_pitch_excursion_rad, jnp.abs(d.pitch_rad - theta0)),
             max_abs_rate_rad_s=mx(s.max_abs_rate_rad_s, jnp.abs(d.rate_rad_s)),
             any_slack=s.any_slack | (finite & (d.min_tension_n <= 0.0)),

@@ -25,7 +25,9 @@ SAFE, CAUTION, UNSAFE, UNKNOWN = range(len(CLASSES))
 
 @dataclasses.dataclass(frozen=True)
 class RiskLimits:
-    """Thresholds of the risk table. Allowed tension = breaking load / safety factor."""
+    """Thresholds of the risk table. Allowed tension = breaking load / safety factor;
+    ``min_clearance_m`` is the lowest allowed knot height [m] (not the cable's lowest point,
+    the metric ``min_cable_height_m``)."""
 
     breaking_load_n: float = 1.2e5
     safety_factor: float = 3.0
@@ -82,6 +84,15 @@ def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
             {"units": "1", "description": f"1 - utilisation of the {k} limit"},
         )
     return out
+
+
+def severity(ds: xr.Dataset) -> np.ndarray:
+    """Largest utilisation of each classified scenario (1 - smallest margin; inf for a ground contact
+    or a status that is not ok): the order in which reports list the worst cases."""
+    margins = np.stack([np.asarray(ds[f"margin_{k}"], dtype=float) for k in LIMITS], axis=-1)
+    worst = 1.0 - np.min(np.where(np.isnan(margins), -np.inf, margins), axis=-1)
+    bad = (np.asarray(ds["ground_contact"]) > 0) | (np.asarray(ds["status"]) != Status.OK)
+    return np.where(bad, np.inf, worst)
 
 
 def _flags(names) -> dict[str, str]:

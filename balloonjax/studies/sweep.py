@@ -121,7 +121,7 @@ METRICS = {
     "steady_offset_m": "mean downwind knot offset over the steady window",
     "min_knot_height_m": "lowest knot (main node) height",
     "steady_knot_height_m": "mean knot height over the steady window",
-    "min_clearance_m": "lowest point of the cable nodes, knot and hull bottom",
+    "min_cable_height_m": "lowest point of the cable nodes, knot and hull bottom",
     "max_pitch_excursion_deg": "max |theta - theta0|",
     "steady_pitch_deg": "mean pitch over the steady window",
     "peak_rate_deg_s": "peak |omega|",
@@ -186,14 +186,14 @@ def scenario_metrics(spec: SweepSpec, y0: dynamics.State | None, values):
         "steady_offset_m": steady_mean(offset),
         "min_knot_height_m": s.min_knot_height_m,
         "steady_knot_height_m": steady_mean(fr.knot_pos_m[:, 1]),
-        "min_clearance_m": s.min_clearance_m,
+        "min_cable_height_m": s.min_cable_height_m,
         "max_pitch_excursion_deg": jnp.rad2deg(s.max_pitch_excursion_rad),
         "steady_pitch_deg": jnp.rad2deg(steady_mean(fr.pitch_rad)),
         "peak_rate_deg_s": jnp.rad2deg(s.max_abs_rate_rad_s),
         "settling_time_s": jnp.max(jnp.where(outside, t, 0.0)),
         "pivot_switch": s.any_p1.astype(jnp.float64) + 2.0 * s.any_p2.astype(jnp.float64),
         "any_slack": s.any_slack.astype(jnp.float64),
-        "ground_contact": (s.min_clearance_m <= 0.0).astype(jnp.float64),
+        "ground_contact": (s.min_cable_height_m <= 0.0).astype(jnp.float64),
         "status": sm.status_code(s).astype(jnp.float64),
         "first_bad_time_s": jnp.minimum(s.first_nonfinite_s, s.first_runaway_s),
     }
@@ -340,8 +340,8 @@ def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None 
             dims + ["time_s"], flat[f"h_{k}"].reshape(shape + (-1,)), k, f"decimated time history of {k}"
         )
     nodes = flat["nodes"].reshape(shape + flat["nodes"].shape[1:])
-    data["final_node_x_m"] = labels.variable(
-        dims + ["node"], nodes[..., 0], "final_node_x_m", "final cable x (upwind +)"
+    data["final_node_x_downwind_m"] = labels.variable(
+        dims + ["node"], -nodes[..., 0], "final_node_x_downwind_m", "final cable x from the winch, downwind +"
     )
     data["final_node_y_m"] = labels.variable(dims + ["node"], nodes[..., 1], "final_node_y_m", "final cable height")
     attrs = {

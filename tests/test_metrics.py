@@ -1,0 +1,154 @@
+"""Every sweep metric on a case whose answer is known, through the sweep engine (no single-run code):
+
+- settled: 900 s runs of the full system (n = 10) under steady winds end at the steady states of
+  the independent solver (tests/data/reference/steady_table4.json, sens_n10_*), so the steady
+  metrics must equal its tensions, offset, height and pitch; the windless scenario must give the
+  closed-form windless state (tensions from net lift and cable weight, stretched heights, no motion);
+  a 10 m/s downdraft (past the reference's switch at 8.8 m/s) must use pivot P1, the others not;
+- a short cable (20 m) in a 14 m/s downdraft is pushed through the ground: contact, unsafe;
+  10 m/s is not;
+- a start with the top segment compressed is slack at t = 0 and snaps taut.
+"""
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from balloonjax.io import config
+from balloonjax.model.constants import G_M_S2
+from balloonjax.solve import equilibrium
+from balloonjax.studies import risk, sweep
+
+REF = json.loads((Path(__file__).parent / "data" / "reference" / "steady_table4.json").read_text())
+CHECKS = REF[0]
+N = 10
+GOLDEN = {(0.0 - r["W"][0], r["W"][1]): r for r in REF if r["case"].startswith(f"sens_n{N}_")}
+SETTLED = {
+    "system": {"preset": "full", "segments": N},
+    "integration": {"dt_s": 5e-3, "duration_s": 900.0, "output_dt_s": 1.0},
+    "wind": {
+        "speed_m_s": [0.0, 5.0, 10.0, 20.0],
+        "vertical_m_s": [-10.0, -5.0, 0.0, 5.0],
+        "start_s": 5.0,
+        "ramp_s": 20.0,
+    },
+    "metrics": {"steady_window_s": 60.0},
+}
+
+
+def _sweep(table):
+    cfg = config.parse(table, "known.toml")
+    ds = sweep.to_dataset(cfg.sweep, sweep.compute(cfg.sweep))
+    return cfg, risk.classify(ds, cfg.risk)
+
+
+@pytest.fixture(scope="module")
+def settled():
+    assert {(5.0, 0.0), (10.0, 0.0), (20.0, 0.0), (0.0, 5.0), (0.0, -5.0)} <= set(GOLDEN)
+    return _sweep(SETTLED)[1]
+
+
+def _at(ds, speed, vertical):
+    cell = ds.sel(speed_m_s=speed, vertical_m_s=vertical).squeeze()  # the size-1 ramp axis
+    return {k: float(v) for k, v in cell.data_vars.items() if v.ndim == 0}
+
+
+@pytest.mark.parametrize("wind", sorted(GOLDEN), ids=lambda w: f"{w[0]:g}/{w[1]:g}")
+def test_steady_metrics_are_the_independent_steady_state(settled, wind):
+    m, ref = _at(settled, *wind), GOLDEN[wind]
+    assert m["status"] == 0 and np.isinf(m["first_bad_time_s"])
+    assert m["steady_main_tension_n"] == pytest.approx(ref["knot_tension_N"], rel=1e-7)
+    assert m["steady_anchor_tension_n"] == pytest.approx(ref["winch_reaction_N"], rel=1e-7)
+    assert m["steady_offset_m"] == pytest.approx(ref["knot_x_downwind"], abs=1e-4)  # downwind +
+    assert m["steady_knot_height_m"] == pytest.approx(ref["knot_y"], abs=1e-4)
+    assert m["steady_pitch_deg"] == pytest.approx(ref["theta_deg"], abs=1e-5)
+    # peaks bound the steady values from the right side; the peak |offset| is the larger excursion
+    assert m["peak_main_tension_n"] >= m["steady_main_tension_n"]
+    assert m["peak_anchor_tension_n"] >= m["steady_anchor_tension_n"]
+    assert m["min_offset_m"] <= min(m["steady_offset_m"], 0.0) and m["max_offset_m"] >= max(m["steady_offset_m"], 0.0)
+    assert m["peak_abs_offset_m"] == max(m["max_offset_m"], -m["min_offset_m"])
+    assert m["min_knot_height_m"] <= m["steady_knot_height_m"]
+    assert m["max_pitch_excursion_deg"] >= abs(m["steady_pitch_deg"] - CHECKS["theta0_deg"]) - 1e-9
+    assert m["peak_rate_deg_s"] > 0.0
+    # settled: after the settling time the tension stays within 2 % of its steady value; at it, not
+    h = settled.sel(speed_m_s=wind[0], vertical_m_s=wind[1]).squeeze()
+    t, dev = h["time_s"].values, np.abs(h["history_main_tension_n"].values / m["steady_main_tension_n"] - 1.0)
+    assert m["settling_time_s"] < SETTLED["integration"]["duration_s"] - 60.0
+    assert np.all(dev[t > m["settling_time_s"]] <= 0.02)
+    assert m["settling_time_s"] == 0.0 or dev[t == m["settling_time_s"]][0] > 0.02
+    assert (m["pivot_switch"], m["any_slack"], m["ground_contact"]) == (0.0, 0.0, 0.0)  # reference: pivot P
+
+
+def test_windless_metrics_are_the_closed_form(settled):
+    m = _at(settled, 0.0, 0.0)
+    c = config.parse(SETTLED, "known.toml").sweep.params.cable
+    seg_weight = c.mass_per_length_kg_m * c.length_m / N * G_M_S2
+    knot = CHECKS["net_lift_N"] - seg_weight / 2  # the top half-segment hangs on the hull (§8)
+    winch = CHECKS["net_lift_N"] - N * seg_weight  # net lift less the whole cable
+    bottom = knot - (N - 1) * seg_weight  # segment 1's tension, node weights below the knot
+    first_node = CHECKS["L0_m"] / N * (1.0 + bottom / CHECKS["EA"])  # its stretched length, vertical
+    for k, want in (
+        ("steady_main_tension_n", knot),
+        ("peak_main_tension_n", knot),
+        ("steady_anchor_tension_n", winch),
+        ("peak_anchor_tension_n", winch),
+        ("steady_knot_height_m", CHECKS["knot_y_windless"]),
+        ("min_knot_height_m", CHECKS["knot_y_windless"]),
+        ("min_cable_height_m", first_node),  # the lowest point: node 1, far below the hull
+    ):
+        assert m[k] == pytest.approx(want, rel=1e-9), k
+    assert m["steady_pitch_deg"] == pytest.approx(CHECKS["theta0_deg"], abs=1e-9)
+    for k in ("steady_offset_m", "max_offset_m", "min_offset_m", "peak_abs_offset_m", "max_pitch_excursion_deg"):
+        assert abs(m[k]) < 1e-9, k
+    assert m["peak_rate_deg_s"] < 1e-9 and m["settling_time_s"] == 0.0
+    assert (m["pivot_switch"], m["any_slack"], m["ground_contact"], m["status"]) == (0.0, 0.0, 0.0, 0.0)
+    assert int(settled["risk_class"].sel(speed_m_s=0.0, vertical_m_s=0.0).squeeze()) == risk.SAFE
+
+
+def test_a_strong_downdraft_switches_the_pivot_to_p1(settled):
+    # reference: P up to 8.7 m/s, P1 from 8.8 m/s; the pivot metric records any use during the run
+    assert _at(settled, 0.0, -10.0)["pivot_switch"] == 1.0
+    assert _at(settled, 0.0, -5.0)["pivot_switch"] == 0.0
+    assert _at(settled, 0.0, -10.0)["steady_pitch_deg"] > 15.0  # nose up on the head branch
+
+
+SHORT = {
+    "system": {"preset": "full", "segments": 2, "knot_height_m": 20.0},
+    "integration": {"dt_s": 4e-4, "duration_s": 60.0, "output_dt_s": 0.1},
+    "wind": {"speed_m_s": 0.0, "vertical_m_s": [-14.0, -10.0, 0.0], "start_s": 1.0, "ramp_s": 5.0},
+    "risk": {"min_clearance_m": 5.0, "max_offset_m": 1000.0, "max_pitch_excursion_deg": 180.0},
+}
+
+
+@pytest.fixture(scope="module")
+def short():
+    return _sweep(SHORT)
+
+
+def test_a_short_cable_pushed_through_the_ground_is_a_contact(short):
+    _, ds = short
+    hit, near, calm = (_at(ds, 0.0, w) for w in (-14.0, -10.0, 0.0))
+    assert hit["min_knot_height_m"] < 0.0  # the knot itself went below the winch's ground
+    assert hit["min_cable_height_m"] <= hit["min_knot_height_m"] and hit["ground_contact"] == 1.0
+    assert 0.0 < near["min_cable_height_m"] < calm["min_cable_height_m"] and near["ground_contact"] == 0.0
+    assert calm["ground_contact"] == 0.0
+    assert int(ds["risk_class"].sel(speed_m_s=0.0, vertical_m_s=-14.0).squeeze()) == risk.UNSAFE
+
+
+def test_a_compressed_cable_is_slack_and_snaps_taut(short):
+    cfg, ds = short
+    spec = cfg.sweep
+    y0 = equilibrium.polished_windless_state(spec.params)
+    lowered = y0.replace(pos_m=y0.pos_m - jnp.array([0.0, 0.05]))  # top segment 5 cm short: slack
+    run = jax.jit(lambda y, v: sweep.scenario_metrics(spec, y, v)[0])
+    calm = jnp.asarray(sweep.grid(spec)[-1])  # speed 0, vertical 0 (axes ascending)
+    assert calm[spec.dims.index("vertical_m_s")] == 0.0 and calm[spec.dims.index("speed_m_s")] == 0.0
+    m = {k: float(v) for k, v in run(lowered, calm).items()}
+    assert m["any_slack"] == 1.0
+    windless = float(_at(ds, 0.0, 0.0)["peak_main_tension_n"])
+    assert m["peak_main_tension_n"] > 1.5 * windless  # the snap: the hull rises under net lift and is caught
+    assert run(y0, calm)["any_slack"] == 0.0
