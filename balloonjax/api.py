@@ -18,9 +18,18 @@ from balloonjax.io.store import ChunkStore
 from balloonjax.studies import risk, sensitivity, sweep
 
 
-def load(source: SweepConfig | str | Path) -> SweepConfig:
-    """A validated sweep file (a path is read and checked; a SweepConfig passes through)."""
-    return source if isinstance(source, SweepConfig) else config.load(source)
+def load(source: SweepConfig | str | Path | dict) -> SweepConfig:
+    """A validated sweep: a path is read and checked, a dict is taken as the file's parsed TOML tables,
+    a SweepConfig passes through."""
+    if isinstance(source, SweepConfig):
+        return source
+    if isinstance(source, dict):
+        return config.parse(source, "<dict>")
+    if isinstance(source, (str, Path)):
+        return config.load(source)
+    raise ConfigError(
+        f"sweep source = {source!r}: must be a path to a sweep file, a dict of its tables or a SweepConfig"
+    )
 
 
 def file_attrs(cfg: SweepConfig) -> dict[str, str]:
@@ -29,7 +38,7 @@ def file_attrs(cfg: SweepConfig) -> dict[str, str]:
 
 
 def run_sweep(
-    source: SweepConfig | str | Path,
+    source: SweepConfig | str | Path | dict,
     *,
     out_dir: Path | None = None,
     chunk: int | None = None,
@@ -37,23 +46,36 @@ def run_sweep(
     devices: int | None = None,
     on_chunk: Callable[[int, bool], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    on_compiled: Callable[[float], None] | None = None,
 ) -> xr.Dataset:
     """Run (or, with ``out_dir``, resume) a sweep and return its Dataset with risk classes.
 
     With ``out_dir`` finished chunks are stored in ``out_dir/chunks`` and a rerun computes only the
-    rest. ``on_chunk`` / ``should_stop``: see :func:`balloonjax.studies.sweep.compute`.
+    rest. ``on_chunk`` / ``should_stop`` / ``on_compiled``: see :func:`balloonjax.studies.sweep.compute`.
     """
     cfg = load(source)
     spec = cfg.sweep
     size = chunk if chunk is not None else sweep.chunk_size(spec)
-    if size < 1:
-        raise ConfigError(f"chunk size = {size}: must be an integer >= 1")
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise ConfigError(f"chunk = {size!r}: must be an integer >= 1 (scenarios per compiled call)")
     store = ChunkStore(out_dir, spec, size, overwrite) if out_dir is not None else None
-    flat = sweep.compute(spec, chunk=size, devices=devices, store=store, on_chunk=on_chunk, should_stop=should_stop)
+    try:
+        flat = sweep.compute(
+            spec,
+            chunk=size,
+            devices=devices,
+            store=store,
+            on_chunk=on_chunk,
+            should_stop=should_stop,
+            on_compiled=on_compiled,
+        )
+    finally:
+        if store is not None:
+            store.close()
     return risk.classify(sweep.to_dataset(spec, flat, file_attrs(cfg)), cfg.risk)
 
 
-def run_sensitivity(source: SweepConfig | str | Path) -> xr.Dataset:
+def run_sensitivity(source: SweepConfig | str | Path | dict) -> xr.Dataset:
     """Gradients of the steady outputs over the file's grid (its [sensitivity] table)."""
     cfg = load(source)
     if cfg.sensitivity is None:

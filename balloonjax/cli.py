@@ -6,8 +6,8 @@ Errors are one line (``--debug``: traceback). Progress bars and Ctrl-C handling 
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import re
 import signal
 import sys
 import time
@@ -76,9 +76,23 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="balloonjax", description="Tethered-balloon wind-scenario simulator.")
-    ap.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    # default SUPPRESS: given before or after the command name, neither parser resets the other's value
+    common = argparse.ArgumentParser(add_help=False, argument_default=argparse.SUPPRESS)
+    common.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    common.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="do not use the persistent compilation cache ($BALLOONJAX_CACHE_DIR, else $XDG_CACHE_HOME/balloonjax/"
+        "xla, else ~/.cache/balloonjax/xla): every run compiles afresh",
+    )
+    ap = _Parser(prog="balloonjax", description="Tethered-balloon wind-scenario simulator.", parents=[common])
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub_parser = sub.add_parser
+
+    def add_parser(*a, **kw):  # every command takes --debug and --no-cache after its name too
+        return sub_parser(*a, parents=[common], **kw)
+
+    sub.add_parser = add_parser
 
     s = sub.add_parser("simulate", help="one wind scenario: time history CSV + Figure-10 style PNG")
     s.add_argument("--system", choices=["full", "scaled"], default="full", help="Table 4 (full) or Table 3 (scaled)")
@@ -147,12 +161,11 @@ def _cmd_simulate(args) -> int:
     results.write_history_csv(out / "history.csv", hist)
     label = f"{args.system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
     plots.time_histories([(label, hist)], out / "history.png", title=label)
-    summary = {k.removeprefix("summary_"): float(v) for k, v in hist.items() if k.startswith("summary_")}
+    files.atomic_write_text(out / "summary.json", results.summary_json(hist))
     status = sm.Status(int(hist["status"])).label
-    files.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     print(
-        f"{label}: peak main-node tension {summary['max_main_tension_n']:.1f} N, peak offset "
-        f"{summary['max_offset_m']:.1f} m, status {status} -> {out}"
+        f"{label}: peak main-node tension {float(hist['summary_max_main_tension_n']):.1f} N, peak offset "
+        f"{float(hist['summary_max_offset_m']):.1f} m, status {status} -> {out}"
     )
     return 0
 
@@ -189,9 +202,17 @@ class _Progress:
     def __init__(self, enabled: bool, total: int, n_chunks: int):
         from tqdm import tqdm
 
-        self.bar = (
-            tqdm(total=total, unit="scen", desc=f"sweep ({n_chunks} chunks)", mininterval=1.0) if enabled else None
-        )
+        self.desc = f"sweep ({n_chunks} chunks)"
+        self.bar = tqdm(total=total, unit="scen", desc="compiling", mininterval=1.0) if enabled else None
+
+    def compiled(self, seconds: float) -> None:
+        """The compile phase ended: say how long it took (short when the cache had it)."""
+        line = f"compiled in {_seconds(seconds)}"
+        if self.bar is not None:
+            self.bar.set_description(self.desc)
+            self.bar.write(line)
+        else:
+            print(line, flush=True)
 
     def __call__(self, n: int, resumed: bool) -> None:
         if self.bar is not None:
@@ -218,6 +239,12 @@ def _cmd_sweep(args) -> int:
 
     cfg = api.load(args.config)
     spec = cfg.sweep
+    if cfg.sensitivity is not None:
+        print(
+            f"note: {cfg.source}'s [sensitivity] table is for `balloonjax sensitivity {args.config}`; a sweep does "
+            "not use it",
+            file=sys.stderr,
+        )
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec)
     n_dev = len(devices.batch_devices(args.devices))
@@ -241,6 +268,7 @@ def _cmd_sweep(args) -> int:
                 devices=args.devices,
                 on_chunk=bar,
                 should_stop=lambda: flag.stop,
+                on_compiled=bar.compiled,
             )
     except sweep.SweepInterrupted as e:  # finished chunks are in out/chunks
         bar.close()
@@ -290,18 +318,41 @@ def _cmd_validate(args) -> int:
 COMMANDS = {"simulate": _cmd_simulate, "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "validate": _cmd_validate}
 
 
+# the options of `simulate` set these fields: its errors name the option the user typed
+_SIMULATE_FLAGS = {
+    "output_dt_s": "--output-dt",
+    "duration_s": "--duration",
+    "vertical_m_s": "--updraft",
+    "wind_m_s": "--wind",
+    "speed_m_s": "--wind",
+    "start_s": "--start",
+    "ramp_s": "--ramp",
+    "dt_s": "--dt",
+}
+
+
+def _as_flags(message: str, command: str) -> str:
+    if command != "simulate":
+        return message
+    for field, flag in _SIMULATE_FLAGS.items():
+        message = re.sub(rf"(WindParams\.)?\b{field}\b", f"{flag} ({field})", message, count=1)
+    return message
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = _parser().parse_args(argv)
-    from balloonjax.solve.devices import use_cpu_cores  # before JAX starts its backend
+    from balloonjax.solve.devices import use_compilation_cache, use_cpu_cores  # before JAX starts its backend
 
-    use_cpu_cores(getattr(args, "devices", None))
+    use_cpu_cores()  # one CPU device per core; --devices picks how many of them a sweep uses
+    if not getattr(args, "no_cache", False):
+        use_compilation_cache()
     try:
         return COMMANDS[args.command](args)
     except UserError as e:
-        if args.debug:
+        if getattr(args, "debug", False):
             raise
-        print(f"balloonjax: error: {e}", file=sys.stderr)
+        print(f"balloonjax: error: {_as_flags(str(e), args.command)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("balloonjax: interrupted", file=sys.stderr)

@@ -29,7 +29,7 @@ def test_smooth_tension_is_its_formula_and_the_hard_law_away_from_slack(full20):
     rate = np.array([0.0, 0.0, 0.0, 0.0, 1e-4, 0.0, 1e-3])
     s = 1e-6 * float(c.ea_n)
     raw = float(c.ea_n) * strain + float(cable.damping_n_s(c)) * rate
-    want = s * np.logaddexp(0.0, raw / s) / (1.0 + np.exp(-strain / 1e-6))
+    want = s * np.logaddexp(0.0, raw / s) * np.exp(-np.logaddexp(0.0, -strain / 1e-6))  # sigmoid, no overflow
     got = np.asarray(cable.segment_tension(c, jnp.asarray(strain), jnp.asarray(rate), smooth=True))
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-300)
     hard = np.asarray(cable.segment_tension(c, jnp.asarray(strain), jnp.asarray(rate)))

@@ -111,8 +111,18 @@ def test_simulate_cli_writes_csv_and_png(tmp_path):
     ref = sm.scenario("full", wind_m_s=8, vertical_m_s=2, duration_s=20, n_segments=4, dt_s=0.01)
     last = [float(x) for x in lines[-1].split(",")]
     assert last[1] == pytest.approx(ref["main_tension_n"][-1], rel=1e-9)
-    summary = json.loads((out / "summary.json").read_text())
+
+    def not_json(constant):
+        raise AssertionError(f"summary.json holds {constant}, which JSON does not allow")
+
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=not_json)
     assert summary["max_main_tension_n"] == pytest.approx(float(ref["summary_max_main_tension_n"]), rel=1e-9)
+    deg = np.rad2deg(float(ref["summary_max_pitch_excursion_rad"]))
+    assert (
+        summary["max_pitch_excursion_deg"] == pytest.approx(deg, rel=1e-12) and "max_pitch_excursion_rad" not in summary
+    )
+    assert summary["status"] == "ok" and summary["first_nonfinite_s"] is None  # never happened: null
+    assert summary["any_slack"] is False and isinstance(summary["any_p1"], bool)
 
 
 DESIGN_TOML = (
@@ -225,3 +235,30 @@ def test_help_answers_before_the_heavy_imports():
     code = f"import sys; from balloonjax import cli; cli._parser(); print([m in sys.modules for m in {heavy}])"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.stdout.strip() == "[False, False, False]", r.stderr
+
+
+@pytest.mark.parametrize(
+    "argv, expect",
+    [
+        (["--dt", "1"], ["--dt (dt_s) = 1", "RK4 stability limit"]),
+        (["--start", "100", "--duration", "2"], ["--start (start_s) = 100", "--duration"]),
+        (["--wind", "1e6"], ["--wind", "<= 50 m/s"]),
+        (["--updraft", "1000"], ["--updraft", "<= 50 m/s"]),
+        (["--segments", "4", "--dt", "0.01", "--output-dt", "0.0137"], ["--output-dt", "whole multiple", "--dt"]),
+    ],
+)
+def test_simulate_refuses_bad_options_in_one_line(tmp_path, capsys, argv, expect):
+    assert cli.main(["simulate", *argv, "--out", str(tmp_path / "o")]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    for e in expect:
+        assert e in err, (e, err)
+
+
+def test_sweep_refuses_more_devices_than_there_are_and_notes_a_sensitivity_table(tmp_path, capsys):
+    toml = tmp_path / "s.toml"
+    toml.write_text(SENS_TOML)
+    assert cli.main(["sweep", str(toml), "--out", str(tmp_path / "o"), "--devices", "5"]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "devices = 5: must be an integer from 1 to 2" in err  # conftest: 2 CPU devices
+    assert "[sensitivity] table is for `balloonjax sensitivity" in err

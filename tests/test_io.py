@@ -3,6 +3,9 @@ atomic writes. Made-up Datasets: the writers are tested apart from the physics."
 
 import csv
 import io as _io
+import json
+import os
+import socket
 
 import numpy as np
 import pytest
@@ -80,15 +83,54 @@ def test_chunk_store_round_trip_is_exact(tmp_path):
     from balloonjax.io.config import parse
 
     spec = parse({"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": [1.0, 2.0, 3.0]}}, "s").sweep
-    store = ChunkStore(tmp_path, spec, 2)
-    assert store.n_chunks == 2 and not store.done(0)
     arrays = {"m_x": np.array([np.inf, -0.0, np.nan]), "nodes": np.arange(12.0).reshape(3, 2, 2)}
-    store.save(0, arrays)
-    assert store.done(0) and not store.done(1)
-    back = ChunkStore(tmp_path, spec, 2).load(0)  # a new store on the same directory resumes
+    with ChunkStore(tmp_path, spec, 2) as store:
+        assert store.n_chunks == 2 and not store.done(0)
+        store.save(0, arrays)
+        assert store.done(0) and not store.done(1)
+        assert (tmp_path / "chunks" / "lock").exists()
+    with ChunkStore(tmp_path, spec, 2) as again:  # a new store on the same directory resumes
+        assert again.done(0)
+        back = again.load(0)
     np.testing.assert_array_equal(back["m_x"], arrays["m_x"])
     assert np.signbit(back["m_x"][1]) and back["nodes"].shape == (3, 2, 2)
     assert sorted(p.name for p in (tmp_path / "chunks").iterdir()) == ["chunk_00000.npz", "manifest.json"]
+    manifest = json.loads((tmp_path / "chunks" / "manifest.json").read_text())
+    assert set(manifest["chunks"]) == {"00000"} and len(manifest["chunks"]["00000"]) == 64  # SHA-256
+
+
+def test_a_damaged_chunk_is_recomputed_with_a_warning(tmp_path):
+    from balloonjax.io.config import parse
+
+    spec = parse({"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": [1.0, 2.0, 3.0]}}, "s").sweep
+    with ChunkStore(tmp_path, spec, 2) as store:
+        store.save(0, {"m_x": np.arange(2.0)})
+        store.save(1, {"m_x": np.arange(1.0)})
+    f = tmp_path / "chunks" / "chunk_00000.npz"
+    f.write_bytes(f.read_bytes()[:-7])  # truncated: a full disk, a killed copy
+    warnings = []
+    with ChunkStore(tmp_path, spec, 2, warn=warnings.append) as store:
+        assert not store.done(0) and store.done(1)
+    assert len(warnings) == 1 and "chunk 0" in warnings[0] and "checksum does not match" in warnings[0]
+
+
+def test_a_second_sweep_on_a_locked_directory_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys):
+    import subprocess
+    import sys
+
+    from balloonjax.io.config import parse
+    from balloonjax.io.store import StoreLocked
+
+    spec = parse({"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": [1.0, 2.0, 3.0]}}, "s").sweep
+    with ChunkStore(tmp_path, spec, 2):
+        with pytest.raises(StoreLocked, match=f"in use by another sweep .*pid {os.getpid()}"):
+            ChunkStore(tmp_path, spec, 2)
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    lock = tmp_path / "chunks" / "lock"
+    lock.write_text(json.dumps({"host": socket.gethostname(), "pid": int(gone.stdout)}))  # its process has ended
+    with ChunkStore(tmp_path, spec, 2):
+        assert json.loads(lock.read_text())["pid"] == os.getpid()
+    assert "taking over the lock" in capsys.readouterr().err and not lock.exists()
 
 
 def test_atomic_write_replaces_and_unwritable_dir_is_one_line(tmp_path):

@@ -30,9 +30,9 @@ RESOLUTION_S = 0.1  # the reference's FFT resolution at ~10 s (its README)
 
 def _swing(length_m, segments, angles_deg, record_s):
     p = bj.scaled_system(length_m, segments)
-    # at most half the axial step limit, a whole number of steps per 10 ms frame: the ~10 Hz axial
-    # bounce is resolved and the < 1 Hz swing converged
-    steps = np.ceil(0.01 / (0.5 * cable.max_stable_dt_s(p.cable)))
+    # at most 3/4 of the axial step limit, a whole number of steps per 10 ms frame: RK4's error on
+    # the < 1 Hz swing is ~(omega dt)^4 ~ 1e-12, far below the FFT's resolution
+    steps = np.ceil(0.01 / (0.75 * cable.max_stable_dt_s(p.cable)))
     cfg = sm.SimConfig(dt_s=0.01 / steps, duration_s=record_s, output_dt_s=0.01)
     sm.check_step(p, cfg)
 

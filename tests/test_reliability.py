@@ -132,13 +132,15 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
 
 def test_different_config_refuses_to_mix(tmp_path, small_cfg):
     out = tmp_path / "o"
-    sweep.compute(small_cfg, chunk=3, store=ChunkStore(out, small_cfg, 3))
+    with ChunkStore(out, small_cfg, 3) as store:
+        sweep.compute(small_cfg, chunk=3, store=store)
     other = dataclasses.replace(small_cfg, params=replace_paths(small_cfg.params, {"wind.start_s": 3.0}))
     with pytest.raises(StoreMismatch, match="different config"):
         ChunkStore(out, other, 3)
     with pytest.raises(StoreMismatch, match="different chunk size"):
         ChunkStore(out, small_cfg, 2)
-    again = sweep.compute(other, chunk=3, store=ChunkStore(out, other, 3, overwrite=True))
+    with ChunkStore(out, other, 3, overwrite=True) as store:
+        again = sweep.compute(other, chunk=3, store=store)
     assert again["m_status"].shape == (6,)
 
 
@@ -146,19 +148,18 @@ def test_store_resumes_in_process_and_stop_request_keeps_finished_chunks(tmp_pat
     # a stop request after the first chunk: it is stored, the rerun computes only the second
     # (chunks of 3: the compiled program test_rerun_is_bitwise_deterministic uses)
     out, seen = tmp_path / "o", []
-    with pytest.raises(sweep.SweepInterrupted) as e:
+    with pytest.raises(sweep.SweepInterrupted) as e, ChunkStore(out, small_cfg, 3) as store:
         sweep.compute(
             small_cfg,
             chunk=3,
-            store=ChunkStore(out, small_cfg, 3),
+            store=store,
             on_chunk=lambda n, resumed: seen.append((n, resumed)),
             should_stop=lambda: len(seen) >= 1,
         )
     assert (e.value.done, e.value.total) == (1, 2) and seen == [(3, False)]
     seen.clear()
-    resumed = sweep.compute(
-        small_cfg, chunk=3, store=ChunkStore(out, small_cfg, 3), on_chunk=lambda n, r: seen.append((n, r))
-    )
+    with ChunkStore(out, small_cfg, 3) as store:
+        resumed = sweep.compute(small_cfg, chunk=3, store=store, on_chunk=lambda n, r: seen.append((n, r)))
     assert seen == [(3, True), (3, False)]
     fresh = sweep.compute(small_cfg, chunk=3)
     for k in fresh:
@@ -175,3 +176,17 @@ def test_rerun_is_bitwise_deterministic(small_cfg):
     c = sweep.compute(small_cfg, chunk=4)
     for k in a:
         np.testing.assert_allclose(c[k], a[k], rtol=1e-10, atol=1e-9, err_msg=k)
+
+
+def test_a_truncated_chunk_of_a_finished_sweep_is_recomputed_on_resume(tmp_path, small_cfg):
+    out = tmp_path / "o"
+    with ChunkStore(out, small_cfg, 3) as store:
+        first = sweep.compute(small_cfg, chunk=3, store=store)
+    chunk = out / "chunks" / "chunk_00001.npz"
+    chunk.write_bytes(chunk.read_bytes()[: chunk.stat().st_size // 2])  # a full disk, a killed copy
+    seen, warned = [], []
+    with ChunkStore(out, small_cfg, 3, warn=warned.append) as store:
+        again = sweep.compute(small_cfg, chunk=3, store=store, on_chunk=lambda n, r: seen.append(r))
+    assert seen == [True, False] and len(warned) == 1 and "chunk 1" in warned[0]  # only the bad one ran
+    for k in first:
+        np.testing.assert_array_equal(again[k], first[k], err_msg=k)

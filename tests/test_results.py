@@ -17,7 +17,8 @@ from balloonjax.solve import simulate as sm
 from balloonjax.studies import risk
 
 SPEEDS, RAMPS, VERTICALS = [12.0, 4.0, 8.0], [5.0, 2.0], [3.0, -2.0]  # file order, not sorted
-START_S, DURATION_S, DT_S, OUTPUT_DT_S, SEGMENTS, WINDOW_S = 2.0, 20.0, 0.01, 0.5, 4, 5.0
+# the integration test_cli's simulate uses (duration 20 s, dt 10 ms, 4 segments, stride 0.1 s): one compile
+START_S, DURATION_S, DT_S, OUTPUT_DT_S, SEGMENTS, WINDOW_S = 2.0, 20.0, 0.01, 0.1, 4, 5.0
 TOML = f"""
 [system]
 preset = "full"

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import csv
 import io as _io
+import json
+import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -12,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from balloonjax.io.files import atomic_write_text
+from balloonjax.solve.simulate import SUMMARY_FIELDS, Status
 from balloonjax.studies import risk
 
 # (history key, CSV column with unit, scale)
@@ -36,6 +39,24 @@ def _csv(header, rows) -> str:
     w.writerow(header)
     w.writerows(rows)
     return buf.getvalue()
+
+
+_FLAGS = ("any_slack", "any_p1", "any_p2")  # Summary fields that are yes / no
+
+
+def summary_json(history: Mapping[str, np.ndarray]) -> str:
+    """Strict JSON of a run's summary: angles in degrees (``*_deg``, ``*_deg_s``), yes/no fields as
+    booleans, "never happened" times (inf) as null, and the run's status label."""
+    out: dict[str, object] = {"status": Status(int(history["status"])).label}
+    for k in SUMMARY_FIELDS:
+        v = float(history[f"summary_{k}"])
+        if k in _FLAGS:
+            out[k] = bool(v)
+        elif k.endswith("_rad") or k.endswith("_rad_s"):
+            out[k.replace("_rad", "_deg")] = math.degrees(v)
+        else:
+            out[k] = v if math.isfinite(v) else None
+    return json.dumps(out, indent=2, allow_nan=False) + "\n"
 
 
 def write_netcdf(ds: xr.Dataset, path: Path) -> Path:

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from balloonjax.errors import ParameterError
-from balloonjax.model.constants import G_M_S2
+from balloonjax.model.constants import G_M_S2, MAX_WIND_M_S
 from balloonjax.model.tree import ArrayLike, data_fields, pytree
 
 __all__ = [
@@ -60,6 +60,8 @@ def _is_concrete(value: Any) -> bool:
 
 def _check(cls_name: str, name: str, value: Any, ok, allowed: str) -> None:
     """Raise ParameterError unless ``ok(value)`` holds for a concrete ``value``."""
+    if isinstance(value, (str, bytes)):
+        raise ParameterError(f"{cls_name}.{name} = {value!r}: must be a number")
     if not _is_concrete(value):
         return
     arr = np.asarray(value, dtype=float)
@@ -226,8 +228,10 @@ class WindParams:
 
     def __post_init__(self):
         n = "WindParams"
+        top = f"<= {MAX_WIND_M_S:g} m/s, the model's range (balloonjax.model.constants.MAX_WIND_M_S)"
         _check(n, "speed_m_s", self.speed_m_s, _nonneg, ">= 0 (direction is fixed: toward -x)")
-        _check(n, "vertical_m_s", self.vertical_m_s, lambda x: np.ones_like(x, bool), "finite")
+        _check(n, "speed_m_s", self.speed_m_s, lambda x: x <= MAX_WIND_M_S, top)
+        _check(n, "vertical_m_s", self.vertical_m_s, lambda x: np.abs(x) <= MAX_WIND_M_S, f"in magnitude {top}")
         _check(n, "start_s", self.start_s, _nonneg, ">= 0")
         _check(n, "ramp_s", self.ramp_s, _positive, "> 0")
         _check(n, "shear_exponent", self.shear_exponent, _nonneg, ">= 0")

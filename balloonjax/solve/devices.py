@@ -9,11 +9,14 @@ so :func:`use_cpu_cores` must run before the first computation; the CLI calls it
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax._src import xla_bridge  # backends_are_initialized: no public API tells it
+
+from balloonjax.errors import SimulationError
 
 BLOCK_PER_DEVICE = 256
 """Scenarios vmapped at once on one device. A block of 256 keeps each (256, n) float64 kernel
@@ -39,10 +42,46 @@ def use_cpu_cores(n: int | None = None) -> int | None:
     return n
 
 
+CACHE_ENV = "BALLOONJAX_CACHE_DIR"  # overrides the per-user compilation cache directory
+
+
+def default_cache_dir() -> Path:
+    """$BALLOONJAX_CACHE_DIR, else $XDG_CACHE_HOME/balloonjax/xla, else ~/.cache/balloonjax/xla."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "balloonjax" / "xla"
+
+
+def use_compilation_cache(path: Path | None = None) -> Path | None:
+    """Keep compiled programs in JAX's persistent compilation cache (``path``, default
+    :func:`default_cache_dir`), so a second run of the same sweep, or any sweep of the same shapes,
+    skips compilation. A cache chosen through JAX's own setting (JAX_COMPILATION_CACHE_DIR) is kept.
+    Returns the directory in use, or None when it cannot be created (then nothing is cached)."""
+    if jax.config.jax_compilation_cache_dir:
+        return Path(jax.config.jax_compilation_cache_dir)
+    path = Path(path) if path is not None else default_cache_dir()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # small programs: not worth a file
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
 def batch_devices(limit: int | None = None) -> list:
-    """Devices of the default backend to split a batch over (at most ``limit``)."""
+    """Devices of the default backend to split a batch over (``limit``: that many, at most all)."""
     devs = jax.local_devices()
-    return devs[: max(1, limit)] if limit is not None else devs
+    if limit is None:
+        return devs
+    if isinstance(limit, bool) or not isinstance(limit, int) or not 1 <= limit <= len(devs):
+        raise SimulationError(
+            f"devices = {limit!r}: must be an integer from 1 to {len(devs)}, the {devs[0].platform.upper()} "
+            "devices this process has (on CPU one per core used: balloonjax.solve.devices.use_cpu_cores)"
+        )
+    return devs[:limit]
 
 
 def _mesh(devices) -> jax.sharding.Mesh:

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from balloonjax.errors import SimulationError
+from balloonjax.errors import ParameterError, SimulationError
 from balloonjax.model import cable, dynamics
 from balloonjax.model.params import Params, WindParams, net_lift_n, preset
 from balloonjax.model.tree import Array, data_fields, pytree
@@ -25,8 +25,8 @@ from balloonjax.solve import equilibrium, integrate
 class SimConfig:
     """Integration settings (all static: they set shapes and trip counts).
 
-    dt_s: RK4 step [s]; duration_s: simulated time [s]; output_dt_s: history stride [s]
-    (rounded to a whole number of steps); unroll: ``lax.scan`` unroll of the inner loop.
+    dt_s: RK4 step [s]; duration_s: simulated time [s]; output_dt_s: history stride [s], a whole
+    number of steps; unroll: ``lax.scan`` unroll of the inner loop.
     """
 
     dt_s: float = 2.5e-3
@@ -38,9 +38,14 @@ class SimConfig:
         for name in ("dt_s", "duration_s", "output_dt_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise SimulationError(f"SimConfig.{name} = {v!r}: must be a finite number > 0")
-        if self.output_dt_s < self.dt_s:
-            raise SimulationError(f"SimConfig.output_dt_s = {self.output_dt_s}: must be >= dt_s = {self.dt_s}")
+                raise SimulationError(f"{name} = {v!r}: must be a finite number > 0")
+        steps = self.output_dt_s / self.dt_s
+        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:
+            near = max(1, round(steps)) * self.dt_s
+            raise SimulationError(
+                f"output_dt_s = {self.output_dt_s:g}: the history stride must be a whole multiple of the "
+                f"RK4 step dt_s = {self.dt_s:g} (nearest: {near:g})"
+            )
         if not (isinstance(self.unroll, int) and self.unroll >= 1):
             raise SimulationError(f"SimConfig.unroll = {self.unroll!r}: must be an integer >= 1")
 
@@ -157,15 +162,17 @@ def _monitor(theta0, x0, tension_bound, distance_bound):
     return monitor
 
 
-def check_step(p: Params, cfg: SimConfig) -> None:
-    """Pre-flight: refuse a dt beyond RK4's stability limit for the cable's highest axial mode."""
+def check_step(p: Params, cfg: SimConfig | float) -> None:
+    """Pre-flight: refuse a dt (a SimConfig's or a number [s]) beyond RK4's stability limit for the
+    cable's highest axial mode."""
+    dt = cfg.dt_s if isinstance(cfg, SimConfig) else float(cfg)
     try:
         limit = cable.max_stable_dt_s(p.cable)
     except TypeError:  # traced cable params: checked by the caller that built them
         return
-    if cfg.dt_s > limit:
+    if dt > limit:
         raise SimulationError(
-            f"dt_s = {cfg.dt_s:g} s exceeds the RK4 stability limit {limit:.4g} s for the highest "
+            f"dt_s = {dt:g} s exceeds the RK4 stability limit {limit:.4g} s for the highest "
             f"axial cable mode ({cable.highest_axial_mode_rad_s(p.cable):.4g} rad/s, n_segments = "
             f"{p.cable.n_segments}); use dt_s <= {limit:.4g} (about a third of it is advised)"
         )
@@ -264,10 +271,19 @@ def scenario(
     """One wind scenario on a preset, from its windless equilibrium: the Python twin of
     ``balloonjax simulate``. Returns the time-history arrays of :func:`run`."""
     base = params if params is not None else preset(system, n_segments)
+    args = {"wind_m_s": wind_m_s, "vertical_m_s": vertical_m_s, "start_s": start_s, "ramp_s": ramp_s}
+    for name, v in args.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ParameterError(f"{name} = {v!r}: must be a number")
     p = base.replace(
         wind=WindParams(
             speed_m_s=float(wind_m_s), vertical_m_s=float(vertical_m_s), start_s=float(start_s), ramp_s=float(ramp_s)
         )
     )
     dt = dt_s if dt_s is not None else DEFAULT_DT_S.get(system, 2.5e-3)
+    check_step(p, dt)  # the step's own limit first: it is what a too-large step violates
+    if not start_s < duration_s:
+        raise SimulationError(
+            f"start_s = {start_s:g}: the wind must start before the end of the run, duration_s = {duration_s:g}"
+        )
     return run(p, SimConfig(dt_s=dt, duration_s=duration_s, output_dt_s=output_dt_s))

@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import time
 from collections.abc import Callable
 
 import jax
@@ -285,6 +286,7 @@ def compute(
     store=None,
     on_chunk: Callable[[int, bool], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    on_compiled: Callable[[float], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """Run the grid; returns flat arrays over scenarios (C order of the grid).
 
@@ -292,6 +294,8 @@ def compute(
     not depend on the split. ``store`` (``done(i)``, ``load(i)``, ``save(i, arrays)``) keeps finished
     chunks; ``on_chunk(n_scenarios, resumed)`` reports each chunk; when ``should_stop()`` turns true
     before a chunk starts, :class:`SweepInterrupted` is raised (the finished chunks are in the store).
+    The runner is compiled ahead of the first chunk it runs (every chunk has one padded shape);
+    ``on_compiled(seconds)`` reports that phase (a persistent compilation cache makes it short).
     """
     rows = grid(spec)
     size = chunk if chunk is not None else chunk_size(spec)
@@ -309,15 +313,21 @@ def compute(
             continue
         if should_stop is not None and should_stop():
             raise SweepInterrupted(sum(r is not None for r in results), n_chunks)
-        if runner is None:
-            runner = batched_runner(spec, devs)
-            start = None if spec.shares_start_state else start_states(spec)
         block = rows[lo:hi]
         pad = np.concatenate([block, np.repeat(block[-1:], padded - len(block), axis=0)])
         columns = [pad[:, k] for k in range(pad.shape[1])]
+        compiling = runner is None
+        if compiling:
+            t0 = time.perf_counter()
+            start = None if spec.shares_start_state else start_states(spec).lower(*columns).compile()
         if start is not None:
             columns.append(start(*columns))
-        out = _flatten(*runner(*shard_batch(columns, devs)))
+        args = shard_batch(columns, devs)
+        if compiling:
+            runner = batched_runner(spec, devs).lower(*args).compile()
+            if on_compiled is not None:
+                on_compiled(time.perf_counter() - t0)
+        out = _flatten(*runner(*args))
         results[i] = {k: v[: hi - lo] for k, v in out.items()}
         if store is not None:
             store.save(i, results[i])
