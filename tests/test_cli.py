@@ -1,6 +1,7 @@
 """The command line, each command on a tiny grid: exit status, the files it promises, their content."""
 
 import json
+import os
 import subprocess
 import sys
 import tomllib
@@ -41,15 +42,24 @@ start_s = 2.0
 ramp_s = 5.0
 """
     )
+    # the user's own compilation cache, in a fresh directory (not the test session's shared one)
+    cache = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    env["BALLOONJAX_CACHE_DIR"] = str(cache)
+
+    def sweep(out):
+        argv = [sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--out", str(out), "--no-progress"]
+        r = subprocess.run(argv, capture_output=True, text=True, timeout=600, env=env)
+        assert r.returncode == 0, r.stderr
+        return r.stdout
+
     out = tmp_path / "out"
-    r = subprocess.run(
-        [sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--out", str(out), "--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert r.returncode == 0, r.stderr
-    assert "4 scenarios (2, 1, 2)" in r.stdout and "done in" in r.stdout
+    first = sweep(out)
+    assert "4 scenarios (2, 1, 2)" in first and "compiled in" in first and "done in" in first
+    compiled = sorted(p.name for p in cache.rglob("*") if p.is_file())
+    assert compiled, "the first run keeps its compiled programs"
+    sweep(tmp_path / "again")  # the same sweep elsewhere: every program comes from the cache
+    assert sorted(p.name for p in cache.rglob("*") if p.is_file()) == compiled
     for name in (
         "results.nc",
         "risk_table.csv",
@@ -63,7 +73,8 @@ ramp_s = 5.0
         assert (out / name).stat().st_size > 0, name
     ds = xr.open_dataset(out / "results.nc", engine="scipy")
     assert ds.sizes["speed_m_s"] == 2 and "sweep_toml" in ds.attrs
-    rows = (out / "risk_table.csv").read_text().splitlines()
+    note, *rows = (out / "risk_table.csv").read_text().splitlines()
+    assert note.startswith("# margin_<limit> = 1 - u")  # the margins defined where they are read
     assert len(rows) == 1 + 4 and rows[0].startswith("speed_m_s,ramp_s,vertical_m_s,status,risk_class")
     assert "Safe envelope" in (out / "summary.md").read_text()
 
@@ -148,7 +159,7 @@ def test_design_sweep_command_in_process(tmp_path, capsys):
     ds = results.open_results(out / "results.nc")
     assert ds["risk_class"].dims == ("balloon_ref_area_m2", "speed_m_s")
     assert (out / "map_risk.png").stat().st_size > 0 and (out / "histories.png").stat().st_size > 0
-    rows = (out / "risk_table.csv").read_text().splitlines()
+    rows = (out / "risk_table.csv").read_text().splitlines()[1:]
     assert rows[0].startswith("balloon_ref_area_m2,speed_m_s,status,risk_class") and len(rows) == 1 + 6
     summary = (out / "summary.md").read_text()
     assert "| balloon_ref_area_m2 | largest safe speed_m_s |" in summary
@@ -195,7 +206,7 @@ def test_sensitivity_command_writes_table_netcdf_and_plots(tmp_path, capsys):
     assert row[:3] == ["12", "-2", "cl[1]"]
     g = float(ds["grad_main_tension_n"].sel(speed_m_s=12.0, vertical_m_s=-2.0, parameter="cl[1]"))
     assert float(row[4]) == pytest.approx(g, rel=1e-7)
-    assert (out / "tornado_main_tension_12ms.png").stat().st_size > 0
+    assert (out / "tornado_12ms.png").stat().st_size > 0
     # the values: central differences of the plain (not smoothed) steady state, at a point far
     # from slack and the pivot switch, where the smoothing changes nothing
     assert ds.attrs["smooth"] == 1

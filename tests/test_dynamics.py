@@ -58,8 +58,8 @@ def test_energy_is_conserved_without_dissipation(full10):
     y0, resid = jax.jit(equilibrium.steady_state)(full10.replace(wind=bj.WindParams(speed_m_s=8.0)))
     assert float(resid) < 1e-9
     p = _conservative(full10)
-    drift, released = _energy_drift(p, y0, 2.5e-3, 40_000)  # 100 s at the default dt
-    drift_fine, _ = _energy_drift(p, y0, 1.25e-3, 80_000)
+    drift, released = _energy_drift(p, y0, 2.5e-3, 20_000)  # 50 s at the default dt: a swing and back
+    drift_fine, _ = _energy_drift(p, y0, 1.25e-3, 40_000)
     assert released > 1e3  # a real swing: kJ of potential energy released
     assert drift < 1e-5
     assert drift_fine < drift

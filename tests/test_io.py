@@ -57,7 +57,9 @@ def test_netcdf_round_trip_keeps_values_units_and_attributes(tmp_path):
 
 def test_risk_table_csv_reads_back_to_the_dataset():
     ds = _risk_ds()
-    rows = list(csv.DictReader(_io.StringIO(results.risk_table_csv(ds))))
+    text = results.risk_table_csv(ds)
+    assert text.startswith(results.RISK_TABLE_NOTE)
+    rows = list(csv.DictReader(line for line in _io.StringIO(text) if not line.startswith("#")))
     assert len(rows) == 6
     flat = ds.stack(s=["speed_m_s", "vertical_m_s"])
     for i, r in enumerate(rows):  # C order of the dims, 6 significant digits

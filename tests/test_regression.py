@@ -80,10 +80,11 @@ def test_sensitivity_unchanged():
     )
     ds = sensitivity.sensitivity_dataset(spec, cfg.sensitivity)
     assert list(ds["parameter"].values) == s["parameters"]
-    fixed = ("steady_anchor_tension_n", "grad_anchor_tension_n", "elasticity_anchor_tension_n")
+    fixed = ("steady_anchor_tension_n", "grad_anchor_tension_n", "elasticity_anchor_tension")
+    old_names = {sensitivity.elasticity_name(o): f"elasticity_{o}" for o in sensitivity.OUTPUTS}  # had a unit suffix
     for k in ds.data_vars:
         if k not in fixed:
-            _close(ds[k].values, s[k], k)
+            _close(ds[k].values, s[old_names.get(k, k)], k)
     # the corrected winch reaction differs from the old by half the bottom segment's aero force only
     old = np.asarray(s["steady_anchor_tension_n"]).reshape(ds["steady_anchor_tension_n"].shape)
     rel = np.abs(ds["steady_anchor_tension_n"].values / old - 1.0)

@@ -134,3 +134,36 @@ def test_summary_worst_cases_are_their_scenarios(written):
     assert util == sorted(util, reverse=True)  # largest utilisation first
     # ... and the first row is the grid's worst scenario
     assert util[0] == pytest.approx(float(np.max(risk.severity(ds.stack(s=ds["risk_class"].dims)))), abs=0.005)
+
+
+def test_plots_keep_legends_off_the_axes_and_show_the_worst_scenario(written, tmp_path, monkeypatch):
+    from balloonjax.io import config, plots, report
+
+    figures = {}
+
+    def keep(fig, path):  # capture each figure instead of writing it
+        fig.canvas.draw()
+        figures[path.name] = fig
+        return path
+
+    monkeypatch.setattr(plots, "_save", keep)
+    cfg = config.load(written / "sweep.toml")
+    ds = results.open_results(written / "results.nc")
+    report.write_sweep(cfg, ds, tmp_path)
+    for name in ("histories.png", "cable_profiles.png"):
+        fig = figures[name]
+        legends = [a.get_legend() for a in fig.axes if a.get_legend() is not None] + list(fig.legends)
+        assert legends, name
+        box = legends[0].get_window_extent()
+        for ax in fig.axes:
+            assert not box.overlaps(ax.get_window_extent()), (name, "legend covers a panel")
+    labels = [t.get_text() for t in figures["histories.png"].legends[0].get_texts()]
+    flat = ds.stack(s=ds["risk_class"].dims)
+    worst = int(np.argmax(risk.severity(flat)))
+    where = ", ".join(f"{d}={float(flat[d].values[worst]):g}" for d in ds["risk_class"].dims)
+    assert any(where in t for t in labels), (where, labels)
+    assert any("vertical" in a.get_ylabel() or "Vy" in a.get_ylabel() for a in figures["histories.png"].axes)
+    risk_map = (
+        figures["map_risk.png"] if "map_risk.png" in figures else next(f for k, f in figures.items() if "map_risk" in k)
+    )
+    assert "[m/s]" in risk_map.axes[0].get_xlabel()  # a label with its unit, not speed_m_s

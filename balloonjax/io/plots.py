@@ -8,18 +8,22 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
-# Figure 10 panels: F, theta, omega, X, Y, V_x (top to bottom)
+# Figure 10 panels: F, theta, omega, X, Y, and both wind components (top to bottom)
 HISTORY_PANELS = (
     ("main_tension_n", "F [kN]", 1e-3),
     ("pitch_rad", "θ [deg]", 180 / np.pi),
     ("rate_rad_s", "ω [deg/s]", 180 / np.pi),
-    ("knot_x_downwind_m", "X (downwind) [m]", 1.0),
+    ("knot_x_downwind_m", "X downwind [m]", 1.0),
     ("knot_y_m", "Y [m]", 1.0),
-    ("wind_x_m_s", "Vx [m/s]", 1.0),
+    ("wind_x_m_s", "wind Vx downwind [m/s]", 1.0),
+    ("wind_y_m_s", "wind Vy up [m/s]", 1.0),
 )
+MAX_ANNOTATED_CELLS = 144  # heatmaps print each cell's value up to this many cells
 
 
 def _save(fig, path: Path) -> Path:
@@ -31,20 +35,49 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def time_histories(runs: Sequence[tuple[str, Mapping[str, np.ndarray]]], path: Path, title: str = "") -> Path:
-    """Six stacked panels as the paper's Figure 10, one line per (label, history) run."""
-    fig, axes = plt.subplots(len(HISTORY_PANELS), 1, figsize=(8, 11), sharex=True)
+def _number(v: float) -> str:
+    """A cell or limit value: whole numbers from 100 up (14712, not 1.47e+04), else 3 digits."""
+    return f"{v:.0f}" if abs(v) >= 100 else f"{v:.3g}"
+
+
+def _plain_ticks(ax) -> None:
+    """At least four ticks, no offset or scientific notation (a height of 1000 m reads 1000)."""
+    ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=5, min_n_ticks=4))
+    ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+
+
+def _legend_below(fig, ax, n: int) -> None:
+    """The lines' legend under the figure's panels (constrained layout keeps room for it)."""
+    handles, names = ax.get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", fontsize=7, ncol=min(2, n), frameon=False)
+
+
+def time_histories(
+    runs: Sequence[tuple[str, Mapping[str, np.ndarray]]],
+    path: Path,
+    title: str = "",
+    limits: Mapping[str, float] | None = None,
+) -> Path:
+    """Stacked panels as the paper's Figure 10 (plus the vertical wind), one line per (label, history)
+    run; ``limits`` {history key: value in the panel's unit} drawn as dashed red lines; the legend
+    below the last panel."""
+    fig, axes = plt.subplots(len(HISTORY_PANELS), 1, figsize=(8, 12), sharex=True, layout="constrained")
     for label, h in runs:
         for ax, (key, ylabel, scale) in zip(axes, HISTORY_PANELS, strict=True):
             ax.plot(h["time_s"], np.asarray(h[key]) * scale, lw=1.0, label=label)
             ax.set_ylabel(ylabel)
-    for ax in axes:
+    for ax, (key, _, _) in zip(axes, HISTORY_PANELS, strict=True):
+        for value in np.atleast_1d((limits or {}).get(key, [])):
+            ax.axhline(value, color="tab:red", ls="--", lw=1.0)
         ax.grid(alpha=0.3)
+        _plain_ticks(ax)
     axes[-1].set_xlabel("time [s]")
-    if len(runs) > 1:
-        axes[0].legend(fontsize=7, ncol=min(4, len(runs)))
+    if len(runs) > 1 or limits:
+        if limits:
+            axes[-1].plot([], [], color="tab:red", ls="--", lw=1.0, label="limit")
+        _legend_below(fig, axes[-1], len(runs) + bool(limits))
     if title:
-        axes[0].set_title(title)
+        fig.suptitle(title, fontsize=10)
     return _save(fig, path)
 
 
@@ -60,9 +93,12 @@ def heatmap(
     path: Path,
     cmap: str = "viridis",
     categorical: Sequence[str] | None = None,
+    limit: float | None = None,
 ) -> Path:
-    """2-D map of a metric over two grid axes (values shape (len(y), len(x)))."""
-    fig, ax = plt.subplots(figsize=(7, 4.8))
+    """2-D map of a metric over two grid axes (values shape (len(y), len(x))). Small grids print each
+    cell's value (or class); ``limit`` is marked on the colour bar (or named, when outside the colour
+    range) and cells at or beyond it are outlined in red."""
+    fig, ax = plt.subplots(figsize=(7, 4.8), layout="constrained")
     xs, ys = np.arange(len(x)), np.arange(len(y))
     if categorical is not None:
         palette = ["#1a9850", "#fdd835", "#d73027", "#9e9e9e", "#5e35b1", "#00acc1"]
@@ -72,7 +108,25 @@ def heatmap(
         cb.ax.set_yticklabels(categorical)
     else:
         im = ax.imshow(values, origin="lower", aspect="auto", cmap=cmap)
-        fig.colorbar(im, ax=ax, label=cbar)
+        cb = fig.colorbar(im, ax=ax, label=cbar)
+        if limit is not None:
+            lo, hi = im.get_clim()
+            if lo <= limit <= hi:
+                cb.ax.axhline(limit, color="tab:red", lw=2.0)
+                cb.set_label(f"{cbar} (red: limit {_number(limit)})")
+            else:
+                cb.set_label(
+                    f"{cbar} (limit {_number(limit)}: {'every cell below' if limit > hi else 'every cell beyond'})"
+                )
+            for iy, ix in zip(*np.nonzero(np.asarray(values) >= limit), strict=True):
+                ax.add_patch(matplotlib.patches.Rectangle((ix - 0.5, iy - 0.5), 1, 1, fill=False, ec="tab:red", lw=2.0))
+    if np.size(values) <= MAX_ANNOTATED_CELLS:
+        for iy, ix in np.ndindex(np.shape(values)):
+            v = np.asarray(values)[iy, ix]
+            text = categorical[int(v)] if categorical is not None else _number(v)
+            r, g, b, _ = im.cmap(im.norm(v))
+            ink = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"  # readable on its cell
+            ax.text(ix, iy, text, ha="center", va="center", fontsize=7, color=ink)
     ax.set_xticks(xs, [f"{v:g}" for v in x], rotation=45 if len(x) > 8 else 0)
     ax.set_yticks(ys, [f"{v:g}" for v in y])
     ax.set_xlabel(xlabel)
@@ -82,34 +136,46 @@ def heatmap(
 
 
 def cable_profiles(profiles: Sequence[tuple[str, np.ndarray]], path: Path, title: str = "") -> Path:
-    """Steady-state cable shapes ((n, 2) rows of x downwind, height [m]) as the paper's Figures 13 and 15."""
-    fig, ax = plt.subplots(figsize=(6, 6))
+    """Final cable shapes ((n, 2) rows of x downwind, height [m]) as the paper's Figures 13 and 15; the x
+    axis spans the shapes (not equal scales: a 1 km cable leans by tens of metres), the legend below."""
+    fig, ax = plt.subplots(figsize=(8, 6), layout="constrained")
     for label, pos in profiles:
         ax.plot(pos[:, 0], pos[:, 1], marker=".", ms=3, lw=1.2, label=label)
     ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("x downwind [m]")
+    ax.set_xlabel("x downwind of the winch [m]")
     ax.set_ylabel("height [m]")
-    ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _plain_ticks(ax)
+    _legend_below(fig, ax, len(profiles))
     if title:
         ax.set_title(title)
     return _save(fig, path)
 
 
-def bars(labels: Sequence[str], values: np.ndarray, path: Path, *, xlabel: str, title: str) -> Path:
-    """Horizontal bar chart sorted by |value| (tornado plot)."""
-    order = np.argsort(np.abs(values))
-    fig, ax = plt.subplots(figsize=(7, max(3, 0.3 * len(labels))))
-    ax.barh(
-        np.asarray(labels)[order],
-        np.asarray(values)[order],
-        color=["tab:red" if v > 0 else "tab:blue" for v in np.asarray(values)[order]],
-    )
-    ax.axvline(0, color="k", lw=0.8)
-    ax.set_xlabel(xlabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3, axis="x")
+def tornado(
+    panels: Mapping[str, Mapping[str, float]], path: Path, *, xlabel: str, title: str, zero: float = 1e-12
+) -> Path:
+    """One bar chart per output ({output: {parameter: value}}), bars sorted by |value|, coloured by sign
+    with a legend; values with |v| <= ``zero`` are dropped from the bars and named in a note."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 5), layout="constrained", squeeze=False)
+    dropped = set()
+    colours = {True: "tab:red", False: "tab:blue"}
+    for ax, (output, values) in zip(axes[0], panels.items(), strict=True):
+        kept = {k: v for k, v in values.items() if abs(v) > zero}
+        dropped |= set(values) - set(kept)
+        names = sorted(kept, key=lambda k: abs(kept[k]))
+        ax.barh(names, [kept[k] for k in names], color=[colours[kept[k] > 0] for k in names])
+        ax.axvline(0, color="k", lw=0.8)
+        ax.set_title(output, fontsize=9)
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3, axis="x")
+    handles = [
+        matplotlib.patches.Patch(color=colours[up], label=text)
+        for up, text in ((True, "raises it"), (False, "lowers it"))
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
+    note = f"zero for every output here (not shown): {', '.join(sorted(dropped))}" if dropped else ""
+    fig.suptitle(title + (f"\n{note}" if note else ""), fontsize=10)
     return _save(fig, path)
 
 
@@ -117,12 +183,12 @@ def curves(
     x: np.ndarray, series: Mapping[str, np.ndarray], path: Path, *, xlabel: str, ylabel: str, title: str
 ) -> Path:
     """Several labelled lines over one axis."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     for label, y in series.items():
         ax.plot(x, y, marker="o", ms=3, label=label)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     return _save(fig, path)

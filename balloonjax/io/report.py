@@ -12,7 +12,7 @@ from balloonjax.io import plots, results
 from balloonjax.io.config import SweepConfig
 from balloonjax.io.files import atomic_write_text, ensure_dir
 from balloonjax.solve.simulate import Status
-from balloonjax.studies import risk, sensitivity
+from balloonjax.studies import labels, risk, sensitivity
 
 MAX_MAPS = 4  # heatmaps per metric when the third axis has several values
 MAX_HISTORIES = 8
@@ -22,19 +22,32 @@ def _label(ds, sel: dict) -> str:
     return ", ".join(f"{k}={v:g}" for k, v in sel.items())
 
 
-def _scenario_sels(ds: xr.Dataset, cfg: SweepConfig) -> list[dict]:
+def _scenario_sels(ds: xr.Dataset, cfg: SweepConfig) -> list[tuple[str, dict]]:
+    """(why, coordinates) of the scenarios whose histories are drawn: the file's ``history_scenarios``,
+    else the worst scenario of each limit (largest utilisation), then every unsafe or unknown one
+    (worst first), then a spread along the longest axis: at most MAX_HISTORIES, each once."""
     dims = list(ds["risk_class"].dims)
     if cfg.history_scenarios:
-        sels = []
-        for h in cfg.history_scenarios:
-            sels.append({d: float(ds[d].sel({d: v}, method="nearest")) for d, v in zip(dims, h, strict=True)})
-        return sels
-    # default: spread along the longest axis, the others at their first value
-    longest = max(dims, key=lambda d: ds.sizes[d])
-    vals = ds[longest].values
-    pick = np.unique(np.linspace(0, len(vals) - 1, min(MAX_HISTORIES, len(vals))).round().astype(int))
-    base = {d: float(ds[d].values[0]) for d in dims}
-    return [{**base, longest: float(vals[i])} for i in pick]
+        return [
+            ("chosen", {d: float(ds[d].sel({d: v}, method="nearest")) for d, v in zip(dims, h, strict=True)})
+            for h in cfg.history_scenarios
+        ]
+    flat = ds.stack(scenario=dims)
+    picks = [(f"worst {k}", int(np.argmin(np.nan_to_num(flat[f"margin_{k}"].values, nan=np.inf)))) for k in risk.LIMITS]
+    bad = np.nonzero(flat["risk_class"].values >= risk.UNSAFE)[0]
+    for i in bad[np.argsort(-risk.severity(flat)[bad], kind="stable")]:
+        picks.append((risk.CLASSES[int(flat["risk_class"].values[i])], int(i)))
+    longest = dims.index(max(dims, key=lambda d: ds.sizes[d]))
+    n = ds.sizes[dims[longest]]
+    for j in np.unique(np.linspace(0, n - 1, min(MAX_HISTORIES, n)).round().astype(int)):
+        index = [0] * len(dims)
+        index[longest] = int(j)
+        picks.append(("spread", int(np.ravel_multi_index(index, [ds.sizes[d] for d in dims]))))
+    reasons: dict[int, list[str]] = {}  # in pick order; a scenario worst for several limits is drawn once
+    for why, i in picks:
+        if i in reasons or len(reasons) < MAX_HISTORIES:
+            reasons.setdefault(i, []).append(why)
+    return [(", ".join(dict.fromkeys(w)), {d: float(flat[d].values[i]) for d in dims}) for i, w in reasons.items()]
 
 
 def _history(ds: xr.Dataset, sel: dict) -> dict[str, np.ndarray]:
@@ -58,7 +71,7 @@ def _map_layout(ds: xr.Dataset) -> tuple[str, str | None, list[dict]]:
     return x, y, combos[:MAX_MAPS]
 
 
-def _maps(ds: xr.Dataset, out: Path) -> list[Path]:
+def _maps(ds: xr.Dataset, out: Path, lim: risk.RiskLimits) -> list[Path]:
     x, y, combos = _map_layout(ds)
     paths = []
     for sel in combos:
@@ -72,15 +85,20 @@ def _maps(ds: xr.Dataset, out: Path) -> list[Path]:
             return v.transpose(y, x).values if y is not None else v.values[None, :]
 
         yvals = ds[y].values if y is not None else np.zeros(1)
-        common = dict(xlabel=x, ylabel=y or "", x=ds[x].values, y=yvals)
-        for var, title, unit in (
-            ("peak_main_tension_n", "peak main-node tension", "N"),
-            ("peak_abs_offset_m", "peak |horizontal offset|", "m"),
-            ("steady_main_tension_n", "steady main-node tension", "N"),
+        common = dict(xlabel=labels.axis_label(x), ylabel=labels.axis_label(y) if y else "", x=ds[x].values, y=yvals)
+        for var, title, unit, limit in (
+            ("peak_main_tension_n", "peak main-node tension", "N", lim.allowed_tension_n),
+            ("peak_abs_offset_m", "peak |horizontal offset|", "m", lim.max_offset_m),
+            ("steady_main_tension_n", "steady main-node tension", "N", lim.allowed_tension_n),
         ):
             paths.append(
                 plots.heatmap(
-                    grid_of(var), title=f"{title}{where}", cbar=unit, path=out / f"map_{var}{suffix}.png", **common
+                    grid_of(var),
+                    title=f"{title}{where}",
+                    cbar=unit,
+                    path=out / f"map_{var}{suffix}.png",
+                    limit=limit,
+                    **common,
                 )
             )
         paths.append(
@@ -177,21 +195,27 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     ]
     if cfg.text:
         paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
-    paths += _maps(ds, out)
+    paths += _maps(ds, out, cfg.risk)
     sels = _scenario_sels(ds, cfg)
+    lim = cfg.risk
+    limits = {
+        "main_tension_n": lim.allowed_tension_n * 1e-3,  # the panel is in kN
+        "knot_y_m": lim.min_clearance_m,
+        "knot_x_downwind_m": [-lim.max_offset_m, lim.max_offset_m],
+    }
+    named = [(f"{why}: {_label(ds, s)}", s) for why, s in sels]
     paths.append(
         plots.time_histories(
-            [(_label(ds, s), _history(ds, s)) for s in sels],
+            [(name, _history(ds, s)) for name, s in named],
             out / "histories.png",
-            title=f"{cfg.source}: selected scenarios",
+            title=f"{cfg.source}: the worst scenario of each limit and the unsafe ones",
+            limits=limits,
         )
     )
     profiles = []
-    for s in sels:
+    for name, s in named:
         sub = ds.sel(s)
-        profiles.append(
-            (_label(ds, s), np.stack([sub["final_node_x_downwind_m"].values, sub["final_node_y_m"].values], -1))
-        )
+        profiles.append((name, np.stack([sub["final_node_x_downwind_m"].values, sub["final_node_y_m"].values], -1)))
     paths.append(plots.cable_profiles(profiles, out / "cable_profiles.png", title="final cable shapes"))
     return paths
 
@@ -208,16 +232,19 @@ def write_sensitivity(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]
     if "vertical_m_s" in ds.dims:
         rest["vertical_m_s"] = ds["vertical_m_s"].values[np.argmin(np.abs(ds["vertical_m_s"].values))]
     where = "".join(f", {d} {float(v):g}" for d, v in rest.items())
-    e = ds["elasticity_main_tension_n"].sel(rest)
-    names = list(ds["parameter"].values)
+    e = ds[sensitivity.elasticity_name("main_tension_n")].sel(rest)
+    names = [str(n) for n in ds["parameter"].values]
     for u in cfg.sensitivity.tornado_speeds_m_s:
+        panels = {}
+        for o in sensitivity.OUTPUTS:
+            values = ds[sensitivity.elasticity_name(o)].sel(rest).sel(speed_m_s=u).values
+            panels[labels.quantity(o).replace("_", " ")] = dict(zip(names, values.tolist(), strict=True))
         paths.append(
-            plots.bars(
-                names,
-                e.sel(speed_m_s=u).values,
-                out / f"tornado_main_tension_{u:g}ms.png",
-                xlabel="elasticity d ln T / d ln c",
-                title=f"steady main-node tension, wind {u:g} m/s{where}",
+            plots.tornado(
+                panels,
+                out / f"tornado_{u:g}ms.png",
+                xlabel="elasticity d ln y / d ln c",
+                title=f"steady outputs' elasticities, wind {u:g} m/s{where}",
             )
         )
     curves = e.transpose("speed_m_s", "parameter").values

@@ -15,7 +15,7 @@ import xarray as xr
 
 from balloonjax.io.files import atomic_write_text
 from balloonjax.solve.simulate import SUMMARY_FIELDS, Status
-from balloonjax.studies import risk
+from balloonjax.studies import risk, sensitivity
 
 # (history key, CSV column with unit, scale)
 HISTORY_COLUMNS = (
@@ -67,9 +67,18 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
     return path
 
 
+RISK_TABLE_NOTE = (
+    "# margin_<limit> = 1 - u, u = demand / allowed for each limit (tension: peak main-node tension / "
+    "(breaking load / safety factor); clearance: knot height lost / height that may be lost; offset: peak "
+    "|offset| / allowed; pitch: excursion / allowed); u >= 1 (margin <= 0) exceeds the limit. x is downwind-positive."
+)
+
+
 def risk_table_csv(ds: xr.Dataset) -> str:
+    """The risk table: one comment line defining the margins, then a header and one row per scenario."""
     cols, rows = risk.table_rows(ds)
-    return _csv(cols, ([f"{v:.6g}" if isinstance(v, (float, np.floating)) else v for v in r] for r in rows))
+    body = _csv(cols, ([f"{v:.6g}" if isinstance(v, (float, np.floating)) else v for v in r] for r in rows))
+    return RISK_TABLE_NOTE + "\n" + body
 
 
 def open_results(path: Path) -> xr.Dataset:
@@ -96,7 +105,7 @@ def sensitivity_csv(ds: xr.Dataset, outputs) -> str:
         dims
         + ["parameter", "value"]
         + [f"grad_{o}" for o in outputs]
-        + [f"elasticity_{o}" for o in outputs]
+        + [sensitivity.elasticity_name(o) for o in outputs]
         + ["finite"]
     )
     rows = []
@@ -107,7 +116,7 @@ def sensitivity_csv(ds: xr.Dataset, outputs) -> str:
                 [f"{float(s[d]):g}" for d in dims]
                 + [name, f"{float(ds['parameter_value'].values[j]):.6g}"]
                 + [f"{s[f'grad_{o}'].values[j]:.8g}" for o in outputs]
-                + [f"{s[f'elasticity_{o}'].values[j]:.8g}" for o in outputs]
+                + [f"{s[sensitivity.elasticity_name(o)].values[j]:.8g}" for o in outputs]
                 + [int(s["gradient_finite"])]
             )
     return _csv(header, rows)

@@ -37,6 +37,21 @@ def unit(name: str) -> str:
     return "1"
 
 
+def quantity(name: str) -> str:
+    """A name without its unit suffix ("main_tension_n" -> "main_tension")."""
+    for suffix, _ in UNIT_SUFFIXES:
+        if name.endswith(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+def axis_label(name: str) -> str:
+    """Readable axis label with the unit: "speed_m_s" -> "speed [m/s]"."""
+    u = unit(name)
+    words = quantity(name).replace("_", " ")
+    return words if u == "1" else f"{words} [{u}]"
+
+
 def dim_name(path: str) -> str:
     """Dataset dimension of an axis: a wind field by its own name (``speed_m_s``, the names the sweep
     files and results always used), any other field as ``section_field`` (``balloon_ref_area_m2``)."""

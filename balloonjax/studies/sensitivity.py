@@ -44,6 +44,13 @@ N_TABLE1 = {"cl": 8, "cd": 7, "cm": 6}  # coefficients Table 1 actually gives
 SENS_PARAMS = tuple([f"{c}[{k}]" for c, n in N_TABLE1.items() for k in range(n)] + list(_SCALAR))
 STEADY_ZERO = ("rate_factor", "tail_lift_slope_rad", "fin_added_mass_scale")  # no effect at rest
 OUTPUTS = ("main_tension_n", "anchor_tension_n", "offset_m", "height_m")
+
+
+def elasticity_name(output: str) -> str:
+    """Variable of an output's elasticity: dimensionless, so without the unit suffix."""
+    return f"elasticity_{labels.quantity(output)}"
+
+
 # axes a steady state does not depend on (the ramp only shapes the transient)
 STEADY_IRRELEVANT = ("wind.ramp_s", RAMP_RATE, "wind.start_s")
 
@@ -186,7 +193,7 @@ def sensitivity_dataset(spec: SweepSpec, sens: SensitivityConfig, attrs: dict | 
             out["jacobian"][:, i, :].reshape(shape + (-1,)),
             {"units": f"{labels.unit(o)} per parameter unit", "method": "implicit function theorem"},
         )
-        data[f"elasticity_{o}"] = (
+        data[elasticity_name(o)] = (
             dims + ("parameter",),
             out["elasticity"][:, i, :].reshape(shape + (-1,)),
             {"units": "1", "description": "d ln y / d ln c"},
