@@ -15,6 +15,7 @@ import xarray as xr
 from balloonjax.io import config
 from balloonjax.io.config import ConfigError, SweepConfig
 from balloonjax.io.store import ChunkStore
+from balloonjax.solve.devices import batch_devices
 from balloonjax.studies import risk, sensitivity, sweep
 
 
@@ -55,7 +56,7 @@ def run_sweep(
     """
     cfg = load(source)
     spec = cfg.sweep
-    size = chunk if chunk is not None else sweep.chunk_size(spec)
+    size = chunk if chunk is not None else sweep.chunk_size(spec, len(batch_devices(devices)))
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise ConfigError(f"chunk = {size!r}: must be an integer >= 1 (scenarios per compiled call)")
     store = ChunkStore(out_dir, spec, size, overwrite) if out_dir is not None else None

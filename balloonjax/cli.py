@@ -246,8 +246,8 @@ def _cmd_sweep(args) -> int:
             file=sys.stderr,
         )
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
-    size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec)
     n_dev = len(devices.batch_devices(args.devices))
+    size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec, n_dev)
     n_chunks = math.ceil(spec.n_scenarios / size)
     mem_mb, eta_s = sweep.estimate(spec, size, n_dev)
     print(

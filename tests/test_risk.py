@@ -1,6 +1,8 @@
 """Risk arithmetic checked by hand on a made-up Dataset (no simulation): utilisations, classes at
 their boundaries, ground contact, unknown status, driving limit, margins, the safe envelope."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -40,7 +42,8 @@ def _dataset(rows):
     n = len(rows)
     col = list(zip(*rows, strict=True))
     dims = ("case",)
-    hist = np.full((n, 3), 1000.0)  # windless knot height h0 = 1000 m at t = 0
+    hist = np.full((n, 3), 1000.0)  # windless knot height h0 = 1000 m at t = 0 ...
+    hist[:, 1:] = 995.0  # ... then lower: the start, not a later frame, is the reference
     return xr.Dataset(
         {
             "peak_main_tension_n": (dims, np.array(col[0])),
@@ -98,6 +101,14 @@ def test_no_room_above_the_clearance_is_unsafe():
     high = risk.RiskLimits(min_clearance_m=1000.0)  # the windless knot is at the limit already
     assert np.isinf(risk.utilisation(ds, high)["clearance"].values[0])
     assert int(risk.classify(ds, high)["risk_class"][0]) == risk.UNSAFE
+    tight = risk.RiskLimits(min_clearance_m=999.5)  # half a metre of room, 0.1 m lost (999.9 m)
+    ds["min_knot_height_m"] = ds["min_knot_height_m"] * 0 + 999.9
+    np.testing.assert_allclose(risk.utilisation(ds, tight)["clearance"].values[0], 0.2)
+
+
+def test_limits_are_immutable():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        LIM.safety_factor = 1.0  # a sweep's thresholds cannot drift after it is configured
 
 
 def _grid(classes):

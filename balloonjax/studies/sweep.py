@@ -211,6 +211,10 @@ def scenario_metrics(spec: SweepSpec, y0: dynamics.State | None, values):
     return metrics, history, dynamics.node_positions(p, y_final)
 
 
+# one compiled Newton polish (kept by the persistent compilation cache), not hundreds of eager dispatches
+_windless_start = jax.jit(equilibrium.polished_windless_state)
+
+
 def batched_runner(spec: SweepSpec, devices=None, block: int | None = None):
     """``jit(vmap(scenario_metrics))`` over one array per axis, split over ``devices`` and vmapped ``block``
     scenarios at a time on each (default: cache-sized on CPU, :func:`~balloonjax.solve.devices.blocked_vmap`).
@@ -218,7 +222,7 @@ def batched_runner(spec: SweepSpec, devices=None, block: int | None = None):
     When design axes change the start state, the runner takes the batched start states as a last
     argument (:func:`start_states`)."""
     if spec.shares_start_state:
-        y0 = equilibrium.polished_windless_state(spec.params)
+        y0 = _windless_start(spec.params)
         return jax.jit(blocked_vmap(lambda *values: scenario_metrics(spec, y0, values), devices, block))
     return jax.jit(blocked_vmap(lambda *args: scenario_metrics(spec, args[-1], args[:-1]), devices, block))
 
@@ -254,13 +258,20 @@ def estimate(spec: SweepSpec, size: int, n_devices: int = 1) -> tuple[float, flo
     return size * bytes_per_scenario(spec) / 2**20, seconds
 
 
-def chunk_size(spec: SweepSpec) -> int:
-    """Scenarios per compiled call: the override, else what fits the memory budget, at most
-    MAX_AUTO_CHUNK (several chunks also give progress updates and resumable checkpoints)."""
+TARGET_CHUNK_S = 5.0  # default chunks run about this long: Ctrl-C waits at most that, then saves
+
+
+def chunk_size(spec: SweepSpec, n_devices: int = 1) -> int:
+    """Scenarios per compiled call: the override, else what runs in about TARGET_CHUNK_S on
+    ``n_devices`` (by :func:`estimate`; at least one scenario per device) within the memory budget, at
+    most MAX_AUTO_CHUNK. Several chunks give progress updates, resumable checkpoints and an interrupt
+    that stops within seconds; the cost per scenario does not grow as chunks shrink."""
     if spec.chunk_size is not None:
         return min(spec.chunk_size, spec.n_scenarios)
     fit = int(spec.memory_budget_mb * 2**20 // bytes_per_scenario(spec))
-    return max(1, min(spec.n_scenarios, fit, MAX_AUTO_CHUNK))
+    per_scenario_s = estimate(spec, 1, 1)[1] / spec.n_scenarios
+    quick = n_devices * max(1, int(TARGET_CHUNK_S / max(per_scenario_s, 1e-9)))
+    return max(1, min(spec.n_scenarios, fit, quick, MAX_AUTO_CHUNK))
 
 
 class SweepInterrupted(Exception):
