@@ -76,9 +76,17 @@ def run_sweep(
     return risk.classify(sweep.to_dataset(spec, flat, file_attrs(cfg)), cfg.risk)
 
 
-def run_sensitivity(source: SweepConfig | str | Path | dict) -> xr.Dataset:
-    """Gradients of the steady outputs over the file's grid (its [sensitivity] table)."""
+def run_sensitivity(
+    source: SweepConfig | str | Path | dict,
+    *,
+    on_compiled: Callable[[float], None] | None = None,
+    on_points: Callable[[int], None] | None = None,
+) -> xr.Dataset:
+    """Gradients of the steady outputs over the file's grid (its [sensitivity] table); the callbacks:
+    see :func:`balloonjax.studies.sensitivity.sensitivity_dataset`."""
     cfg = load(source)
     if cfg.sensitivity is None:
         raise ConfigError(f"{cfg.source}: [sensitivity] table missing (params, tornado_speeds_m_s, smooth)")
-    return sensitivity.sensitivity_dataset(cfg.sweep, cfg.sensitivity, file_attrs(cfg))
+    return sensitivity.sensitivity_dataset(
+        cfg.sweep, cfg.sensitivity, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
+    )

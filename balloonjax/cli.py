@@ -110,6 +110,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--output-dt", type=_positive("--output-dt"), default=0.1, help="history stride [s]")
     s.add_argument("--segments", type=_segments, default=None, help="cable segments (default: preset's)")
     s.add_argument("--out", type=Path, required=True, help="output directory")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     w = sub.add_parser("sweep", help="a wind-field grid from a sweep TOML file")
     w.add_argument("config", type=Path, help="sweep file (sweeps/*.toml)")
@@ -132,6 +133,7 @@ def _parser() -> argparse.ArgumentParser:
     z = sub.add_parser("sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds")
     z.add_argument("config", type=Path, help="sensitivity file (sweeps/*.toml with a [sensitivity] table)")
     z.add_argument("--out", type=Path, default=None, help="output directory")
+    z.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     v = sub.add_parser("validate", help="the paper's wind-field claims checked on the four paper sweeps")
     v.add_argument("runs", type=Path, help="directory holding paper_{amplitude,ramp,updraft,downdraft}/results.nc")
@@ -147,6 +149,7 @@ def _cmd_simulate(args) -> int:
     from balloonjax.solve import simulate as sm
 
     out = files.ensure_dir(args.out)
+    bar = _TimeBar(not args.no_progress, args.duration)
     hist = sm.scenario(
         args.system,
         wind_m_s=args.wind,
@@ -157,7 +160,10 @@ def _cmd_simulate(args) -> int:
         n_segments=args.segments,
         dt_s=args.dt,
         output_dt_s=args.output_dt,
+        on_compiled=bar.compiled,
+        on_progress=bar.advance,
     )
+    bar.close()
     results.write_history_csv(out / "history.csv", hist)
     label = f"{args.system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
     plots.time_histories([(label, hist)], out / "history.png", title=label)
@@ -197,24 +203,34 @@ class _StopFlag:
 
 
 class _Progress:
-    """tqdm bar over scenarios (chunks, scenarios/s, ETA); silent when disabled."""
+    """tqdm bar over scenarios (chunks, scenarios/s, ETA), opened when the work starts (so an input
+    error prints alone); "compiling" until the compile phase reports; silent when disabled."""
 
-    def __init__(self, enabled: bool, total: int, n_chunks: int):
-        from tqdm import tqdm
+    def __init__(self, enabled: bool, total: float, n_chunks: int, unit: str = "scen", desc: str = ""):
+        self.enabled, self.total, self.unit = enabled, total, unit
+        self.desc = desc or f"sweep ({n_chunks} chunks)"
+        self.bar = None
 
-        self.desc = f"sweep ({n_chunks} chunks)"
-        self.bar = tqdm(total=total, unit="scen", desc="compiling", mininterval=1.0) if enabled else None
+    def _open(self, desc: str) -> None:
+        if self.enabled and self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit=self.unit, desc=desc, mininterval=1.0, **self._format())
+
+    def _format(self) -> dict:
+        return {}
 
     def compiled(self, seconds: float) -> None:
         """The compile phase ended: say how long it took (short when the cache had it)."""
         line = f"compiled in {_seconds(seconds)}"
+        self._open(self.desc)
         if self.bar is not None:
-            self.bar.set_description(self.desc)
             self.bar.write(line)
         else:
             print(line, flush=True)
 
-    def __call__(self, n: int, resumed: bool) -> None:
+    def __call__(self, n: float, resumed: bool) -> None:
+        self._open(self.desc)
         if self.bar is not None:
             self.bar.update(n)
             if resumed:
@@ -223,6 +239,21 @@ class _Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+class _TimeBar(_Progress):
+    """tqdm bar over simulated seconds (one scenario, in segments of its scan)."""
+
+    def __init__(self, enabled: bool, duration_s: float):
+        super().__init__(enabled, duration_s, 1, unit="s", desc="simulated")
+        self.done = 0.0
+
+    def _format(self) -> dict:
+        return {"bar_format": "{desc}: {percentage:3.0f}% {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]"}
+
+    def advance(self, simulated_s: float) -> None:
+        self(simulated_s - self.done, False)
+        self.done = simulated_s
 
 
 def _seconds(s: float) -> str:
@@ -290,10 +321,13 @@ def _cmd_sensitivity(args) -> int:
 
     cfg = api.load(args.config)
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
+    n = 0
     if cfg.sensitivity is not None:
         n = int(np.prod([len(a.values) for a in cfg.sweep.axes if a.path not in sensitivity.STEADY_IRRELEVANT]))
         print(f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {n} steady winds -> {out}", flush=True)
-    ds = api.run_sensitivity(cfg)
+    bar = _Progress(not args.no_progress, n, 1, unit="wind", desc="steady winds")
+    ds = api.run_sensitivity(cfg, on_compiled=bar.compiled, on_points=lambda k: bar(k, False))
+    bar.close()
     report.write_sensitivity(cfg, ds, out)
     bad = int((ds["gradient_finite"] == 0).sum())
     print(f"done: {ds['residual'].size} winds, {bad} flagged (non-finite or unconverged) -> {out / 'sensitivity.csv'}")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -187,16 +189,26 @@ def check_float64(y: dynamics.State) -> None:
             )
 
 
-def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, checkpoint: bool = False, t0: float = 0.0):
+def simulate(
+    p: Params,
+    cfg: SimConfig,
+    y0: dynamics.State | None = None,
+    *,
+    checkpoint: bool = False,
+    t0: float = 0.0,
+    acc0: Summary | None = None,
+    reference: dynamics.State | None = None,
+):
     """Integrate one scenario from ``y0`` at time ``t0`` (default: the polished windless equilibrium, t = 0).
 
     Traceable in ``p``. Returns (final State, Summary, frames: Diagnostics stacked over
-    cfg.times_s()).
+    cfg.times_s() + t0). A run continued in segments passes the previous Summary as ``acc0`` and the
+    first segment's start as ``reference`` (offsets and the pitch excursion are measured from it).
     """
     model = dynamics.prepare(p)
     if y0 is None:
         y0 = equilibrium.polished_windless_state(p)
-    d0 = dynamics.rhs_with_aux(t0, y0, model)[1]
+    d0 = dynamics.rhs_with_aux(0.0, y0 if reference is None else reference, model)[1]
     monitor = _monitor(
         d0.pitch_rad,
         d0.knot_pos_m[0],
@@ -211,24 +223,56 @@ def simulate(p: Params, cfg: SimConfig, y0: dynamics.State | None = None, *, che
         n_saves=cfg.n_saves,
         save_every=cfg.save_every,
         monitor=monitor,
-        acc0=_initial_summary(),
+        acc0=_initial_summary() if acc0 is None else acc0,
         t0=t0,
         unroll=cfg.unroll,
         checkpoint=checkpoint,
     )
 
 
-def run(p: Params, cfg: SimConfig, y0: dynamics.State | None = None) -> dict[str, np.ndarray]:
+MAX_SEGMENTS = 20  # run() integrates in up to this many equal segments of the scan, for progress
+
+
+def segments(cfg: SimConfig) -> int:
+    """How many equal segments run() splits ``cfg`` into: the largest divisor of its number of saved
+    frames up to MAX_SEGMENTS (1 when that is prime: no progress steps, same result)."""
+    return max(k for k in range(1, MAX_SEGMENTS + 1) if cfg.n_saves % k == 0)
+
+
+def run(
+    p: Params,
+    cfg: SimConfig,
+    y0: dynamics.State | None = None,
+    *,
+    on_compiled: Callable[[float], None] | None = None,
+    on_progress: Callable[[float], None] | None = None,
+) -> dict[str, np.ndarray]:
     """Validated eager entry point: one scenario -> dict of NumPy arrays (time history + summary).
 
     Keys: time_s, main_tension_n, anchor_tension_n, pitch_rad, rate_rad_s, knot_x_downwind_m,
     knot_y_m, wind_x_m_s, wind_y_m_s, beta_rad, pivot, min_tension_n, summary_<field> and status
-    (a :class:`Status` code).
+    (a :class:`Status` code). Integrated in :func:`segments` equal parts of the scan (one compiled
+    program, the state and Summary carried over): ``on_compiled(seconds)`` after compiling,
+    ``on_progress(simulated seconds)`` after each part.
     """
     check_step(p, cfg)
     if y0 is not None:
         check_float64(y0)
-    _, summary, frames = _simulate_jit(p, cfg, y0)
+    start = _polish_jit(p) if y0 is None else y0
+    n = segments(cfg)
+    part = dataclasses.replace(cfg, duration_s=cfg.n_saves // n * cfg.save_every * cfg.dt_s)
+    span_s = part.n_steps * cfg.dt_s
+    t_begin = time.perf_counter()
+    step = _segment_jit.lower(p, part, start, _initial_summary(), 0.0, start).compile()
+    if on_compiled is not None:
+        on_compiled(time.perf_counter() - t_begin)
+    y, summary, pieces = start, _initial_summary(), []
+    for k in range(n):
+        y, summary, frames = step(p, y, summary, k * span_s, start)
+        pieces.append(frames if k == 0 else jax.tree_util.tree_map(lambda a: a[1:], frames))
+        if on_progress is not None:
+            on_progress((k + 1) * span_s)
+    frames = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *pieces)
     out = {
         "time_s": cfg.times_s(),
         "main_tension_n": frames.main_tension_n,
@@ -249,7 +293,14 @@ def run(p: Params, cfg: SimConfig, y0: dynamics.State | None = None) -> dict[str
     return out
 
 
-_simulate_jit = jax.jit(simulate, static_argnums=(1,))
+_polish_jit = jax.jit(equilibrium.polished_windless_state)
+
+
+def _segment(p, cfg, y, acc, t0, reference):
+    return simulate(p, cfg, y, t0=t0, acc0=acc, reference=reference)
+
+
+_segment_jit = jax.jit(_segment, static_argnums=(1,))
 
 
 DEFAULT_DT_S = {"full": 2.5e-3, "scaled": 80e-6}  # ~1/3 of the axial limit (docs/model.md §12)
@@ -267,9 +318,12 @@ def scenario(
     dt_s: float | None = None,
     output_dt_s: float = 0.1,
     params: Params | None = None,
+    on_compiled: Callable[[float], None] | None = None,
+    on_progress: Callable[[float], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """One wind scenario on a preset, from its windless equilibrium: the Python twin of
-    ``balloonjax simulate``. Returns the time-history arrays of :func:`run`."""
+    ``balloonjax simulate``. Returns the time-history arrays of :func:`run` (and passes it the
+    progress callbacks)."""
     base = params if params is not None else preset(system, n_segments)
     args = {"wind_m_s": wind_m_s, "vertical_m_s": vertical_m_s, "start_s": start_s, "ramp_s": ramp_s}
     for name, v in args.items():
@@ -286,4 +340,5 @@ def scenario(
         raise SimulationError(
             f"start_s = {start_s:g}: the wind must start before the end of the run, duration_s = {duration_s:g}"
         )
-    return run(p, SimConfig(dt_s=dt, duration_s=duration_s, output_dt_s=output_dt_s))
+    cfg = SimConfig(dt_s=dt, duration_s=duration_s, output_dt_s=output_dt_s)
+    return run(p, cfg, on_compiled=on_compiled, on_progress=on_progress)

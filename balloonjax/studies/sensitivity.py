@@ -14,7 +14,9 @@ returned silently: ``finite`` flags it.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import math
+import time
+from collections.abc import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -170,9 +172,22 @@ def scan_gradient(p: Params, names: Sequence[str], cfg: sm.SimConfig) -> tuple[j
     return jax.value_and_grad(lambda c: late_time_tension(p, names, c, cfg, y_start))(c0)
 
 
-def sensitivity_dataset(spec: SweepSpec, sens: SensitivityConfig, attrs: dict | None = None) -> xr.Dataset:
+PROGRESS_STEPS = 10  # sensitivity_dataset works through its grid in about this many equal batches
+
+
+def sensitivity_dataset(
+    spec: SweepSpec,
+    sens: SensitivityConfig,
+    attrs: dict | None = None,
+    *,
+    on_compiled: Callable[[float], None] | None = None,
+    on_points: Callable[[int], None] | None = None,
+) -> xr.Dataset:
     """Gradients over the sweep's grid (every axis but those a steady state ignores) as a labelled
-    Dataset: steady outputs, gradients (``grad_*``) and elasticities per parameter."""
+    Dataset: steady outputs, gradients (``grad_*``) and elasticities per parameter.
+
+    The grid runs in PROGRESS_STEPS equal batches of one compiled program (the last padded):
+    ``on_compiled(seconds)`` after compiling, ``on_points(n)`` after each batch of n grid points."""
     axes = tuple(a for a in spec.axes if a.path not in STEADY_IRRELEVANT)
     sub = dataclasses.replace(spec, axes=axes)
     rows = sweep.grid(sub)
@@ -182,8 +197,21 @@ def sensitivity_dataset(spec: SweepSpec, sens: SensitivityConfig, attrs: dict | 
     def one(*values):
         return steady_jacobian(sweep.scenario_params(sub, values), names)
 
-    out = jax.jit(jax.vmap(one))(*[jnp.asarray(rows[:, k]) for k in range(len(axes))])
-    out = {k: np.asarray(v) for k, v in out.items()}
+    size = math.ceil(len(rows) / PROGRESS_STEPS)
+    program, parts = None, []
+    for lo in range(0, len(rows), size):
+        block = rows[lo : lo + size]
+        pad = np.concatenate([block, np.repeat(block[-1:], size - len(block), axis=0)])
+        columns = [jnp.asarray(pad[:, k]) for k in range(len(axes))]
+        if program is None:
+            t0 = time.perf_counter()
+            program = jax.jit(jax.vmap(one)).lower(*columns).compile()
+            if on_compiled is not None:
+                on_compiled(time.perf_counter() - t0)
+        parts.append({k: np.asarray(v)[: len(block)] for k, v in program(*columns).items()})
+        if on_points is not None:
+            on_points(len(block))
+    out = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
     shape, dims = sub.shape, sub.dims
     data = {}
     for i, o in enumerate(OUTPUTS):
