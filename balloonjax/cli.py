@@ -281,10 +281,12 @@ def _cmd_sweep(args) -> int:
     size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec, n_dev)
     n_chunks = math.ceil(spec.n_scenarios / size)
     mem_mb, eta_s = sweep.estimate(spec, size, n_dev)
+    compile_s = f"~{_seconds(sweep.COMPILE_FIRST_S)}, ~{_seconds(sweep.COMPILE_CACHED_S)} once cached"
     print(
         f"{cfg.source}: {spec.n_scenarios} scenarios {spec.shape} x {spec.sim.duration_s:g} s at dt "
         f"{spec.sim.dt_s:g} s, {n_chunks} chunk(s) of {size} (~{mem_mb:.0f} MB each) on {n_dev} "
-        f"{jax.default_backend()} device(s), estimated ~{_seconds(eta_s)} + compilation -> {out}",
+        f"{jax.default_backend()} device(s), estimated ~{_seconds(eta_s)} + compilation ({compile_s}) "
+        f"-> {out}",
         flush=True,
     )
     t0 = time.perf_counter()

@@ -44,3 +44,13 @@ def test_readme_starts_with_the_two_commands():
     assert blocks[0] == "pip install -e '.[test]' && balloonjax sweep sweeps/quick.toml"
     assert blocks[1] == "pip install -e '.[test]' && python -m pytest"
     assert (ROOT / "sweeps" / "quick.toml").exists()
+
+
+def test_the_readme_states_the_risk_defaults_the_code_uses():
+    import dataclasses
+
+    from balloonjax.studies.risk import RiskLimits
+
+    rows = re.findall(r"^\| `(\w+)` \| ([\d.]+) \|", (ROOT / "README.md").read_text(), flags=re.M)
+    documented = {k: float(v) for k, v in rows if k in {f.name for f in dataclasses.fields(RiskLimits)}}
+    assert documented == {f.name: float(f.default) for f in dataclasses.fields(RiskLimits)}
