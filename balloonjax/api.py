@@ -48,11 +48,13 @@ def run_sweep(
     on_chunk: Callable[[int, bool], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     on_compiled: Callable[[float], None] | None = None,
+    programs=None,
 ) -> xr.Dataset:
     """Run (or, with ``out_dir``, resume) a sweep and return its Dataset with risk classes.
 
     With ``out_dir`` finished chunks are stored in ``out_dir/chunks`` and a rerun computes only the
-    rest. ``on_chunk`` / ``should_stop`` / ``on_compiled``: see :func:`balloonjax.studies.sweep.compute`.
+    rest. ``on_chunk`` / ``should_stop`` / ``on_compiled`` / ``programs`` (a
+    :class:`balloonjax.io.programs.ProgramCache`): see :func:`balloonjax.studies.sweep.compute`.
     """
     cfg = load(source)
     spec = cfg.sweep
@@ -69,6 +71,7 @@ def run_sweep(
             on_chunk=on_chunk,
             should_stop=should_stop,
             on_compiled=on_compiled,
+            programs=programs,
         )
     finally:
         if store is not None:

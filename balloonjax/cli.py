@@ -265,6 +265,7 @@ def _cmd_sweep(args) -> int:
 
     from balloonjax import api
     from balloonjax.io import files, report
+    from balloonjax.io.programs import ProgramCache
     from balloonjax.solve import devices
     from balloonjax.studies import risk, sweep
 
@@ -302,6 +303,7 @@ def _cmd_sweep(args) -> int:
                 on_chunk=bar,
                 should_stop=lambda: flag.stop,
                 on_compiled=bar.compiled,
+                programs=ProgramCache(args.cache_dir / "programs") if args.cache_dir else None,
             )
     except sweep.SweepInterrupted as e:  # finished chunks are in out/chunks
         bar.close()
@@ -381,8 +383,7 @@ def main(argv: list[str] | None = None) -> int:
     from balloonjax.solve.devices import use_compilation_cache, use_cpu_cores  # before JAX starts its backend
 
     use_cpu_cores()  # one CPU device per core; --devices picks how many of them a sweep uses
-    if not getattr(args, "no_cache", False):
-        use_compilation_cache()
+    args.cache_dir = None if getattr(args, "no_cache", False) else use_compilation_cache()
     try:
         return COMMANDS[args.command](args)
     except UserError as e:

@@ -40,6 +40,7 @@ RANK = {
     "io.plots": 11,
     "io.config": 12,
     "io.store": 12,
+    "io.programs": 12,
     "io.results": 12,
     "io.report": 13,
     "api": 14,

@@ -144,3 +144,25 @@ def test_atomic_write_replaces_and_unwritable_dir_is_one_line(tmp_path):
     with pytest.raises(OutputError, match="not writable") as e:
         files.ensure_dir(blocker / "sub")
     assert "\n" not in str(e.value)
+
+
+def test_program_cache_round_trip_keys_and_damage(tmp_path):
+    import jax
+    import jax.numpy as jnp
+
+    from balloonjax.io.programs import ProgramCache, source_hash
+
+    cache = ProgramCache(tmp_path / "programs")
+    key = cache.key("runner", "hash-a", [(4,)])
+    assert key != cache.key("runner", "hash-b", [(4,)]) and key != cache.key("runner", "hash-a", [(8,)])
+    assert len(source_hash()) == 64 and cache.load(key) is None  # nothing yet: trace it
+
+    def f(x):
+        return jnp.sin(x) * 2.0
+
+    x = jnp.linspace(0.0, 1.0, 4)
+    cache.save(key, jax.export.export(jax.jit(f))(x))
+    back = cache.load(key)
+    np.testing.assert_array_equal(np.asarray(back.call(x)), np.asarray(f(x)))  # the same program
+    cache.path(key).write_bytes(cache.path(key).read_bytes()[:50])  # damaged on disk
+    assert cache.load(key) is None  # traced again, never a crash

@@ -139,3 +139,17 @@ def test_table_rows_label_status_class_and_driver():
     assert [r[1] for r in rows][6:9] == ["ok", "nan", "diverged"]
     assert rows[4][2:4] == ["caution", "offset"] and rows[7][3] == ""  # no driver for an unknown run
     assert rows[0][cols.index("peak_main_tension_n")] == pytest.approx(5000.0)
+
+
+def test_a_two_axis_grid_is_classified_cell_by_cell_like_a_list():
+    # the limits stack along a last axis: on a (3, 4) grid it must still be the last one
+    flat = risk.classify(_dataset(ROWS[:12]), LIM)
+    ds = _dataset(ROWS[:12])
+    grid = xr.Dataset(
+        {k: (("a", "b") + v.dims[1:], v.values.reshape((3, 4) + v.shape[1:])) for k, v in ds.data_vars.items()},
+        coords={"a": [0.0, 1.0, 2.0], "b": [0.0, 1.0, 2.0, 3.0], "time_s": ds["time_s"].values},
+    )
+    two = risk.classify(grid, LIM)
+    for k in ("risk_class", "driving_limit", "margin_tension", "margin_pitch"):
+        np.testing.assert_array_equal(two[k].values.ravel(), flat[k].values, err_msg=k)
+        assert two[k].attrs["units"] == "1", k  # dimensionless, said in CF's way

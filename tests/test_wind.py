@@ -43,3 +43,14 @@ def test_uniform_by_default_and_power_law_shear():
 def test_wind_is_differentiable_in_amplitude():
     g = jax.grad(lambda a: wind.velocity(bj.WindParams(speed_m_s=a), 15.0, 0.0)[0])(5.0)
     assert float(g) == pytest.approx(-0.5)
+
+
+def test_ramp_slope_is_right_continuous_at_its_corners_and_shear_clamps_below_1_m():
+    # a step that starts exactly on a corner sees the piece it enters (docs/model.md §10)
+    w = bj.WindParams(speed_m_s=8.0, start_s=2.0, ramp_s=4.0)
+    assert float(wind.acceleration(w, 2.0, 0.0)[0]) == -2.0  # entering the ramp: -8 / 4 m/s^2
+    assert float(wind.acceleration(w, 6.0, 0.0)[0]) == 0.0  # entering the plateau
+    # the power law is clamped at 1 m (no infinite slope at the ground): 1.5 m is above the clamp
+    ws = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0, shear_exponent=0.2, ref_height_m=100.0)
+    got = wind.velocity(ws, 5.0, jnp.array([0.3, 1.5]))[:, 0]
+    np.testing.assert_allclose(got, [-10.0 * 0.01**0.2, -10.0 * 0.015**0.2], rtol=1e-14)

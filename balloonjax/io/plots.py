@@ -29,7 +29,7 @@ MAX_ANNOTATED_CELLS = 144  # heatmaps print each cell's value up to this many ce
 def _save(fig, path: Path) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    fig.savefig(tmp, dpi=110)  # every figure has a constrained layout: no second "tight" draw
     plt.close(fig)
     tmp.replace(path)
     return path

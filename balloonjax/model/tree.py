@@ -13,6 +13,7 @@ without calling ``__init__``, so validation in ``__post_init__`` runs only when 
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import jax
 
@@ -46,6 +47,13 @@ def pytree(cls=None, *, meta: tuple[str, ...] = ()):
             return obj
 
         jax.tree_util.register_pytree_with_keys(c, flatten_with_keys, unflatten, flatten)
+        # exported programs (jax.export) may take or return it: static fields as JSON
+        jax.export.register_pytree_node_serialization(
+            c,
+            serialized_name=f"{c.__module__}.{c.__qualname__}",
+            serialize_auxdata=lambda aux: json.dumps(list(aux)).encode(),
+            deserialize_auxdata=lambda raw: tuple(json.loads(raw)),
+        )
         c.__pytree_meta__ = tuple(meta)
         if "replace" not in c.__dict__:
             c.replace = _replace

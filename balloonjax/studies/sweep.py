@@ -304,6 +304,7 @@ def compute(
     on_chunk: Callable[[int, bool], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     on_compiled: Callable[[float], None] | None = None,
+    programs=None,
 ) -> dict[str, np.ndarray]:
     """Run the grid; returns flat arrays over scenarios (C order of the grid).
 
@@ -313,6 +314,8 @@ def compute(
     before a chunk starts, :class:`SweepInterrupted` is raised (the finished chunks are in the store).
     The runner is compiled ahead of the first chunk it runs (every chunk has one padded shape);
     ``on_compiled(seconds)`` reports that phase (a persistent compilation cache makes it short).
+    ``programs`` (``key(...)``, ``load(key)``, ``save(key, exported)``) keeps the traced runner
+    (``jax.export``) so that a rerun skips tracing too.
     """
     rows = grid(spec)
     size = chunk if chunk is not None else chunk_size(spec)
@@ -341,7 +344,7 @@ def compute(
             columns.append(start(*columns))
         args = shard_batch(columns, devs)
         if compiling:
-            runner = batched_runner(spec, devs).lower(*args).compile()
+            runner = _compiled_runner(spec, devs, args, programs)
             if on_compiled is not None:
                 on_compiled(time.perf_counter() - t0)
         out = _flatten(*runner(*args))
@@ -351,6 +354,19 @@ def compute(
         if on_chunk is not None:
             on_chunk(hi - lo, False)
     return {k: np.concatenate([r[k] for r in results]) for k in results[0]}
+
+
+def _compiled_runner(spec: SweepSpec, devs, args, programs):
+    """The batched runner compiled for ``args``' shapes; with ``programs``, traced only when no
+    exported copy of it exists (the key names the sweep, the batch and the devices)."""
+    if programs is None:
+        return batched_runner(spec, devs).lower(*args).compile()
+    key = programs.key("sweep-runner", spec.config_hash(), [np.shape(a) for a in args], [str(d) for d in devs])
+    program = programs.load(key)
+    if program is None:
+        program = jax.export.export(batched_runner(spec, devs))(*args)
+        programs.save(key, program)
+    return jax.jit(program.call).lower(*args).compile()
 
 
 def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None = None) -> xr.Dataset:
