@@ -153,3 +153,6 @@ def test_a_two_axis_grid_is_classified_cell_by_cell_like_a_list():
     for k in ("risk_class", "driving_limit", "margin_tension", "margin_pitch"):
         np.testing.assert_array_equal(two[k].values.ravel(), flat[k].values, err_msg=k)
         assert two[k].attrs["units"] == "1", k  # dimensionless, said in CF's way
+    np.testing.assert_array_equal(risk.severity(two).ravel(), risk.severity(flat))
+    # without a wind-speed axis the envelope runs along the first axis
+    assert risk.envelope_dim(two) == "a" and risk.envelope_dim(_grid([[0] * 4] * 3)) == "speed_m_s"

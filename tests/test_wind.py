@@ -54,3 +54,13 @@ def test_ramp_slope_is_right_continuous_at_its_corners_and_shear_clamps_below_1_
     ws = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0, shear_exponent=0.2, ref_height_m=100.0)
     got = wind.velocity(ws, 5.0, jnp.array([0.3, 1.5]))[:, 0]
     np.testing.assert_allclose(got, [-10.0 * 0.01**0.2, -10.0 * 0.015**0.2], rtol=1e-14)
+
+
+def test_the_steady_time_is_after_the_ramp_and_any_exponent_shears():
+    w = bj.WindParams(speed_m_s=8.0, vertical_m_s=-3.0, start_s=2.0, ramp_s=4.0)
+    t = float(wind.steady_time_s(w))
+    assert t > 6.0  # the steady solves evaluate the wind after the ramp ...
+    np.testing.assert_array_equal(np.asarray(wind.velocity(w, t, 500.0)), [-8.0, -3.0])  # ... at full strength
+    np.testing.assert_array_equal(np.asarray(wind.acceleration(w, t, 500.0)), [0.0, 0.0])
+    linear = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0, shear_exponent=1.0, ref_height_m=100.0)
+    np.testing.assert_allclose(wind.velocity(linear, 5.0, jnp.array([50.0]))[:, 0], [-5.0], rtol=1e-14)

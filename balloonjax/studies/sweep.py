@@ -252,9 +252,9 @@ MAX_AUTO_CHUNK = (
 
 
 # compile phase of a sweep's runner on 2 CPU cores (benchmarks/FIRST_RUN.md, the quick sweep, n = 10):
-# XLA compilation the first time; tracing and a cache hit once the persistent cache holds it
-COMPILE_FIRST_S = 18.0
-COMPILE_CACHED_S = 8.0
+# tracing and XLA compilation the first time; loading the exported program and a cache hit after
+COMPILE_FIRST_S = 15.0
+COMPILE_CACHED_S = 1.0
 
 
 def estimate(spec: SweepSpec, size: int, n_devices: int = 1) -> tuple[float, float]:
