@@ -111,6 +111,7 @@ CASES = [
     (("risk", "breaking_load"), 1.0, ["risk.breaking_load", "did you mean 'breaking_load_n'"]),
     (("risk", "caution_fraction"), 1.5, ["risk.caution_fraction", "<= 1"]),
     (("risk", "min_clearance_m"), 1000.0, ["risk.min_clearance_m", "below the windless knot height 1000.0 m"]),
+    (("integration", "output_dt_s"), 0.0137, ["integration.output_dt_s", "whole multiple of the RK4 step"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
     (
         ("output", "history_scenarios"),
@@ -210,7 +211,11 @@ valid = st.fixed_dictionaries(
     {
         "system": st.fixed_dictionaries({"preset": st.just("full"), "segments": st.integers(2, 30)}),
         "integration": st.fixed_dictionaries(
-            {"dt_s": st.floats(1e-4, 2e-3), "duration_s": st.floats(60.0, 900.0), "output_dt_s": st.floats(0.1, 5.0)}
+            {
+                "dt_s": st.sampled_from([1e-4, 2e-4, 5e-4, 1e-3, 2e-3]),
+                "duration_s": st.floats(60.0, 900.0),
+                "output_dt_s": st.sampled_from([0.1, 0.2, 0.5, 1.0, 2.0, 5.0]),  # whole multiples of every dt
+            }
         ),
         "wind": st.fixed_dictionaries(
             {

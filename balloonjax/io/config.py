@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from balloonjax.errors import ConfigError
+from balloonjax.errors import ConfigError, SimulationError
 from balloonjax.model import cable as C
 from balloonjax.model import params as P
 from balloonjax.model.constants import G_M_S2
@@ -341,7 +341,10 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if duration / dt > 5e7:
         src.fail("integration.duration_s", duration, f"{duration / dt:.3g} steps of dt_s: must be <= 5e7")
     unroll = _integer(src, "integration.unroll", it.get("unroll", 1), 1)
-    sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll)
+    try:  # SimConfig holds the rules between its fields (a whole number of steps per frame)
+        sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll)
+    except SimulationError as e:
+        src.fail("integration.output_dt_s", out_dt, str(e).split(": ", 1)[1])
 
     w = data.get("wind", {})
     wind = _wind_fixed(src, w)
