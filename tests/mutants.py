@@ -34,7 +34,7 @@ M = [
         "balloonjax/model/balloon.py",
         "added = aero.added_mass(b) if opts.added_mass else jnp.zeros(3)",
         "added = jnp.zeros(3)",
-        ["tests/test_oscillation.py"],
+        ["tests/test_balloon.py"],
     ),
     (
         "lift sign flipped",

@@ -209,7 +209,8 @@ axis = st.one_of(
 )
 valid = st.fixed_dictionaries(
     {
-        "system": st.fixed_dictionaries({"preset": st.just("full"), "segments": st.integers(2, 30)}),
+        # three cable sizes: each new one compiles the windless solve once (~0.5 s)
+        "system": st.fixed_dictionaries({"preset": st.just("full"), "segments": st.sampled_from([4, 10, 20])}),
         "integration": st.fixed_dictionaries(
             {
                 "dt_s": st.sampled_from([1e-4, 2e-4, 5e-4, 1e-3, 2e-3]),

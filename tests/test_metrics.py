@@ -57,6 +57,7 @@ def _at(ds, speed, vertical):
     return {k: float(v) for k, v in cell.data_vars.items() if v.ndim == 0}
 
 
+@pytest.mark.slow  # 16 runs of 900 s: the settled sweep takes about half a minute
 @pytest.mark.parametrize("wind", sorted(GOLDEN), ids=lambda w: f"{w[0]:g}/{w[1]:g}")
 def test_steady_metrics_are_the_independent_steady_state(settled, wind):
     m, ref = _at(settled, *wind), GOLDEN[wind]
@@ -83,6 +84,7 @@ def test_steady_metrics_are_the_independent_steady_state(settled, wind):
     assert (m["pivot_switch"], m["any_slack"], m["ground_contact"]) == (0.0, 0.0, 0.0)  # reference: pivot P
 
 
+@pytest.mark.slow
 def test_windless_metrics_are_the_closed_form(settled):
     m = _at(settled, 0.0, 0.0)
     c = config.parse(SETTLED, "known.toml").sweep.params.cable
@@ -109,6 +111,7 @@ def test_windless_metrics_are_the_closed_form(settled):
     assert int(settled["risk_class"].sel(speed_m_s=0.0, vertical_m_s=0.0).squeeze()) == risk.SAFE
 
 
+@pytest.mark.slow
 def test_a_strong_downdraft_switches_the_pivot_to_p1(settled):
     # reference: P up to 8.7 m/s, P1 from 8.8 m/s; the pivot metric records any use during the run
     assert _at(settled, 0.0, -10.0)["pivot_switch"] == 1.0

@@ -67,6 +67,7 @@ def swings():
     return {"5m30": s5, "10m30": s10, "10m20": s10_20}
 
 
+@pytest.mark.slow  # 60 s records at the reference's step: about a minute (the default suite's budget)
 @pytest.mark.parametrize("case", sorted(REF))
 def test_periods_match_the_independent_simulator(swings, case):
     ref, got = REF[case], swings[case]
@@ -80,6 +81,7 @@ def test_periods_match_the_independent_simulator(swings, case):
     assert got["mean_tension_n"] == pytest.approx(34.5, rel=0.1)
 
 
+@pytest.mark.slow
 def test_trends_of_section_3_1(swings):
     five, ten30, ten20 = swings["5m30"], swings["10m30"], swings["10m20"]
     assert ten30["pitch_lines"][0][0] > five["pitch_lines"][0][0]  # longer cable, longer period

@@ -71,6 +71,7 @@ def test_simulate_unchanged():
         _close(h[k], want, k)
 
 
+@pytest.mark.slow  # the sensitivity command's values are checked against central differences by default
 def test_sensitivity_unchanged():
     s = BEFORE["sensitivity"]
     cfg = api.load(ROOT / "sweeps" / "sensitivity.toml")

@@ -124,6 +124,7 @@ def test_closed_form_massless_cable_balloon_alone():
     np.testing.assert_allclose(out["jacobian"][0], [cd0 * qs**2 / t, (n + cl0 * qs) * qs / t], rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_gradients_finite_over_a_grid_or_flagged(full10):
     speeds = [0.0, 4.0, 10.0, 20.0, 8.0, 6.0, np.nan]
     verts = [0.0, 0.0, 0.0, 0.0, 4.0, -4.0, 0.0]

@@ -127,6 +127,7 @@ DESIGN = {
 }
 
 
+@pytest.mark.slow  # about a minute; test_cli's design sweep covers the command in the default suite
 def test_design_axes_equal_single_runs_with_those_parameters():
     # design variants change the windless start state too: each scenario starts from its own
     spec = config.parse(DESIGN, "design.toml").sweep
