@@ -150,9 +150,11 @@ class ChunkStore:
         buf = _io.BytesIO()
         np.savez(buf, **arrays)
         data = buf.getvalue()
-        atomic_write_bytes(self.path(i), data)  # the chunk first: a checksum never names a missing file
+        # the checksum first, then the chunk: a process killed between the two leaves a checksum
+        # without its file (the chunk is simply computed again), never a finished chunk without one
         self.sums[f"{i:05d}"] = hashlib.sha256(data).hexdigest()
         self._write_manifest()
+        atomic_write_bytes(self.path(i), data)
 
     def load(self, i: int) -> dict[str, np.ndarray]:
         data = self._verified.pop(i, None)
