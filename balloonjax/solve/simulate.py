@@ -258,7 +258,7 @@ def run(
     check_step(p, cfg)
     if y0 is not None:
         check_float64(y0)
-    start = _polish_jit(p) if y0 is None else y0
+    start = windless_start(p) if y0 is None else y0
     n = segments(cfg)
     part = dataclasses.replace(cfg, duration_s=cfg.n_saves // n * cfg.save_every * cfg.dt_s)
     span_s = part.n_steps * cfg.dt_s
@@ -293,7 +293,9 @@ def run(
     return out
 
 
-_polish_jit = jax.jit(equilibrium.polished_windless_state)
+# the start of every run: one compiled Newton polish (kept by the persistent compilation cache), not
+# hundreds of eager dispatches; shared by run() and the sweep's runner
+windless_start = jax.jit(equilibrium.polished_windless_state)
 
 
 def _segment(p, cfg, y, acc, t0, reference):

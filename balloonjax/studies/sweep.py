@@ -211,10 +211,6 @@ def scenario_metrics(spec: SweepSpec, y0: dynamics.State | None, values):
     return metrics, history, dynamics.node_positions(p, y_final)
 
 
-# one compiled Newton polish (kept by the persistent compilation cache), not hundreds of eager dispatches
-_windless_start = jax.jit(equilibrium.polished_windless_state)
-
-
 def batched_runner(spec: SweepSpec, devices=None, block: int | None = None):
     """``jit(vmap(scenario_metrics))`` over one array per axis, split over ``devices`` and vmapped ``block``
     scenarios at a time on each (default: cache-sized on CPU, :func:`~balloonjax.solve.devices.blocked_vmap`).
@@ -222,7 +218,7 @@ def batched_runner(spec: SweepSpec, devices=None, block: int | None = None):
     When design axes change the start state, the runner takes the batched start states as a last
     argument (:func:`start_states`)."""
     if spec.shares_start_state:
-        y0 = _windless_start(spec.params)
+        y0 = sm.windless_start(spec.params)
         return jax.jit(blocked_vmap(lambda *values: scenario_metrics(spec, y0, values), devices, block))
     return jax.jit(blocked_vmap(lambda *args: scenario_metrics(spec, args[-1], args[:-1]), devices, block))
 
