@@ -260,16 +260,30 @@ def _seconds(s: float) -> str:
     return f"{s:.0f} s" if s < 90 else f"{s / 60:.1f} min"
 
 
+def _prefetch(module: str):
+    """Import ``module`` on a thread while the caller goes on (its Python runs while compiled code
+    runs in XLA; a cached rerun of the quick sweep starts ~0.5 s sooner); returns a function that
+    waits for the import and gives the module (or raises the import's error)."""
+    import importlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1)
+    future = pool.submit(importlib.import_module, module)
+    pool.shutdown(wait=False)
+    return future.result
+
+
 def _cmd_sweep(args) -> int:
     import jax
 
     from balloonjax import api
-    from balloonjax.io import files, report
+    from balloonjax.io import files
     from balloonjax.io.programs import ProgramCache
     from balloonjax.solve import devices
     from balloonjax.studies import risk, sweep
 
     cfg = api.load(args.config)
+    report = _prefetch("balloonjax.io.report")  # matplotlib loads while the sweep computes
     spec = cfg.sweep
     if cfg.sensitivity is not None:
         print(
@@ -312,7 +326,7 @@ def _cmd_sweep(args) -> int:
     bar.close()
     wall = time.perf_counter() - t0
     ds.attrs["wall_time_s"] = wall
-    report.write_sweep(cfg, ds, out)
+    report().write_sweep(cfg, ds, out)
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
     print(f"done in {wall:.1f} s ({spec.n_scenarios / wall:.2f} scenarios/s): {counts}; see {out / 'summary.md'}")
     return 0

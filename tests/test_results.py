@@ -142,7 +142,7 @@ def test_plots_keep_legends_off_the_axes_and_show_the_worst_scenario(written, tm
     figures = {}
 
     def keep(fig, path):  # capture each figure instead of writing it
-        fig.canvas.draw()
+        fig.draw_without_rendering()  # lays out as savefig does
         figures[path.name] = fig
         return path
 

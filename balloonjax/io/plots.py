@@ -5,13 +5,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.patches  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import matplotlib.ticker  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.colors
+import matplotlib.patches
+import matplotlib.ticker
+import numpy as np
+from matplotlib.figure import Figure
 
 # Figure 10 panels: F, theta, omega, X, Y, and both wind components (top to bottom)
 HISTORY_PANELS = (
@@ -26,11 +24,17 @@ HISTORY_PANELS = (
 MAX_ANNOTATED_CELLS = 144  # heatmaps print each cell's value up to this many cells
 
 
+def _subplots(*grid, figsize, **kw):
+    """A figure with a constrained layout and its axes; a bare Figure (no pyplot): nothing is
+    shown and nothing has to be closed, and the png is drawn by Agg."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(*grid, **kw)
+
+
 def _save(fig, path: Path) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.savefig(tmp, dpi=110)  # every figure has a constrained layout: no second "tight" draw
-    plt.close(fig)
     tmp.replace(path)
     return path
 
@@ -61,7 +65,7 @@ def time_histories(
     """Stacked panels as the paper's Figure 10 (plus the vertical wind), one line per (label, history)
     run; ``limits`` {history key: value in the panel's unit} drawn as dashed red lines; the legend
     below the last panel."""
-    fig, axes = plt.subplots(len(HISTORY_PANELS), 1, figsize=(8, 12), sharex=True, layout="constrained")
+    fig, axes = _subplots(len(HISTORY_PANELS), 1, figsize=(8, 12), sharex=True)
     for label, h in runs:
         for ax, (key, ylabel, scale) in zip(axes, HISTORY_PANELS, strict=True):
             ax.plot(h["time_s"], np.asarray(h[key]) * scale, lw=1.0, label=label)
@@ -98,7 +102,7 @@ def heatmap(
     """2-D map of a metric over two grid axes (values shape (len(y), len(x))). Small grids print each
     cell's value (or class); ``limit`` is marked on the colour bar (or named, when outside the colour
     range) and cells at or beyond it are outlined in red."""
-    fig, ax = plt.subplots(figsize=(7, 4.8), layout="constrained")
+    fig, ax = _subplots(figsize=(7, 4.8))
     xs, ys = np.arange(len(x)), np.arange(len(y))
     if categorical is not None:
         palette = ["#1a9850", "#fdd835", "#d73027", "#9e9e9e", "#5e35b1", "#00acc1"]
@@ -138,7 +142,7 @@ def heatmap(
 def cable_profiles(profiles: Sequence[tuple[str, np.ndarray]], path: Path, title: str = "") -> Path:
     """Final cable shapes ((n, 2) rows of x downwind, height [m]) as the paper's Figures 13 and 15; the x
     axis spans the shapes (not equal scales: a 1 km cable leans by tens of metres), the legend below."""
-    fig, ax = plt.subplots(figsize=(8, 6), layout="constrained")
+    fig, ax = _subplots(figsize=(8, 6))
     for label, pos in profiles:
         ax.plot(pos[:, 0], pos[:, 1], marker=".", ms=3, lw=1.2, label=label)
     ax.axhline(0.0, color="k", lw=0.8)
@@ -157,7 +161,7 @@ def tornado(
 ) -> Path:
     """One bar chart per output ({output: {parameter: value}}), bars sorted by |value|, coloured by sign
     with a legend; values with |v| <= ``zero`` are dropped from the bars and named in a note."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 5), layout="constrained", squeeze=False)
+    fig, axes = _subplots(1, len(panels), figsize=(4.2 * len(panels), 5), squeeze=False)
     dropped = set()
     colours = {True: "tab:red", False: "tab:blue"}
     for ax, (output, values) in zip(axes[0], panels.items(), strict=True):
@@ -183,7 +187,7 @@ def curves(
     x: np.ndarray, series: Mapping[str, np.ndarray], path: Path, *, xlabel: str, ylabel: str, title: str
 ) -> Path:
     """Several labelled lines over one axis."""
-    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    fig, ax = _subplots(figsize=(8, 4.5))
     for label, y in series.items():
         ax.plot(x, y, marker="o", ms=3, label=label)
     ax.set_xlabel(xlabel)

@@ -10,7 +10,6 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 
 from balloonjax.model import balloon, cable, dynamics, wind
 from balloonjax.model.constants import G_M_S2
@@ -43,6 +42,7 @@ def windless_tensions_n(p: Params) -> jnp.ndarray:
     return top - below * m * G_M_S2
 
 
+@jax.jit  # one small program instead of ~20 eager ops (the config checks it on every load)
 def windless_heights_m(p: Params) -> jnp.ndarray:
     """Node distances from the winch along the straight windless cable, nodes 1..n: cumulative
     stretched lengths l_u (1 + T_j / EA) [m]."""
@@ -102,6 +102,16 @@ def relative_residual(p: Params, y: dynamics.State, t=None) -> jnp.ndarray:
     return jnp.max(jnp.abs(r / scale)) / net_lift_n(p.balloon)
 
 
+def _root(fn, guess, args, max_steps: int):
+    """Newton's root of ``fn(z, args)`` from ``guess`` (optimistix; not thrown on non-convergence:
+    callers check the residual). optimistix is imported here, not with the module: a rerun whose
+    programs come from the cache never traces a solve, and the import costs ~0.4 s of its start."""
+    import optimistix as optx
+
+    newton = optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL)
+    return optx.root_find(fn, newton, guess, args=args, max_steps=max_steps, throw=False).value
+
+
 def _newton(p: Params, guess: dynamics.State, max_steps: int) -> dynamics.State:
     n_free = p.cable.n_segments - 1
     t = wind.steady_time_s(p.wind)
@@ -109,10 +119,7 @@ def _newton(p: Params, guess: dynamics.State, max_steps: int) -> dynamics.State:
     def fn(z, params):
         return force_residual(dynamics.prepare(params), unpack(z, n_free), t)
 
-    sol = optx.root_find(
-        fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), pack(guess), args=p, max_steps=max_steps, throw=False
-    )
-    return unpack(sol.value, n_free)
+    return unpack(_root(fn, pack(guess), p, max_steps), n_free)
 
 
 def _scaled_wind(p: Params, fraction) -> Params:
@@ -175,8 +182,7 @@ def cable_under_top_force(c: CableParams, top_force_n, *, max_steps: int = 100) 
         top = knot + f - jnp.array([0.0, 0.5 * cable.node_mass_kg(c) * G_M_S2])
         return jnp.concatenate([inner.ravel(), top])
 
-    sol = optx.root_find(fn, optx.Newton(rtol=NEWTON_TOL, atol=NEWTON_TOL), guess, max_steps=max_steps, throw=False)
-    return jnp.concatenate([jnp.zeros((1, 2)), sol.value.reshape(n, 2)])
+    return jnp.concatenate([jnp.zeros((1, 2)), _root(fn, guess, None, max_steps).reshape(n, 2)])
 
 
 def irvine_top_position_m(c: CableParams, top_force_n) -> jnp.ndarray:
