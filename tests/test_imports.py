@@ -21,6 +21,7 @@ RANK = {
     "model.constants": 0,
     "model.kernels": 0,
     "model.params": 1,
+    "model.turbulence": 1,
     "model.aero": 2,
     "model.wind": 2,
     "model.cable": 3,

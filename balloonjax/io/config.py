@@ -20,6 +20,7 @@ import numpy as np
 from balloonjax.errors import ConfigError, SimulationError
 from balloonjax.model import cable as C
 from balloonjax.model import params as P
+from balloonjax.model import turbulence
 from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
 from balloonjax.solve.equilibrium import windless_heights_m
@@ -51,7 +52,18 @@ class SweepConfig:
 _SECTIONS = {
     "system": {"preset", "segments", "knot_height_m", "balloon", "cable", "aero", "options"},
     "integration": {"dt_s", "duration_s", "output_dt_s", "unroll"},
-    "wind": {"speed_m_s", "ramp_s", "ramp_rate_m_s2", "vertical_m_s", "start_s", "smooth_ramp", "shear_exponent"},
+    "wind": {
+        "kind",
+        "speed_m_s",
+        "ramp_s",
+        "ramp_rate_m_s2",
+        "vertical_m_s",
+        "start_s",
+        "smooth_ramp",
+        "shear_exponent",
+        "gust",
+        "turbulence",
+    },
     "axes": None,  # any "section.field" path, checked against the parameters
     "metrics": {"steady_window_s", "settle_band"},
     "risk": {f.name for f in dataclasses.fields(RiskLimits)},
@@ -208,6 +220,108 @@ def _wind_fixed(src: _Src, w: dict) -> dict:
     }
 
 
+WIND_KINDS = ("ramp", "1-cosine", "iec-eog", "turbulence")  # [wind] kind: the mean ramp plus these
+_GUST_KEYS = {  # [wind.gust] key -> (WindParams field, lower bound, strict)
+    "speed_m_s": ("gust_speed_m_s", None, False),
+    "vertical_m_s": ("gust_vertical_m_s", None, False),
+    "start_s": ("gust_start_s", 0.0, False),
+    "duration_s": ("gust_duration_s", 0.0, True),
+    "length_m": ("gust_length_m", 0.0, True),
+}
+_TURBULENCE_KEYS = {  # [wind.turbulence] numeric key -> (WindParams field, lower bound, strict)
+    "intensity": ("turbulence_intensity", 0.0, False),
+    "vertical_intensity": ("vertical_intensity", 0.0, False),
+    "length_u_m": ("length_u_m", 0.0, True),
+    "length_w_m": ("length_w_m", 0.0, True),
+    "coherence_decay": ("coherence_decay", 0.0, True),
+    "coherence_length_m": ("coherence_length_m", 0.0, True),
+    "top_m": ("turbulence_top_m", 0.0, True),
+    "seed": ("turbulence_seed", 0.0, False),
+}
+_GUST_FIELDS = {v[0] for v in _GUST_KEYS.values()}
+_TURBULENCE_FIELDS = {v[0] for v in _TURBULENCE_KEYS.values()} - {"turbulence_top_m"}
+SEED_PATH = "wind.turbulence_seed"
+
+
+def _choice(src: _Src, key: str, v: Any, allowed: tuple[str, ...]) -> str:
+    if v not in allowed:
+        close = difflib.get_close_matches(str(v), allowed, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        src.fail(key, v, f"must be one of {', '.join(allowed)}{hint}")
+    return v
+
+
+def _wind_kinds(src: _Src, w: dict, p: P.Params, sim: SimConfig, knot_m: float) -> tuple[dict, Axis | None]:
+    """[wind] kind (combinable: "ramp" always, one gust shape, "turbulence") and the [wind.gust] and
+    [wind.turbulence] tables (docs/model.md §15) -> WindParams fields, and the seed axis when
+    [wind.turbulence] seeds = N (seeds 0..N-1, the last dimension)."""
+    kinds = w.get("kind", "ramp")
+    kinds = [kinds] if isinstance(kinds, str) else kinds
+    if not isinstance(kinds, list) or not kinds:
+        src.fail("wind.kind", kinds, f"must be a kind or a list of kinds ({', '.join(WIND_KINDS)})")
+    for i, k in enumerate(kinds):
+        _choice(src, f"wind.kind[{i}]", k, WIND_KINDS)
+    gusts = [k for k in kinds if k in P.GUSTS]
+    if len(gusts) > 1:
+        src.fail("wind.kind", kinds, "one gust shape at a time (1-cosine or iec-eog)")
+    out: dict[str, Any] = {"gust": gusts[0] if gusts else "none"}
+    for table, on in (("gust", bool(gusts)), ("turbulence", "turbulence" in kinds)):
+        t = w.get(table, {})
+        if not isinstance(t, dict):
+            src.fail(f"wind.{table}", t, "must be a table ([wind." + table + "])")
+        if t and not on:
+            need = "1-cosine or iec-eog" if table == "gust" else "turbulence"
+            src.fail(f"wind.{table}", t, f"given, but wind.kind {kinds} has no {need}: add it to wind.kind")
+    g = w.get("gust", {})
+    _check_keys(src, g, set(_GUST_KEYS), "wind.gust.")
+    if "duration_s" in g and "length_m" in g:
+        src.fail("wind.gust.length_m", g["length_m"], "give either duration_s or length_m, not both")
+    for key, (field, lo, strict) in _GUST_KEYS.items():
+        if key in g:
+            out[field] = _number(src, f"wind.gust.{key}", g[key], minimum=lo, strict=strict)
+    if gusts and out.get("gust_start_s", P.WindParams.gust_start_s) >= sim.duration_s:
+        src.fail("wind.gust.start_s", out.get("gust_start_s", P.WindParams.gust_start_s), "must be < duration_s")
+    if "turbulence" not in kinds:
+        return out, None
+    t = w.get("turbulence", {})
+    _check_keys(src, t, {*_TURBULENCE_KEYS, "spectrum", "coherence", "heights", "dt_s", "seeds"}, "wind.turbulence.")
+    spectrum = _choice(src, "wind.turbulence.spectrum", t.get("spectrum", "dryden"), turbulence.SPECTRA)
+    out["turbulence"] = spectrum
+    out["coherence"] = _choice(src, "wind.turbulence.coherence", t.get("coherence", "iec"), turbulence.COHERENCES)
+    out["turbulence_heights"] = _integer(src, "wind.turbulence.heights", t.get("heights", 11), 2)
+    grid = _number(src, "wind.turbulence.dt_s", t.get("dt_s", P.WindParams.turbulence_dt_s), minimum=0, strict=True)
+    out["turbulence_dt_s"] = grid
+    if "intensity" not in t:
+        src.fail("wind.turbulence.intensity", None, "missing: sigma_u / mean speed (e.g. 0.1)")
+    length_u, length_w, ratio = turbulence.mil_hdbk_1797(knot_m, spectrum)  # defaults at the knot height
+    defaults = {"length_u_m": length_u, "length_w_m": length_w, "top_m": knot_m + p.balloon.length_m}
+    for key, (field, lo, strict) in _TURBULENCE_KEYS.items():
+        if key in t:
+            out[field] = _number(src, f"wind.turbulence.{key}", t[key], minimum=lo, strict=strict)
+        elif key in defaults:
+            out[field] = defaults[key]
+    for key in ("intensity", "vertical_intensity"):
+        if key in t:
+            _number(src, f"wind.turbulence.{key}", t[key], maximum=1.0)
+    out.setdefault("vertical_intensity", ratio * out["turbulence_intensity"])
+    if out["turbulence_top_m"] < knot_m:
+        src.fail(
+            "wind.turbulence.top_m",
+            out["turbulence_top_m"],
+            f"the field's heights must cover the cable: must be >= the windless knot height {knot_m:.1f} m",
+        )
+    problem = turbulence.step_problem(P.WindParams(**{k: out[k] for k in ("turbulence", "turbulence_dt_s")}), sim.dt_s)
+    if problem:
+        src.fail("wind.turbulence.dt_s", grid, problem)
+    seed_axis = None
+    if "seeds" in t:
+        if "seed" in t:
+            src.fail("wind.turbulence.seeds", t["seeds"], "give either seed (one) or seeds (a count), not both")
+        n = _integer(src, "wind.turbulence.seeds", t["seeds"], 1)
+        seed_axis = Axis(SEED_PATH, tuple(float(k) for k in range(n)))
+    return out, seed_axis
+
+
 # the [wind] keys that were the grid before [axes] existed: (key, path, lower bound, strict)
 _WIND_AXES = (
     ("speed_m_s", "wind.speed_m_s", 0.0, False),
@@ -350,6 +464,9 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     wind = _wind_fixed(src, w)
     if wind["start_s"] >= duration:
         src.fail("wind.start_s", wind["start_s"], f"must be < integration.duration_s = {duration:g}")
+    h0 = float(windless_heights_m(p)[-1])
+    kinds, seed_axis = _wind_kinds(src, w, p, sim, h0)
+    wind.update(kinds)
     if "axes" in data:
         axes, fixed = _grid_axes(src, data["axes"], w, p)
         wind.update({k: v for k, v in fixed.items() if k != "ramp_rate_m_s2"})
@@ -358,6 +475,16 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
             wind["ramp_s"] = amp / fixed["ramp_rate_m_s2"] if amp > 0 else 1.0
     else:
         axes = _legacy_axes(src, w)
+    for a in axes:
+        off = (a.path[5:] in _GUST_FIELDS and wind["gust"] == "none") or (
+            a.path[5:] in _TURBULENCE_FIELDS and "turbulence" not in wind
+        )
+        if a.path.startswith("wind.") and off:
+            src.fail(f'axes."{a.path}"', list(a.values), "sweeps a gust or turbulence field: add its kind to wind.kind")
+    if seed_axis is not None:
+        if SEED_PATH in {a.path for a in axes}:
+            src.fail("wind.turbulence.seeds", seed_axis.values[-1] + 1, f'also given as the axis "{SEED_PATH}"')
+        axes = (*axes, seed_axis)
     try:
         p = p.replace(wind=dataclasses.replace(p.wind, **wind))
     except P.ParameterError as e:
@@ -389,7 +516,6 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     risk = RiskLimits(
         **{k: _number(src, f"risk.{k}", r.get(k, getattr(RiskLimits, k)), **b) for k, b in bounds.items()}
     )
-    h0 = float(windless_heights_m(p)[-1])
     if risk.min_clearance_m >= h0:
         src.fail(
             "risk.min_clearance_m",

@@ -10,7 +10,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from balloonjax.model import aero, balloon, cable, kernels, wind
+from balloonjax.model import aero, balloon, cable, kernels, turbulence, wind
 from balloonjax.model.constants import G_M_S2
 from balloonjax.model.params import Params, buoyancy_n
 from balloonjax.model.tree import Array, pytree
@@ -63,11 +63,13 @@ class Model:
 
     params: Params
     mass: balloon.MassProperties
+    field: turbulence.Field | None = None
 
 
-def prepare(p: Params) -> Model:
-    """Compute the constant mass properties once (traceable: gradients flow through it)."""
-    return Model(params=p, mass=balloon.mass_properties(p.balloon, p.cable, p.options))
+def prepare(p: Params, field: turbulence.Field | None = None) -> Model:
+    """Compute the constant mass properties once (traceable: gradients flow through it); ``field``:
+    the scenario's sampled turbulence (:func:`turbulence.realize`), None for the mean wind."""
+    return Model(params=p, mass=balloon.mass_properties(p.balloon, p.cable, p.options), field=field)
 
 
 def _last_free_node(y: State):
@@ -95,7 +97,7 @@ def _knot_kinematics(p: Params, y: State, rot: balloon.Rotation):
     return (kx, ky), (y.pos_m[0] + dx, y.pos_m[1] + dy), (vkx, vky), pivot, beta
 
 
-def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: balloon.Rotation):
+def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: balloon.Rotation, gusts=None):
     """Body-axis (du/dt, dv/dt, domega/dt) from the docs/model.md §2 mass-matrix form of eq 30.
 
     f_cable: inertial (x, y) cable force at the knot; knot_body: (K_x, K_y). Also returns the
@@ -103,8 +105,8 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
     """
     p, mp = m.params, m.mass
     b, w = p.balloon, p.wind
-    wx, wy = wind.components(w, t, y.pos_m[1])
-    awx, awy = wind.components(w, t, y.pos_m[1], rate=True)
+    wx, wy = wind.components(w, t, y.pos_m[1], gusts=gusts)
+    awx, awy = wind.components(w, t, y.pos_m[1], rate=True, gusts=gusts)
     wbx, wby = rot.to_body(wx, wy)
     awbx, awby = rot.to_body(awx, awy)
     u, v, om = y.vel_body_m_s[0], y.vel_body_m_s[1], y.rate_rad_s
@@ -126,14 +128,14 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
     return acc, (wx, wy)
 
 
-def _cable_loads(p: Params, t, pos, vel):
+def _cable_loads(p: Params, t, pos, vel, gusts=None):
     """Tension [N], pull T e and aero force (x, y) per segment [N] for nodes pos, vel ((x, y), one row
     each: winch, free nodes, knot, ghost nodes)."""
     c = p.cable
     length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
     ex, ey = kernels.materialize(ex, ey)  # the square root is a kernel of its own already (XLA keeps it apart)
     tension = kernels.materialize(cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension))
-    wx, wy = wind.components(p.wind, t, 0.5 * (pos[1][1:] + pos[1][:-1]))
+    wx, wy = wind.components(p.wind, t, 0.5 * (pos[1][1:] + pos[1][:-1]), gusts=gusts)
     f_aero = kernels.materialize(*cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey))
     return tension, (tension * ex, tension * ey), f_aero
 
@@ -167,12 +169,13 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
 
     pos = (full(y.node_pos_m[0], x_k[0]), full(y.node_pos_m[1], x_k[1]))
     vel = (full(y.node_vel_m_s[0], v_k[0]), full(y.node_vel_m_s[1], v_k[1]))
-    tension, pull, f_aero = _cable_loads(p, t, pos, vel)
+    gusts = turbulence.column(m.field, t)  # the turbulence at t, sampled once for hull and cable
+    tension, pull, f_aero = _cable_loads(p, t, pos, vel, gusts)
     ax, ay = cable.node_accelerations(c, *pull, *f_aero)
     ax, ay = ax[: n - 1], ay[: n - 1]  # free nodes 1..n-1 (drops the knot and the ghosts)
     tension, pull, f_aero = tension[:n], (pull[0][:n], pull[1][:n]), (f_aero[0][:n], f_aero[1][:n])
     f_knot = cable.knot_force_n(*pull, *f_aero)
-    (du, dv, dom), w_i = _balloon_accelerations(m, y, t, f_knot, knot_body, rot)
+    (du, dv, dom), w_i = _balloon_accelerations(m, y, t, f_knot, knot_body, rot, gusts)
     dy = State(
         pos_m=jnp.stack(rot.to_inertial(y.vel_body_m_s[0], y.vel_body_m_s[1])),
         pitch_rad=y.rate_rad_s,

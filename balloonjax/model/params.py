@@ -209,13 +209,26 @@ class AeroParams:
             _check(n, f, getattr(self, f), lambda x: np.ones_like(x, bool), "finite")
 
 
-@pytree(meta=("smooth_ramp",))
+GUSTS = ("none", "1-cosine", "iec-eog")  # discrete gust shapes (docs/model.md §15)
+TURBULENCE = ("none", "dryden", "von-karman")
+COHERENCES = ("frozen", "davenport", "iec")
+
+
+@pytree(meta=("smooth_ramp", "gust", "turbulence", "coherence", "turbulence_heights", "turbulence_dt_s"))
 class WindParams:
-    """One wind scenario (docs/model.md §10): W(t) = (-speed r(t), vertical r(t)), x upwind.
+    """One wind scenario (docs/model.md §10, §15): a mean wind ramped in, a discrete gust and
+    turbulence on top; x upwind, so the mean is W(t) = (-speed r(t) s(y), vertical r(t)).
 
     speed_m_s >= 0 blows toward -x (downwind); vertical_m_s > 0 updraft, < 0 downdraft.
     r(t) = clip((t - start_s)/ramp_s, 0, 1), or a C1 smoothstep when ``smooth_ramp``.
-    ``shear_exponent`` > 0 gives W_x(y) = W_x (max(y, 1)/ref_height_m)^p (0: uniform, the paper).
+    ``shear_exponent`` > 0 gives s(y) = (max(y, 1)/ref_height_m)^p (0: uniform, the paper).
+    ``gust`` ("1-cosine" or IEC's "iec-eog") adds gust_speed_m_s (downwind) and gust_vertical_m_s (up)
+    times its shape over [gust_start_s, + duration], the duration gust_length_m / speed when that is
+    > 0, else gust_duration_s; uniform in height. ``turbulence`` ("dryden" or "von-karman") adds a
+    field of intensities sigma_u / speed, sigma_w / speed and length scales length_u_m, length_w_m,
+    drawn from ``turbulence_seed``, coherent over ``turbulence_heights`` heights up to
+    turbulence_top_m by ``coherence`` (coherence_decay, coherence_length_m), on a time grid of
+    ``turbulence_dt_s``; it ramps in with r(t).
     """
 
     speed_m_s: ArrayLike = 0.0
@@ -224,18 +237,50 @@ class WindParams:
     ramp_s: ArrayLike = 10.0
     shear_exponent: ArrayLike = 0.0
     ref_height_m: ArrayLike = 1000.0
+    gust_speed_m_s: ArrayLike = 0.0
+    gust_vertical_m_s: ArrayLike = 0.0
+    gust_start_s: ArrayLike = 30.0
+    gust_duration_s: ArrayLike = 10.5  # IEC 61400-1's EOG period
+    gust_length_m: ArrayLike = 0.0
+    turbulence_intensity: ArrayLike = 0.0
+    vertical_intensity: ArrayLike = 0.0
+    length_u_m: ArrayLike = 533.4  # MIL-HDBK-1797 Dryden from 2000 ft: 1750 ft
+    length_w_m: ArrayLike = 533.4
+    turbulence_seed: ArrayLike = 0.0
+    turbulence_top_m: ArrayLike = 1200.0
+    coherence_decay: ArrayLike = 12.0  # IEC 61400-1: a = 12
+    coherence_length_m: ArrayLike = 340.2  # IEC 61400-1: L_c = 8.1 x 42 m
     smooth_ramp: bool = False
+    gust: str = "none"
+    turbulence: str = "none"
+    coherence: str = "iec"
+    turbulence_heights: int = 11
+    turbulence_dt_s: float = 0.1
 
     def __post_init__(self):
         n = "WindParams"
         top = f"<= {MAX_WIND_M_S:g} m/s, the model's range (balloonjax.model.constants.MAX_WIND_M_S)"
         _check(n, "speed_m_s", self.speed_m_s, _nonneg, ">= 0 (direction is fixed: toward -x)")
         _check(n, "speed_m_s", self.speed_m_s, lambda x: x <= MAX_WIND_M_S, top)
-        _check(n, "vertical_m_s", self.vertical_m_s, lambda x: np.abs(x) <= MAX_WIND_M_S, f"in magnitude {top}")
-        _check(n, "start_s", self.start_s, _nonneg, ">= 0")
-        _check(n, "ramp_s", self.ramp_s, _positive, "> 0")
-        _check(n, "shear_exponent", self.shear_exponent, _nonneg, ">= 0")
-        _check(n, "ref_height_m", self.ref_height_m, _positive, "> 0")
+        for f in ("vertical_m_s", "gust_speed_m_s", "gust_vertical_m_s"):
+            _check(n, f, getattr(self, f), lambda x: np.abs(x) <= MAX_WIND_M_S, f"in magnitude {top}")
+        for f in ("start_s", "shear_exponent", "gust_start_s", "gust_length_m", "turbulence_seed"):
+            _check(n, f, getattr(self, f), _nonneg, ">= 0")
+        for f in ("turbulence_intensity", "vertical_intensity"):
+            _check(n, f, getattr(self, f), lambda x: (x >= 0) & (x <= 1), "in [0, 1] (sigma / mean speed)")
+        for f in ("ramp_s", "ref_height_m", "gust_duration_s", "length_u_m", "length_w_m", "turbulence_top_m"):
+            _check(n, f, getattr(self, f), _positive, "> 0")
+        for f in ("coherence_decay", "coherence_length_m"):
+            _check(n, f, getattr(self, f), _positive, "> 0")
+        for f, allowed in (("gust", GUSTS), ("turbulence", TURBULENCE), ("coherence", COHERENCES)):
+            if getattr(self, f) not in allowed:
+                raise ParameterError(f"{n}.{f} = {getattr(self, f)!r}: must be one of {', '.join(allowed)}")
+        h = self.turbulence_heights
+        if isinstance(h, bool) or not isinstance(h, int) or h < 2:
+            raise ParameterError(f"{n}.turbulence_heights = {h!r}: must be an integer >= 2")
+        dt = self.turbulence_dt_s
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
+            raise ParameterError(f"{n}.turbulence_dt_s = {dt!r}: must be a number > 0 [s]")
 
 
 @pytree(meta=("rotation_switching", "smooth_switch", "added_mass", "froude_krylov", "smooth_tension"))

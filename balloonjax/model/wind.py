@@ -1,14 +1,18 @@
-"""Wind fields W(t, y) as pure functions of (time, height, scenario) (docs/model.md §10).
+"""Wind fields W(t, y) as pure functions of (time, height, scenario) (docs/model.md §10, §15).
 
 Inertial x points upwind (where the nose points), so a horizontal wind of speed U is (-U, 0);
-updraft (0, +w), downdraft (0, -w). Ramp shape r(t) in [0, 1] shared by both components.
+updraft (0, +w), downdraft (0, -w). The mean wind ramps in by r(t) in [0, 1]; a discrete gust and
+turbulence (a sampled :class:`~balloonjax.model.turbulence.Field`) add to it.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
+from balloonjax.model import turbulence
 from balloonjax.model.params import WindParams
+
+MIN_GUST_SPEED_M_S = turbulence.MIN_TAYLOR_SPEED_M_S  # a gust given as a length passes at least this fast
 
 
 def ramp(w: WindParams, t_s) -> tuple:
@@ -21,31 +25,72 @@ def ramp(w: WindParams, t_s) -> tuple:
     return s, jnp.where(inside, 1.0 / w.ramp_s, 0.0)
 
 
+def gust_duration_s(w: WindParams):
+    """The gust's duration T [s]: gust_length_m / speed (frozen, passing at the mean speed) when the
+    length is given (> 0), else gust_duration_s."""
+    return jnp.where(
+        w.gust_length_m > 0, w.gust_length_m / jnp.maximum(w.speed_m_s, MIN_GUST_SPEED_M_S), w.gust_duration_s
+    )
+
+
+def gust(w: WindParams, t_s) -> tuple:
+    """Gust shape g(t) and dg/dt [1/s], zero outside [t_g, t_g + T] and C1 at its ends (tau = (t - t_g)/T):
+    "1-cosine" g = (1 - cos 2 pi tau) / 2 (peak 1 at tau = 1/2); "iec-eog" (IEC 61400-1 extreme operating
+    gust) g = -0.37 sin(3 pi tau)(1 - cos 2 pi tau) (dips of -0.37 x 0.5 around a peak of 0.74 at 1/2)."""
+    big_t = gust_duration_s(w)
+    tau = (t_s - w.gust_start_s) / big_t
+    inside = (tau >= 0.0) & (tau < 1.0)
+    c2, s2 = jnp.cos(2 * jnp.pi * tau), jnp.sin(2 * jnp.pi * tau)
+    if w.gust == "1-cosine":
+        g, dg = 0.5 * (1.0 - c2), jnp.pi * s2
+    else:
+        s3, c3 = jnp.sin(3 * jnp.pi * tau), jnp.cos(3 * jnp.pi * tau)
+        g, dg = -0.37 * s3 * (1.0 - c2), -0.37 * (3 * jnp.pi * c3 * (1.0 - c2) + 2 * jnp.pi * s3 * s2)
+    return jnp.where(inside, g, 0.0), jnp.where(inside, dg / big_t, 0.0)
+
+
 def _shear(w: WindParams, y_m):
     """Power-law profile factor (max(y, 1)/y_ref)^p; exactly 1 for p = 0 (uniform, the paper)."""
     ratio = jnp.maximum(y_m, 1.0) / w.ref_height_m
     return jnp.where(w.shear_exponent == 0.0, 1.0, ratio**w.shear_exponent)
 
 
-def components(w: WindParams, t_s, y_m, rate: bool = False) -> tuple:
+def components(w: WindParams, t_s, y_m, rate: bool = False, gusts: turbulence.Column | None = None) -> tuple:
     """(W_x, W_y) at time t and height(s) y [m/s], or with ``rate`` the local acceleration dW/dt at
-    fixed height [m/s^2] (needed by added mass, §2); each shaped like y."""
+    fixed height [m/s^2] (needed by added mass, §2); each shaped like y. ``gusts``: the scenario's
+    turbulence at t (:func:`turbulence.column`; None: the mean wind and gust only, as steady solves use)."""
     r, dr = ramp(w, t_s)
     f = dr if rate else r
     y_m = jnp.asarray(y_m)
-    return -w.speed_m_s * f * _shear(w, y_m), jnp.broadcast_to(w.vertical_m_s * f, jnp.shape(y_m))
+    wx = -w.speed_m_s * f * _shear(w, y_m)
+    wy = jnp.broadcast_to(w.vertical_m_s * f, jnp.shape(y_m))
+    if w.gust != "none":
+        g = gust(w, t_s)[1 if rate else 0]
+        wx, wy = wx - w.gust_speed_m_s * g, wy + w.gust_vertical_m_s * g
+    if gusts is not None:
+        u, v = turbulence.at_heights(gusts, y_m)
+        if rate:  # d(r u')/dt at fixed height
+            du, dv = turbulence.at_heights(gusts, y_m, rate=True)
+            u, v = dr * u + r * du, dr * v + r * dv
+        else:
+            u, v = r * u, r * v
+        wx, wy = wx - u, wy + v
+    return wx, wy
 
 
-def velocity(w: WindParams, t_s, y_m) -> jnp.ndarray:
+def velocity(w: WindParams, t_s, y_m, field: turbulence.Field | None = None) -> jnp.ndarray:
     """Wind velocity (inertial) at time t and height(s) y: shape y.shape + (2,) [m/s]."""
-    return jnp.stack(components(w, t_s, y_m), axis=-1)
+    return jnp.stack(components(w, t_s, y_m, gusts=turbulence.column(field, t_s)), axis=-1)
 
 
-def acceleration(w: WindParams, t_s, y_m) -> jnp.ndarray:
+def acceleration(w: WindParams, t_s, y_m, field: turbulence.Field | None = None) -> jnp.ndarray:
     """Local wind acceleration dW/dt at fixed height(s) y [m/s^2], shape y.shape + (2,)."""
-    return jnp.stack(components(w, t_s, y_m, rate=True), axis=-1)
+    return jnp.stack(components(w, t_s, y_m, rate=True, gusts=turbulence.column(field, t_s)), axis=-1)
 
 
 def steady_time_s(w: WindParams):
-    """A time at which the ramp is complete (r = 1, dr/dt = 0): for steady-state solves."""
-    return w.start_s + w.ramp_s + 1.0
+    """A time at which the ramp (and any gust) is over (r = 1, dr/dt = 0, g = 0): for steady-state solves."""
+    end = w.start_s + w.ramp_s
+    if w.gust != "none":
+        end = jnp.maximum(end, w.gust_start_s + gust_duration_s(w))
+    return end + 1.0

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from balloonjax.errors import ParameterError, SimulationError
-from balloonjax.model import cable, dynamics
+from balloonjax.model import cable, dynamics, turbulence
 from balloonjax.model.params import Params, WindParams, net_lift_n, preset
 from balloonjax.model.tree import Array, data_fields, pytree
 from balloonjax.solve import equilibrium, integrate
@@ -166,8 +166,11 @@ def _monitor(theta0, x0, tension_bound, distance_bound):
 
 def check_step(p: Params, cfg: SimConfig | float) -> None:
     """Pre-flight: refuse a dt (a SimConfig's or a number [s]) beyond RK4's stability limit for the
-    cable's highest axial mode."""
+    cable's highest axial mode, or one that does not divide the turbulence grid (§15)."""
     dt = cfg.dt_s if isinstance(cfg, SimConfig) else float(cfg)
+    problem = turbulence.step_problem(p.wind, dt)
+    if problem:
+        raise SimulationError(f"wind.turbulence_dt_s = {p.wind.turbulence_dt_s:g} s: {problem}")
     try:
         limit = cable.max_stable_dt_s(p.cable)
     except TypeError:  # traced cable params: checked by the caller that built them
@@ -198,14 +201,18 @@ def simulate(
     t0: float = 0.0,
     acc0: Summary | None = None,
     reference: dynamics.State | None = None,
+    field: turbulence.Field | None = None,
 ):
     """Integrate one scenario from ``y0`` at time ``t0`` (default: the polished windless equilibrium, t = 0).
 
     Traceable in ``p``. Returns (final State, Summary, frames: Diagnostics stacked over
-    cfg.times_s() + t0). A run continued in segments passes the previous Summary as ``acc0`` and the
-    first segment's start as ``reference`` (offsets and the pitch excursion are measured from it).
+    cfg.times_s() + t0). A run continued in segments passes the previous Summary as ``acc0``, the
+    first segment's start as ``reference`` (offsets and the pitch excursion are measured from it) and
+    the whole run's turbulence ``field`` (default: drawn for [0, t0 + duration]).
     """
-    model = dynamics.prepare(p)
+    if field is None:
+        field = turbulence.realize(p.wind, t0 + cfg.duration_s)
+    model = dynamics.prepare(p, field)
     if y0 is None:
         y0 = equilibrium.polished_windless_state(p)
     d0 = dynamics.rhs_with_aux(0.0, y0 if reference is None else reference, model)[1]
@@ -263,12 +270,13 @@ def run(
     part = dataclasses.replace(cfg, duration_s=cfg.n_saves // n * cfg.save_every * cfg.dt_s)
     span_s = part.n_steps * cfg.dt_s
     t_begin = time.perf_counter()
-    step = _segment_jit.lower(p, part, start, _initial_summary(), 0.0, start).compile()
+    field = _realize_jit(p.wind, cfg.duration_s)  # one field for the whole run, every segment samples it
+    step = _segment_jit.lower(p, part, start, _initial_summary(), 0.0, start, field).compile()
     if on_compiled is not None:
         on_compiled(time.perf_counter() - t_begin)
     y, summary, pieces = start, _initial_summary(), []
     for k in range(n):
-        y, summary, frames = step(p, y, summary, k * span_s, start)
+        y, summary, frames = step(p, y, summary, k * span_s, start, field)
         pieces.append(frames if k == 0 else jax.tree_util.tree_map(lambda a: a[1:], frames))
         if on_progress is not None:
             on_progress((k + 1) * span_s)
@@ -298,8 +306,11 @@ def run(
 windless_start = jax.jit(equilibrium.polished_windless_state)
 
 
-def _segment(p, cfg, y, acc, t0, reference):
-    return simulate(p, cfg, y, t0=t0, acc0=acc, reference=reference)
+def _segment(p, cfg, y, acc, t0, reference, field):
+    return simulate(p, cfg, y, t0=t0, acc0=acc, reference=reference, field=field)
+
+
+_realize_jit = jax.jit(turbulence.realize, static_argnums=(1,))
 
 
 _segment_jit = jax.jit(_segment, static_argnums=(1,))

@@ -1,0 +1,216 @@
+"""Turbulence on a mean wind (docs/model.md §15): the Dryden and von Kármán spectra, MIL-HDBK-1797's
+altitude rules for their scales, coherence over height, and the spectral synthesis of one scenario's
+field on a time x height grid (the Veers method TurbSim uses), sampled C1 in time by the RHS.
+
+Taylor's frozen turbulence turns the spatial spectra into time spectra at the mean speed U at the
+reference height. A field is drawn from an explicit PRNG key (the scenario's seed): the same seed
+gives the same series, on any device and in any batch.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from balloonjax.model.tree import pytree
+
+SPECTRA = ("dryden", "von-karman")
+COHERENCES = ("frozen", "davenport", "iec")
+VON_KARMAN_A = 1.339  # von Kármán's constant a (MIL-HDBK-1797)
+MIN_TAYLOR_SPEED_M_S = 0.5  # ASSUMPTION (§15): the convection speed of the frozen field never below this
+FT_M = 0.3048
+
+
+def psd(spectrum: str, component: str, f_hz, sigma_m_s, length_m, speed_m_s):
+    """One-sided PSD S(f) [(m/s)^2/Hz] of the longitudinal ("u") or vertical ("w") component, with
+    int_0^inf S df = sigma^2 (MIL-HDBK-1797's spatial forms at Omega = 2 pi f / U, times 2 pi / U)."""
+    x = 2.0 * jnp.pi * f_hz * length_m / speed_m_s
+    scale = sigma_m_s**2 * 2.0 * length_m / speed_m_s
+    if spectrum == "dryden":
+        if component == "u":
+            return 2.0 * scale / (1.0 + x**2)
+        return scale * (1.0 + 3.0 * x**2) / (1.0 + x**2) ** 2
+    a = VON_KARMAN_A
+    if component == "u":
+        return 2.0 * scale / (1.0 + (a * x) ** 2) ** (5.0 / 6.0)
+    # the w form is written with 2 L_w (MIL-HDBK-1797: L_w = h / 2 at low altitude)
+    return 2.0 * scale * (1.0 + 8.0 / 3.0 * (2.0 * a * x) ** 2) / (1.0 + (2.0 * a * x) ** 2) ** (11.0 / 6.0)
+
+
+def dryden_cdf(component: str, f_hz, length_m, speed_m_s):
+    """Fraction of the Dryden variance below f (closed form): for the resolved-band checks."""
+    x = 2.0 * jnp.pi * f_hz * length_m / speed_m_s
+    if component == "u":
+        return 2.0 / jnp.pi * jnp.arctan(x)
+    return (2.0 * jnp.arctan(x) - x / (1.0 + x**2)) / jnp.pi  # int (1 + 3x^2)/(1 + x^2)^2 = 2 atan x - x/(1 + x^2)
+
+
+def mil_hdbk_1797(height_m: float, spectrum: str = "dryden") -> tuple[float, float, float]:
+    """MIL-HDBK-1797's altitude rules at height h: (L_u [m], L_w [m], sigma_w / sigma_u).
+
+    Below 1000 ft: L_u = h / (0.177 + 0.000823 h)^1.2, L_w = h (Dryden) or h / 2 (von Kármán),
+    sigma_w / sigma_u = (0.177 + 0.000823 h)^0.4 (h in ft, at least 10 ft). From 2000 ft: isotropic,
+    L_u = L_w = 1750 ft (Dryden) or L_u = 2 L_w = 2500 ft (von Kármán). Linear in h between.
+    """
+    if spectrum not in SPECTRA:
+        raise ValueError(f"spectrum {spectrum!r}: must be one of {SPECTRA}")
+
+    def low(h_ft):
+        k = 0.177 + 0.000823 * h_ft
+        lw = h_ft if spectrum == "dryden" else h_ft / 2.0
+        return h_ft / k**1.2, lw, k**0.4
+
+    high = (1750.0, 1750.0, 1.0) if spectrum == "dryden" else (2500.0, 1250.0, 1.0)
+    h_ft = max(height_m / FT_M, 10.0)
+    if h_ft <= 1000.0:
+        lu, lw, ratio = low(h_ft)
+    elif h_ft >= 2000.0:
+        lu, lw, ratio = high
+    else:
+        s = (h_ft - 1000.0) / 1000.0
+        lu, lw, ratio = ((1 - s) * a + s * b for a, b in zip(low(1000.0), high, strict=True))
+    return lu * FT_M, lw * FT_M, ratio
+
+
+def coherence(kind: str, f_hz, dz_m, speed_m_s, decay, length_m):
+    """Coherence (magnitude of the coherency) between heights dz apart: "davenport" exp(-a f dz / U),
+    "iec" (IEC 61400-1) exp(-a sqrt((f dz / U)^2 + (0.12 dz / L_c)^2)), "frozen" 1."""
+    if kind == "frozen":
+        return jnp.ones_like(f_hz * dz_m)
+    if kind == "davenport":
+        return jnp.exp(-decay * f_hz * dz_m / speed_m_s)
+    return jnp.exp(-decay * jnp.sqrt((f_hz * dz_m / speed_m_s) ** 2 + (0.12 * dz_m / length_m) ** 2))
+
+
+@pytree(meta=("dt_s",))
+class Field:
+    """One scenario's turbulence: values (n_t, n_h, 2) of (u' downwind, w' up) [m/s] at times
+    (k - 1) dt_s, k = 0..n_t-1, and heights linspace(0, top_m, n_h) (n_h = 1: the same at every height)."""
+
+    values: jax.Array
+    top_m: jax.Array
+    dt_s: float
+
+
+def grid_times(duration_s: float, dt_s: float) -> int:
+    """Samples of a field covering [0, duration_s] with one sample before and two after (the cubic's
+    stencil), rounded up to a power of two (the FFT's length; the series is periodic beyond it)."""
+    return 2 ** math.ceil(math.log2(math.ceil(duration_s / dt_s) + 4))
+
+
+def grid_heights(w) -> int:
+    return 1 if w.coherence == "frozen" else w.turbulence_heights
+
+
+def field_bytes(w, duration_s: float) -> int:
+    """Memory of one scenario's field [bytes] (for the chunk-size budget)."""
+    return 8 * 2 * grid_times(duration_s, w.turbulence_dt_s) * grid_heights(w)
+
+
+def _normal(key, shape):
+    """Standard normals from ``key`` by JAX's threefry. Its non-partitionable form: batched over
+    scenarios (vmap) the partitionable one compiles in ~13 s instead of 0.6 s (2 cores, JAX 0.10);
+    the bits of a key are the same in any batch either way, and fixed by this choice."""
+    with jax.threefry_partitionable(False):
+        return jax.random.normal(key, shape)
+
+
+def synthesize(w, duration_s: float) -> Field:
+    """The field of wind ``w`` (a WindParams with ``turbulence`` on) for a run of ``duration_s``.
+
+    For each frequency f_j = j / (n_t dt) the Fourier coefficients of the n_h heights are
+    sqrt(S(f_j) df) C_j xi, with C_j the Cholesky factor of the coherence matrix and xi complex
+    standard normal (independent for u and w): each height has the target PSD, each pair the target
+    coherence (Veers 1988). Traceable; the key is ``jax.random.key(turbulence_seed)``.
+    """
+    n_t, n_h, dt = grid_times(duration_s, w.turbulence_dt_s), grid_heights(w), w.turbulence_dt_s
+    f = jnp.arange(n_t // 2 + 1, dtype=jnp.float64) / (n_t * dt)
+    df = 1.0 / (n_t * dt)
+    speed = jnp.maximum(w.speed_m_s, MIN_TAYLOR_SPEED_M_S)
+    sig_u = w.turbulence_intensity * w.speed_m_s
+    sig_w = w.vertical_intensity * w.speed_m_s
+    resolved = (f > 0) & (jnp.arange(f.shape[0]) < n_t // 2)  # no mean, no Nyquist term
+    heights = jnp.linspace(0.0, 1.0, n_h) * w.turbulence_top_m
+    dz = jnp.abs(heights[:, None] - heights[None, :])[None]  # (1, n_h, n_h)
+    eye = jnp.eye(n_h)[None]
+    coh = coherence(w.coherence, f[:, None, None], dz, speed, w.coherence_decay, w.coherence_length_m)
+    coh = jnp.where(resolved[:, None, None], coh, eye)  # f = 0 (all ones) is singular and unused
+    chol = jnp.linalg.cholesky(coh + 1e-12 * eye)
+    key = jax.random.key(jnp.asarray(w.turbulence_seed).astype(jnp.uint32))
+    series = []
+    for component, sigma, length, k in (("u", sig_u, w.length_u_m, 0), ("w", sig_w, w.length_w_m, 1)):
+        s = jnp.where(resolved, psd(w.turbulence, component, f, sigma, length, speed), 0.0)
+        xi = _normal(jax.random.fold_in(key, k), (2, f.shape[0], n_h))
+        xi_c = jax.lax.complex(xi[0], xi[1])
+        coef = jnp.sqrt(s * df)[:, None].astype(jnp.complex128) * jnp.einsum(
+            "fij,fj->fi", chol.astype(jnp.complex128), xi_c
+        )
+        series.append(0.5 * n_t * jnp.fft.irfft(coef, n=n_t, axis=0))  # Re sum_j coef_j e^(2 pi i j k / n_t)
+    return Field(values=jnp.stack(series, axis=-1), top_m=jnp.asarray(w.turbulence_top_m), dt_s=dt)
+
+
+@pytree
+class Column:
+    """A field at one time: (u', w') and their time derivatives at each grid height, (n_h, 2) each."""
+
+    value: jax.Array
+    rate: jax.Array
+    top_m: jax.Array
+
+
+def at_time(field: Field, t_s) -> Column:
+    """The field at time t by a Catmull-Rom cubic Hermite in time (C1: value and slope continuous at
+    the grid times; its derivative is the exact rate of the interpolant)."""
+    dt = field.dt_s
+    n_t = field.values.shape[0]
+    pos = t_s / dt + 1.0  # sample k is at time (k - 1) dt
+    k = jnp.clip(jnp.floor(pos).astype(jnp.int32), 1, n_t - 3)
+    s = pos - k.astype(jnp.float64)
+    p0, p1, p2, p3 = (jax.lax.dynamic_index_in_dim(field.values, k + i, keepdims=False) for i in (-1, 0, 1, 2))
+    m1, m2 = 0.5 * (p2 - p0), 0.5 * (p3 - p1)  # slopes per sample
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    value = h00 * p1 + h10 * m1 + h01 * p2 + h11 * m2
+    rate = (d00 * p1 + d10 * m1 + d01 * p2 + d11 * m2) / dt
+    return Column(value=value, rate=rate, top_m=field.top_m)
+
+
+def at_heights(col: Column, y_m, rate: bool = False) -> tuple:
+    """(u', w') at height(s) y [m/s] (or their rates [m/s^2]), linear between the grid heights and
+    clamped to [0, top_m]; each shaped like y. One height (n_h = 1): the same everywhere."""
+    a = col.rate if rate else col.value
+    y_m = jnp.asarray(y_m)
+    n_h = a.shape[0]
+    if n_h == 1:
+        return tuple(jnp.broadcast_to(a[0, c], jnp.shape(y_m)) for c in (0, 1))
+    z = jnp.clip(y_m / col.top_m, 0.0, 1.0) * (n_h - 1)  # evenly spaced heights: the cell by division
+    j = jnp.clip(jnp.floor(z).astype(jnp.int32), 0, n_h - 2)
+    frac = z - j.astype(jnp.float64)
+    return tuple((1.0 - frac) * a[j, c] + frac * a[j + 1, c] for c in (0, 1))
+
+
+def column(field: Field | None, t_s) -> Column | None:
+    """:func:`at_time`, or None without a field."""
+    return None if field is None else at_time(field, t_s)
+
+
+def realize(w, duration_s: float) -> Field | None:
+    """The field a run of ``duration_s`` with wind ``w`` needs: None without turbulence."""
+    return None if w.turbulence == "none" else synthesize(w, duration_s)
+
+
+def step_problem(w, dt_s: float) -> str | None:
+    """Why RK4 steps of dt_s would lose their order on the field's grid (a "must be ..." phrase about
+    turbulence_dt_s), or None: the grid step must be a whole number, at least 2, of steps (every step
+    then lies within one cubic of the C1 interpolant, smooth inside, and its half steps too)."""
+    if w.turbulence == "none":
+        return None
+    k = w.turbulence_dt_s / dt_s
+    if k < 2 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
+        return (
+            f"must be a whole multiple (>= 2) of dt_s = {dt_s:g} s: each RK4 step must lie within one piece "
+            "of the field's cubic interpolant to keep its order"
+        )
+    return None

@@ -1,0 +1,249 @@
+"""Turbulence, discrete gusts and their use by the model (docs/model.md §15).
+
+The spectra are checked against their own integrals and MIL-HDBK-1797's rules by hand; generated
+fields against the target PSD (Welch, within the estimator's spread), variance (within the seeds'
+sampling error) and coherence; the interpolant for C1; gusts for their peak and window.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import signal
+
+import balloonjax as bj
+from balloonjax.errors import ConfigError
+from balloonjax.io import config
+from balloonjax.model import turbulence as T
+from balloonjax.model import wind
+
+U = 10.0  # mean speed [m/s] of the generated-field tests
+L_U, L_W = 40.0, 25.0  # length scales [m]: corners at U / (2 pi L) ~ 0.04-0.06 Hz, well inside the band
+DURATION_S, SEEDS = 400.0, 32
+
+
+def _wind(**kw):
+    base = dict(
+        speed_m_s=U,
+        turbulence="dryden",
+        turbulence_intensity=0.1,
+        vertical_intensity=0.08,
+        length_u_m=L_U,
+        length_w_m=L_W,
+        coherence="frozen",
+    )
+    return bj.WindParams(**{**base, **kw})
+
+
+def _fields(w, seeds=SEEDS):
+    """Fields of ``seeds`` seeds of ``w`` (one vmapped call): values (seeds, n_t, n_h, 2)."""
+    batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (seeds,)), w)
+    batch = dataclasses.replace(batch, turbulence_seed=jnp.arange(seeds, dtype=float))
+    return np.asarray(jax.jit(jax.vmap(lambda q: T.synthesize(q, DURATION_S).values))(batch))
+
+
+@pytest.mark.parametrize("spectrum", T.SPECTRA)
+@pytest.mark.parametrize("component", ["u", "w"])
+def test_each_spectrum_integrates_to_its_variance(spectrum, component):
+    f = np.geomspace(1e-7, 1e5, 400_001)
+    s = np.asarray(T.psd(spectrum, component, f, 2.0, 300.0, 12.0))
+    np.testing.assert_allclose(np.trapezoid(s, f), 4.0, rtol=2e-4)  # sigma^2, the missing tails < 1e-4
+    if spectrum == "dryden":  # the closed-form share below f, used for the resolved band
+        cdf = np.concatenate([[0.0], np.cumsum(0.5 * (s[1:] + s[:-1]) * np.diff(f))]) / 4.0
+        i = np.searchsorted(f, [0.001, 0.01, 0.1])
+        np.testing.assert_allclose(T.dryden_cdf(component, f[i], 300.0, 12.0), cdf[i], atol=2e-4)
+
+
+def test_mil_hdbk_1797_rules_by_hand():
+    h_ft = 100.0
+    k = 0.177 + 0.000823 * h_ft
+    lu, lw, ratio = T.mil_hdbk_1797(h_ft * T.FT_M, "dryden")
+    np.testing.assert_allclose([lu, lw, ratio], [h_ft / k**1.2 * T.FT_M, h_ft * T.FT_M, k**0.4])
+    assert T.mil_hdbk_1797(h_ft * T.FT_M, "von-karman")[1] == pytest.approx(h_ft / 2 * T.FT_M)
+    np.testing.assert_allclose(T.mil_hdbk_1797(1000.0, "dryden"), [1750 * T.FT_M, 1750 * T.FT_M, 1.0])
+    np.testing.assert_allclose(T.mil_hdbk_1797(1000.0, "von-karman"), [2500 * T.FT_M, 1250 * T.FT_M, 1.0])
+    for spectrum in T.SPECTRA:  # continuous where the rules change (linear between 1000 and 2000 ft)
+        for edge_ft in (1000.0, 2000.0):
+            lo, hi = (np.array(T.mil_hdbk_1797((edge_ft + d) * T.FT_M, spectrum)) for d in (-1e-6, 1e-6))
+            np.testing.assert_allclose(lo, hi, rtol=1e-6)
+
+
+def test_generated_fields_have_the_target_psd_and_variance():
+    fields = _fields(_wind(turbulence="dryden")), _fields(_wind(turbulence="von-karman"))
+    dt = bj.WindParams.turbulence_dt_s
+    n_t = fields[0].shape[1]
+    df = 1.0 / (n_t * dt)
+    nyquist = 0.5 / dt
+    for values, spectrum in zip(fields, T.SPECTRA, strict=True):
+        for c, (component, sigma, length) in enumerate((("u", 1.0, L_U), ("w", 0.8, L_W))):
+            x = values[:, :, 0, c]
+            nper = 512
+            f, pxx = signal.welch(x, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+            est = pxx.mean(axis=0)
+            dof = 2 * (n_t // nper) * x.shape[0]
+            target = np.asarray(T.psd(spectrum, component, f, sigma, length, U))
+            band = (f >= 4 / (nper * dt)) & (f <= 0.8 * nyquist)
+            ratio = est[band] / target[band]
+            # chi^2 spread of each bin: sqrt(2 / dof) ~ 0.06; 5 of those, plus the window's ~2 % bias
+            assert np.all(np.abs(ratio - 1) < 5 * np.sqrt(2 / dof) + 0.02), (
+                spectrum,
+                component,
+                ratio.min(),
+                ratio.max(),
+            )
+            if spectrum == "dryden":  # variance of the resolved band (f_1 .. Nyquist), by the closed form
+                resolved = sigma**2 * float(
+                    T.dryden_cdf(component, nyquist, length, U) - T.dryden_cdf(component, 0.5 * df, length, U)
+                )
+                per_seed = (x**2).mean(axis=1)  # the series' mean is exactly 0 (no f = 0 term)
+                assert abs(per_seed.mean() - resolved) < 4 * per_seed.std(ddof=1) / np.sqrt(len(per_seed))
+                assert resolved > 0.9 * sigma**2  # the band holds most of the variance
+
+
+@pytest.mark.parametrize("kind", ["davenport", "iec"])
+def test_coherence_between_two_heights_is_the_target(kind):
+    w = _wind(coherence=kind, turbulence_heights=2, turbulence_top_m=10.0, coherence_decay=2.0, coherence_length_m=60.0)
+    values = _fields(w)
+    dt = w.turbulence_dt_s
+    nper = 256
+    f, s12 = signal.csd(values[:, :, 0, 0], values[:, :, 1, 0], fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+    _, s11 = signal.welch(values[:, :, 0, 0], fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+    _, s22 = signal.welch(values[:, :, 1, 0], fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+    gamma = s12.mean(0) / np.sqrt(s11.mean(0) * s22.mean(0))  # coherency: real, as Veers builds it
+    target = np.asarray(T.coherence(kind, f, 10.0, U, 2.0, 60.0))
+    band = (f >= 4 / (nper * dt)) & (target > 0.05)
+    assert band.sum() >= 5
+    np.testing.assert_allclose(gamma.real[band], target[band], atol=0.06)
+    assert np.all(np.abs(gamma.imag[band]) < 0.06)
+
+
+def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
+    w = _wind()
+    single = np.asarray(
+        jax.jit(T.synthesize, static_argnums=1)(dataclasses.replace(w, turbulence_seed=5.0), DURATION_S).values
+    )
+    again = jax.jit(T.synthesize, static_argnums=1)(dataclasses.replace(w, turbulence_seed=5.0), DURATION_S).values
+    np.testing.assert_array_equal(again, single)
+    batch = _fields(w, seeds=8)  # batched FFTs round differently: the same series to ~1e-15 m/s
+    np.testing.assert_allclose(batch[5], single, rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(batch[5], _fields(w, seeds=6)[5])
+    key = jax.random.key(5)  # the draws themselves are bitwise the same in a batch
+    one = T._normal(key, (3, 7))
+    many = jax.vmap(lambda s: T._normal(jax.random.key(s), (3, 7)))(jnp.arange(8, dtype=jnp.uint32))
+    np.testing.assert_array_equal(many[5], one)
+    x = batch[:, :, 0, 0]
+    rho = np.corrcoef(x)[np.triu_indices(8, 1)]  # 28 pairs of distinct seeds
+    n_eff = x.shape[1] * w.turbulence_dt_s / (2 * L_U / U)  # samples per integral time scale
+    assert abs(rho.mean()) < 4 / np.sqrt(n_eff * len(rho))
+    assert np.all(np.abs(rho) < 5 / np.sqrt(n_eff))
+
+
+def test_the_field_is_c1_in_time_and_interpolates_its_samples():
+    field = jax.jit(T.synthesize, static_argnums=1)(
+        _wind(coherence="iec", turbulence_heights=4, turbulence_top_m=90.0), 60.0
+    )
+    dt = field.dt_s
+    at = jax.jit(T.at_time)
+    for k in (3, 17, 101):
+        node = k * dt
+        np.testing.assert_allclose(at(field, node).value, field.values[k + 1], atol=1e-12)
+        left, right = at(field, node - 1e-9), at(field, node + 1e-9)
+        np.testing.assert_allclose(left.value, right.value, atol=1e-7)
+        np.testing.assert_allclose(left.rate, right.rate, atol=1e-6)  # slope continuous across the node
+        t = node + 0.37 * dt  # inside a piece: the rate is the derivative of the value
+        fd = (at(field, t + 1e-6).value - at(field, t - 1e-6).value) / 2e-6
+        np.testing.assert_allclose(at(field, t).rate, fd, atol=1e-6)
+    col = at(field, 5.0)
+    mid = T.at_heights(col, 15.0)  # halfway between grid heights 0 and 30 m: the mean of the two
+    np.testing.assert_allclose(mid, 0.5 * (col.value[0] + col.value[1]), atol=1e-14)
+    np.testing.assert_allclose(T.at_heights(col, 500.0), col.value[-1], atol=0)  # above the top: clamped
+
+
+def test_wind_adds_the_ramped_field_and_its_rate():
+    w = _wind(coherence="iec", turbulence_heights=3, turbulence_top_m=100.0, start_s=2.0, ramp_s=4.0)
+    field = jax.jit(T.synthesize, static_argnums=1)(w, 30.0)
+    y = jnp.array([10.0, 60.0])
+    for t in (1.0, 3.3, 12.0):
+        col = T.at_time(field, t)
+        r, _ = wind.ramp(w, t)
+        u, v = T.at_heights(col, y)
+        np.testing.assert_allclose(wind.velocity(w, t, y, field), np.stack([-U * r - r * u, r * v], -1), atol=1e-12)
+        fd = (wind.velocity(w, t + 1e-6, y, field) - wind.velocity(w, t - 1e-6, y, field)) / 2e-6
+        np.testing.assert_allclose(wind.acceleration(w, t, y, field), fd, atol=1e-5)
+
+
+@pytest.mark.parametrize("shape", ["1-cosine", "iec-eog"])
+def test_discrete_gust_peaks_at_its_amplitude_mid_window_and_is_zero_outside(shape):
+    w = bj.WindParams(
+        speed_m_s=8.0, gust=shape, gust_speed_m_s=5.0, gust_vertical_m_s=-2.0, gust_start_s=30.0, gust_duration_s=8.0
+    )
+    peak = 1.0 if shape == "1-cosine" else 0.74  # IEC's EOG rises 0.74 V_gust above the mean
+    t = np.linspace(20.0, 45.0, 25_001)
+    v = np.asarray(jax.vmap(lambda s: wind.velocity(w, s, 500.0))(t))
+    gx, gy = -v[:, 0] - 8.0, v[:, 1]  # the gust's part (the ramp is complete by 20 s)
+    assert t[np.argmax(gx)] == pytest.approx(34.0, abs=1e-3)
+    np.testing.assert_allclose([gx.max(), gy.min()], [5.0 * peak, -2.0 * peak], rtol=1e-9)
+    outside = (t <= 30.0) | (t >= 38.0)
+    assert np.all(gx[outside] == 0) and np.all(gy[outside] == 0)
+    fd = (wind.velocity(w, 33.1 + 1e-6, 500.0) - wind.velocity(w, 33.1 - 1e-6, 500.0)) / 2e-6
+    np.testing.assert_allclose(wind.acceleration(w, 33.1, 500.0), fd, atol=1e-6)
+    by_length = dataclasses.replace(w, gust_length_m=80.0)  # 80 m passing at 8 m/s: 10 s
+    np.testing.assert_allclose(wind.gust_duration_s(by_length), 10.0)
+    assert float(wind.steady_time_s(w)) == pytest.approx(39.0)  # steady solves see the gust over
+
+
+def _config(**wind_tables):
+    base = {
+        "system": {"preset": "full", "segments": 5},
+        "integration": {"dt_s": 5e-3, "duration_s": 60.0, "output_dt_s": 0.5},
+        "wind": {"speed_m_s": [10.0], "kind": ["ramp", "turbulence"], "turbulence": {"intensity": 0.1}},
+    }
+    base["wind"].update(wind_tables)
+    return base
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        ({"kind": ["ramp", "hurricane"]}, "wind.kind[1]"),
+        ({"turbulence": {"intensity": -0.1}}, "wind.turbulence.intensity"),
+        ({"turbulence": {"intensity": 0.1, "length_u_m": 0.0}}, "wind.turbulence.length_u_m"),
+        ({"turbulence": {"intensity": 0.1, "top_m": 500.0}}, "wind.turbulence.top_m"),
+        ({"turbulence": {"intensity": 0.1, "dt_s": 0.0123}}, "wind.turbulence.dt_s"),
+        ({"turbulence": {"intensity": 0.1, "spectrum": "kaimal"}}, "wind.turbulence.spectrum"),
+        ({"kind": "ramp"}, "wind.turbulence"),
+        ({"gust": {"speed_m_s": 3.0}}, "wind.gust"),
+    ],
+)
+def test_bad_wind_kinds_are_refused_naming_the_key(change, key):
+    with pytest.raises(ConfigError) as e:
+        config.parse(_config(**change), "t.toml")
+    msg = str(e.value)
+    assert msg.startswith(f"t.toml: {key} = ") and "\n" not in msg, msg
+
+
+def test_turbulence_defaults_follow_mil_hdbk_1797_at_the_knot_and_seeds_are_an_axis():
+    cfg = config.parse(_config(turbulence={"intensity": 0.1, "seeds": 3}), "t.toml")
+    w = cfg.sweep.params.wind
+    lu, lw, ratio = T.mil_hdbk_1797(1000.0, "dryden")
+    assert (w.length_u_m, w.length_w_m) == pytest.approx((lu, lw), rel=2e-3)  # the knot is ~1000 m up
+    assert w.vertical_intensity == pytest.approx(0.1 * ratio)
+    assert cfg.sweep.axes[-1].path == "wind.turbulence_seed" and cfg.sweep.axes[-1].values == (0.0, 1.0, 2.0)
+
+
+def test_zero_intensity_reproduces_the_ramp():
+    """To round-off: the field is exactly zero, but the compiled program differs from the ramp's (XLA
+    fuses the extra terms differently), so sums may round apart in the last bit."""
+    from balloonjax.solve import simulate as sm
+
+    p = bj.full_system(5)
+    cfg = sm.SimConfig(dt_s=5e-3, duration_s=30.0, output_dt_s=0.5)
+    ramp = bj.WindParams(speed_m_s=12.0, vertical_m_s=-2.0, start_s=2.0, ramp_s=6.0)
+    calm = dataclasses.replace(ramp, turbulence="von-karman", coherence="iec", turbulence_top_m=1100.0)
+    run = jax.jit(lambda q: sm.simulate(q, cfg)[1:])
+    (s0, f0), (s1, f1) = (run(p.replace(wind=w)) for w in (ramp, calm))
+    for a, b in zip(jax.tree_util.tree_leaves((s0, f0)), jax.tree_util.tree_leaves((s1, f1)), strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-9)  # measured: 1.3e-12 relative
+    assert float(jnp.max(jnp.abs(f0.wind_m_s[:, 0]))) == pytest.approx(12.0)  # the ramp ran
