@@ -21,8 +21,9 @@ def _citations():
                         yield path.relative_to(ROOT), i, int(n)
 
 
-def test_the_note_is_numbered_one_to_fourteen():
-    assert sorted(_sections()) == list(range(1, 15))
+def test_the_note_is_numbered_without_gaps():
+    # 1-14 follow the modelling note; 15 (realistic winds) is the package's own
+    assert sorted(_sections()) == list(range(1, 16))
 
 
 def test_every_citation_resolves():

@@ -233,6 +233,22 @@ def test_turbulence_defaults_follow_mil_hdbk_1797_at_the_knot_and_seeds_are_an_a
     assert cfg.sweep.axes[-1].path == "wind.turbulence_seed" and cfg.sweep.axes[-1].values == (0.0, 1.0, 2.0)
 
 
+def test_a_zero_field_changes_no_rhs_value():
+    from balloonjax.model import dynamics
+    from balloonjax.solve import equilibrium
+
+    p = bj.full_system(5).replace(wind=bj.WindParams(speed_m_s=12.0, vertical_m_s=-2.0, start_s=2.0, ramp_s=6.0))
+    q = p.replace(wind=dataclasses.replace(p.wind, turbulence="dryden", coherence="iec", turbulence_top_m=1100.0))
+    y = equilibrium.windless_state(p)
+    rhs = jax.jit(dynamics.rhs_with_aux)
+    for t in (1.0, 4.5, 20.0):
+        a = rhs(t, y, dynamics.prepare(p))
+        b = rhs(t, y, dynamics.prepare(q, T.synthesize(q.wind, 30.0)))
+        for u, v in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+            np.testing.assert_allclose(v, u, rtol=1e-15, atol=1e-15)
+
+
+@pytest.mark.slow
 def test_zero_intensity_reproduces_the_ramp():
     """To round-off: the field is exactly zero, but the compiled program differs from the ramp's (XLA
     fuses the extra terms differently), so sums may round apart in the last bit."""

@@ -105,7 +105,9 @@ def grid_heights(w) -> int:
 
 
 def field_bytes(w, duration_s: float) -> int:
-    """Memory of one scenario's field [bytes] (for the chunk-size budget)."""
+    """Memory of one scenario's field [bytes] (for the chunk-size budget; 0 without turbulence)."""
+    if w.turbulence == "none":
+        return 0
     return 8 * 2 * grid_times(duration_s, w.turbulence_dt_s) * grid_heights(w)
 
 

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from balloonjax.model import dynamics
+from balloonjax.model import dynamics, turbulence
 from balloonjax.model.params import Params, replace_paths
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
@@ -232,11 +232,12 @@ def start_states(spec: SweepSpec):
 
 
 def bytes_per_scenario(spec: SweepSpec) -> int:
-    """Rough device memory per scenario: stacked frames (Diagnostics + history) and the state with its
-    RK4 stages and temporaries (x 64)."""
+    """Rough device memory per scenario: stacked frames (Diagnostics + history), the state with its
+    RK4 stages and temporaries (x 64) and a turbulence field with its synthesis (§15)."""
     frames = (spec.sim.n_saves + 1) * (16 + len(HISTORY_FIELDS))
     state = 6 + 4 * spec.params.cable.n_segments
-    return 8 * (frames + 64 * state)
+    field = turbulence.field_bytes(spec.params.wind, spec.sim.duration_s)  # its synthesis needs ~4x
+    return 8 * (frames + 64 * state) + 4 * field
 
 
 NOMINAL_US_PER_SCENARIO_STEP = (
