@@ -126,7 +126,7 @@ def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
     )
     again = jax.jit(T.synthesize, static_argnums=1)(dataclasses.replace(w, turbulence_seed=5.0), DURATION_S).values
     np.testing.assert_array_equal(again, single)
-    batch = _fields(w, seeds=8)  # batched FFTs round differently: the same series to ~1e-15 m/s
+    batch = _fields(w, seeds=8)  # batched products round differently: the same series to ~1e-15 m/s
     np.testing.assert_allclose(batch[5], single, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(batch[5], _fields(w, seeds=6)[5])
     key = jax.random.key(5)  # the draws themselves are bitwise the same in a batch
@@ -138,6 +138,26 @@ def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
     n_eff = x.shape[1] * w.turbulence_dt_s / (2 * L_U / U)  # samples per integral time scale
     assert abs(rho.mean()) < 4 / np.sqrt(n_eff * len(rho))
     assert np.all(np.abs(rho) < 5 / np.sqrt(n_eff))
+
+
+def test_synthesis_is_plain_array_operations_with_lapack_and_fft_results():
+    """A batched LAPACK Cholesky or an XLA FFT inside the sweep's program deadlocked a sweep split over
+    two CPU devices (each waits on work queued to the pool both devices' programs occupy). The
+    hand-written pieces give LAPACK's and the FFT's results, and the compiled program calls neither."""
+    rng = np.random.default_rng(0)
+    m = rng.normal(size=(6, 11, 11))
+    spd = m @ m.transpose(0, 2, 1) + 11 * np.eye(11)
+    np.testing.assert_allclose(T._cholesky(jnp.asarray(spd)), np.linalg.cholesky(spd), rtol=0, atol=1e-13)
+    n = 64
+    coef = rng.normal(size=(n // 2 + 1, 3)) + 1j * rng.normal(size=(n // 2 + 1, 3))
+    expected = np.real(np.fft.ifft(np.concatenate([coef, np.zeros((n - coef.shape[0], 3))]), axis=0) * n)
+    np.testing.assert_allclose(T._real_synthesis(jnp.asarray(coef), n), expected, rtol=0, atol=1e-12)
+    hlo = (
+        jax.jit(jax.vmap(lambda q: T.synthesize(q, 60.0).values))
+        .lower(jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (2,)), _wind(coherence="iec")))
+        .as_text()
+    )
+    assert "custom_call" not in hlo and "stablehlo.fft" not in hlo
 
 
 def test_the_field_is_c1_in_time_and_interpolates_its_samples():

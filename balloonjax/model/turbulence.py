@@ -119,6 +119,49 @@ def _normal(key, shape):
         return jax.random.normal(key, shape)
 
 
+def _cis(angle_rad):
+    """e^(i angle) as complex128."""
+    return jax.lax.complex(jnp.cos(angle_rad), jnp.sin(angle_rad))
+
+
+def _real_synthesis(coef, n: int):
+    """x_k = Re sum_j coef_j e^(2 pi i j k / n), k < n, for coef (n/2 + 1, m): an inverse DFT by the
+    four-step method (n = a b; two small DFT matrix products and a twiddle). Not jnp.fft: XLA's CPU
+    FFT hands its work to the thread pool it runs on and waits for it, which deadlocks when every
+    worker runs one (a sweep split over CPU devices does)."""
+    a = 2 ** (int(math.log2(n)) // 2)
+    b = n // a
+    full = jnp.concatenate([coef, jnp.zeros((n - coef.shape[0], coef.shape[1]), coef.dtype)])
+    c = full.reshape(b, a, -1)  # c[j2, j1] = coef[j1 + a j2]
+
+    def dft(size):  # e^(2 pi i p q / size)
+        k = jnp.arange(size, dtype=jnp.float64)
+        return _cis(2 * jnp.pi * jnp.outer(k, k) / size)
+
+    y = jnp.einsum("qp,pjm->qjm", dft(b), c)  # y[n2, j1] = sum_j2 e^(2 pi i j2 n2 / b) c[j2, j1]
+    n2, j1 = jnp.arange(b, dtype=jnp.float64)[:, None], jnp.arange(a, dtype=jnp.float64)[None, :]
+    y = y * _cis(2 * jnp.pi * n2 * j1 / n)[:, :, None]  # twiddle e^(2 pi i j1 n2 / n)
+    z = jnp.einsum("rj,qjm->rqm", dft(a), y)  # z[n1, n2], k = b n1 + n2
+    return z.reshape(n, -1).real
+
+
+def _cholesky(a):
+    """Lower Cholesky factor of the symmetric positive definite matrices ``a`` (..., n, n), column
+    by column in plain array operations. Not jnp.linalg.cholesky: batched, LAPACK's kernel splits
+    the batch over the thread pool it runs on and waits, which deadlocks when every worker runs one
+    (a sweep split over CPU devices does); n is the number of field heights (~11)."""
+    n = a.shape[-1]
+    cols = []
+    for j in range(n):
+        prev = jnp.stack(cols, axis=-1) if cols else jnp.zeros(a.shape[:-1] + (0,), a.dtype)
+        # row j of L so far, (..., j); column j below the diagonal from a[:, j] - L[:, :j] L[j, :j]
+        rest = a[..., :, j] - jnp.einsum("...ik,...k->...i", prev, prev[..., j, :])
+        diag = jnp.sqrt(rest[..., j])
+        below = jnp.arange(n) > j
+        cols.append(jnp.where(below, rest / diag[..., None], jnp.where(jnp.arange(n) == j, diag[..., None], 0.0)))
+    return jnp.stack(cols, axis=-1)
+
+
 def synthesize(w, duration_s: float) -> Field:
     """The field of wind ``w`` (a WindParams with ``turbulence`` on) for a run of ``duration_s``.
 
@@ -139,7 +182,7 @@ def synthesize(w, duration_s: float) -> Field:
     eye = jnp.eye(n_h)[None]
     coh = coherence(w.coherence, f[:, None, None], dz, speed, w.coherence_decay, w.coherence_length_m)
     coh = jnp.where(resolved[:, None, None], coh, eye)  # f = 0 (all ones) is singular and unused
-    chol = jnp.linalg.cholesky(coh + 1e-12 * eye)
+    chol = _cholesky(coh + 1e-12 * eye)
     key = jax.random.key(jnp.asarray(w.turbulence_seed).astype(jnp.uint32))
     series = []
     for component, sigma, length, k in (("u", sig_u, w.length_u_m, 0), ("w", sig_w, w.length_w_m, 1)):
@@ -149,7 +192,7 @@ def synthesize(w, duration_s: float) -> Field:
         coef = jnp.sqrt(s * df)[:, None].astype(jnp.complex128) * jnp.einsum(
             "fij,fj->fi", chol.astype(jnp.complex128), xi_c
         )
-        series.append(0.5 * n_t * jnp.fft.irfft(coef, n=n_t, axis=0))  # Re sum_j coef_j e^(2 pi i j k / n_t)
+        series.append(_real_synthesis(coef, n_t))
     return Field(values=jnp.stack(series, axis=-1), top_m=jnp.asarray(w.turbulence_top_m), dt_s=dt)
 
 
