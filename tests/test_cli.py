@@ -273,3 +273,39 @@ def test_sweep_refuses_more_devices_than_there_are_and_notes_a_sensitivity_table
     err = capsys.readouterr().err
     assert "devices = 5: must be an integer from 1 to 2" in err  # conftest: 2 CPU devices
     assert "[sensitivity] table is for `balloonjax sensitivity" in err
+
+
+TURBULENT_TOML = (
+    TINY
+    + """
+[wind]
+kind = "turbulence"
+speed_m_s = [8.0, 12.0]
+ramp_s = 5.0
+start_s = 2.0
+[wind.turbulence]
+intensity = 0.15
+seeds = 5
+dt_s = 0.1
+[risk]
+max_offset_m = 40.0
+"""
+)
+
+
+def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys):
+    toml = tmp_path / "turb.toml"
+    toml.write_text(TURBULENT_TOML)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(toml), "--out", str(out), "--no-progress"]) == 0
+    ds = results.open_results(out / "results.nc")
+    st = results.open_results(out / "seed_statistics.nc")
+    assert ds["risk_class"].dims[-1] == "turbulence_seed" and ds.sizes["turbulence_seed"] == 5
+    peaks = ds["peak_main_tension_n"].transpose("speed_m_s", ...).values.reshape(2, 5)
+    np.testing.assert_allclose(st["peak_main_tension_n_p50"].values.ravel(), np.median(peaks, axis=1))
+    assert np.ptp(peaks, axis=1).min() > 1.0  # the seeds differ
+    rows = (out / "seed_statistics.csv").read_text().splitlines()
+    assert rows[0].startswith("speed_m_s,") and "exceed_offset_hi" in rows[0] and len(rows) == 1 + 2
+    summary = (out / "summary.md").read_text()
+    assert "## Over 5 turbulence seeds" in summary and "P90 over seeds" in summary
+    assert (out / "exceedance.png").stat().st_size > 10_000

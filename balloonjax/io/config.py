@@ -512,6 +512,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         "max_offset_m": {"minimum": 0, "strict": True},
         "max_pitch_excursion_deg": {"minimum": 0, "strict": True, "maximum": 180},
         "caution_fraction": {"minimum": 0, "strict": True, "maximum": 1.0},
+        "seed_quantile": {"minimum": 0, "strict": True, "maximum": 1.0},
     }
     risk = RiskLimits(
         **{k: _number(src, f"risk.{k}", r.get(k, getattr(RiskLimits, k)), **b) for k, b in bounds.items()}

@@ -196,3 +196,32 @@ def curves(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     return _save(fig, path)
+
+
+MAX_LEGEND_LINES = 12  # more conditions than this: lines without a legend (the title says so)
+
+
+def exceedance(
+    panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray]], float | None]], path: Path, *, title: str
+) -> Path:
+    """Exceedance curves side by side: per panel (xlabel, [(condition label, per-seed values)], limit),
+    the empirical probability that a seed's value exceeds x (rank / (n + 1), log scale), one line per
+    condition, the limit as a dashed red line."""
+    fig, axes = _subplots(1, len(panels), figsize=(5.5 * len(panels), 4.8), squeeze=False)
+    n_lines = max(len(c) for _, c, _ in panels)
+    for ax, (xlabel, conditions, limit) in zip(axes[0], panels, strict=True):
+        for label, values in conditions:
+            v = np.sort(np.asarray(values, dtype=float))[::-1]
+            ax.step(v, np.arange(1, v.size + 1) / (v.size + 1), where="post", lw=1.0, label=label)
+        if limit is not None:
+            ax.axvline(limit, color="tab:red", ls="--", lw=1.0, label="limit")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("P(a seed exceeds x)")
+        ax.grid(alpha=0.3, which="both")
+    if n_lines <= MAX_LEGEND_LINES:
+        _legend_below(fig, axes[0][0], n_lines + 1)
+    else:
+        title += f" ({n_lines} conditions, no legend)"
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)

@@ -12,14 +12,15 @@ from balloonjax.io import plots, results
 from balloonjax.io.config import SweepConfig
 from balloonjax.io.files import atomic_write_text, ensure_dir
 from balloonjax.solve.simulate import Status
-from balloonjax.studies import labels, risk, sensitivity
+from balloonjax.studies import labels, risk, seeds, sensitivity
 
 MAX_MAPS = 4  # heatmaps per metric when the third axis has several values
 MAX_HISTORIES = 8
 
 
 def _label(ds, sel: dict) -> str:
-    return ", ".join(f"{k}={v:g}" for k, v in sel.items())
+    """``axis=value, ...`` of a scenario or condition, without the axes that have one value."""
+    return ", ".join(f"{k}={v:g}" for k, v in sel.items() if ds.sizes.get(k, 2) > 1) or "all"
 
 
 def _scenario_sels(ds: xr.Dataset, cfg: SweepConfig) -> list[tuple[str, dict]]:
@@ -114,6 +115,36 @@ def _maps(ds: xr.Dataset, out: Path, lim: risk.RiskLimits) -> list[Path]:
     return paths
 
 
+def _seed_summary(cfg: SweepConfig, ds: xr.Dataset) -> list[str]:
+    st = seeds.statistics(ds, cfg.risk, cfg.risk.seed_quantile)
+    q = f"P{cfg.risk.seed_quantile * 100:g}"
+    lines = [
+        "",
+        f"## Over {st.attrs['seeds']} turbulence seeds",
+        "",
+        f"Each condition's class is that of the {q} over seeds of its largest utilisation ([risk] seed_quantile);",
+        "exceedance: the share of seeds beyond the limit with its 95 % Clopper-Pearson interval; Gumbel: fit of",
+        "the per-seed peaks (mode = most probable maximum). Also in seed_statistics.csv / .nc.",
+        "",
+        f"| condition | class ({q}) | peak tension P50 / P90 / Gumbel mode [N] | P(tension exceeded) | "
+        "peak offset P90 [m] | P(offset exceeded) |",
+        "|---|---|---|---|---|---|",
+    ]
+
+    def p(c, k):
+        return f"{float(c[f'exceed_{k}']):.2f} [{float(c[f'exceed_{k}_lo']):.2f}, {float(c[f'exceed_{k}_hi']):.2f}]"
+
+    for lab, sel in _conditions(ds):
+        c = st.sel(sel) if sel else st
+        t = "peak_main_tension_n"
+
+        lines.append(
+            f"| {lab} | {risk.CLASSES[int(c['risk_class'])]} | {float(c[t + '_p50']):.0f} / {float(c[t + '_p90']):.0f} / "
+            f"{float(c[t + '_gumbel_mode']):.0f} | {p(c, 'tension')} | {float(c['peak_abs_offset_m_p90']):.1f} | {p(c, 'offset')} |"
+        )
+    return lines
+
+
 def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
     spec, lim = cfg.sweep, cfg.risk
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
@@ -174,6 +205,8 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
         lines.append(
             "| " + " | ".join([f"{sel[d]:g}" for d in others] + ["none" if best is None else f"{best:g}"]) + " |"
         )
+    if seeds.SEED_DIM in ds.dims:
+        lines += _seed_summary(cfg, ds)
     bad = flat.where(flat["status"] != Status.OK, drop=True)
     if bad.sizes.get("scenario", 0):
         lines += ["", "## Scenarios flagged (not status ok)", ""]
@@ -217,7 +250,37 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
         sub = ds.sel(s)
         profiles.append((name, np.stack([sub["final_node_x_downwind_m"].values, sub["final_node_y_m"].values], -1)))
     paths.append(plots.cable_profiles(profiles, out / "cable_profiles.png", title="final cable shapes"))
+    if seeds.SEED_DIM in ds.dims:
+        paths += _seed_outputs(cfg, ds, out)
     return paths
+
+
+def _conditions(ds: xr.Dataset):
+    """(label, sel) of every condition: each cell of the axes other than the seed."""
+    other = [d for d in ds["risk_class"].dims if d != seeds.SEED_DIM]
+    for idx in np.ndindex(*[ds.sizes[d] for d in other]):
+        sel = {d: float(ds[d].values[i]) for d, i in zip(other, idx, strict=True)}
+        yield _label(ds, sel), sel
+
+
+def _seed_outputs(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
+    """seed_statistics.nc / .csv and exceedance curves of peak tension and offset per condition."""
+    st = seeds.statistics(ds, cfg.risk, cfg.risk.seed_quantile)
+    conds = list(_conditions(ds))
+    panels = [
+        (labels.axis_label(name), [(lab, ds[name].sel(sel).values) for lab, sel in conds], limit)
+        for name, limit in (
+            ("peak_main_tension_n", cfg.risk.allowed_tension_n),
+            ("peak_abs_offset_m", cfg.risk.max_offset_m),
+        )
+    ]
+    return [
+        results.write_netcdf(st, out / "seed_statistics.nc"),
+        atomic_write_text(out / "seed_statistics.csv", results.condition_table_csv(st)),
+        plots.exceedance(
+            panels, out / "exceedance.png", title=f"{cfg.source}: {st.attrs['seeds']} seeds per condition"
+        ),
+    ]
 
 
 def write_sensitivity(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:

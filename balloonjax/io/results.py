@@ -81,6 +81,15 @@ def risk_table_csv(ds: xr.Dataset) -> str:
     return RISK_TABLE_NOTE + "\n" + body
 
 
+def condition_table_csv(ds: xr.Dataset) -> str:
+    """One row per grid cell of ``ds`` (its dims first, then every variable on those dims)."""
+    dims = list(ds.dims)
+    flat = ds.stack(cell=dims) if dims else ds.expand_dims(cell=[0])
+    names = [k for k in ds.data_vars if set(ds[k].dims) == set(dims)]
+    rows = [[flat[d].values[i] for d in dims] + [flat[k].values[i] for k in names] for i in range(flat.sizes["cell"])]
+    return _csv(dims + names, rows)
+
+
 def open_results(path: Path) -> xr.Dataset:
     """Read a results.nc (or sensitivity.nc) written by :func:`write_netcdf`, loaded into memory."""
     with xr.open_dataset(path, engine="scipy") as ds:

@@ -35,6 +35,7 @@ class RiskLimits:
     max_offset_m: float = 300.0
     max_pitch_excursion_deg: float = 20.0
     caution_fraction: float = 0.8
+    seed_quantile: float = 0.9  # with a seed axis, a condition's class is that of this quantile over seeds
 
     @property
     def allowed_tension_n(self) -> float:
@@ -74,9 +75,9 @@ def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     out["risk_class"] = (
         dims,
         cls.astype(np.int8),
-        {"units": "1", **_flags(CLASSES)},
+        {"units": "1", **flags(CLASSES)},
     )
-    out["driving_limit"] = (dims, driver.astype(np.int8), {"units": "1", **_flags(LIMITS)})
+    out["driving_limit"] = (dims, driver.astype(np.int8), {"units": "1", **flags(LIMITS)})
     for k in LIMITS:
         out[f"margin_{k}"] = (
             dims,
@@ -95,7 +96,7 @@ def severity(ds: xr.Dataset) -> np.ndarray:
     return np.where(bad, np.inf, worst)
 
 
-def _flags(names) -> dict[str, str]:
+def flags(names) -> dict[str, str]:
     return {"flag_values": " ".join(str(i) for i in range(len(names))), "flag_meanings": " ".join(names)}
 
 

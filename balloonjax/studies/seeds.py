@@ -1,0 +1,107 @@
+"""Statistics over turbulence seeds (docs/model.md §15), as offshore mooring practice states line
+tensions (DNV-OS-E301, API RP 2SK): per condition (every other axis), the distribution of each peak
+metric over seeds, the probability of exceeding each limit with its confidence interval, and a
+Gumbel fit of the per-seed maxima (most probable maximum, upper quantiles).
+
+A condition's risk class is that of the ``quantile`` (default P90) of its seeds' largest
+utilisation, and ``unknown`` when any seed's run is not ok.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import xarray as xr
+from scipy import stats
+
+from balloonjax.solve.simulate import Status
+from balloonjax.studies import risk
+
+SEED_DIM = "turbulence_seed"  # the Dataset dimension of the seed axis (labels.dim_name of wind.turbulence_seed)
+EULER_GAMMA = 0.5772156649015329
+PERCENTILES = (50, 90, 99)
+CONFIDENCE = 0.95  # of the exceedance probability's Clopper-Pearson interval
+# peak metrics and whether a large value is the bad one (the lowest knot height is a minimum)
+PEAKS = (
+    ("peak_main_tension_n", True),
+    ("peak_anchor_tension_n", True),
+    ("peak_abs_offset_m", True),
+    ("max_pitch_excursion_deg", True),
+    ("min_knot_height_m", False),
+)
+
+
+def gumbel_fit(x: np.ndarray, axis: int = -1) -> tuple[np.ndarray, np.ndarray]:
+    """Gumbel (largest values) location mu and scale beta of samples along ``axis`` by the method of
+    moments: beta = s sqrt(6) / pi, mu = mean - gamma beta. mu is the most probable maximum."""
+    x = np.asarray(x, dtype=float)
+    beta = np.std(x, axis=axis, ddof=1) * math.sqrt(6.0) / math.pi
+    return np.mean(x, axis=axis) - EULER_GAMMA * beta, beta
+
+
+def gumbel_quantile(mu, beta, q: float):
+    """The q-quantile of a Gumbel (largest values): mu - beta ln(-ln q)."""
+    return np.asarray(mu) - np.asarray(beta) * math.log(-math.log(q))
+
+
+def exceedance_interval(k, n: int, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Probability estimate k / n of k exceedances in n seeds and its Clopper-Pearson interval (exact:
+    it covers the true probability at least ``confidence`` of the time)."""
+    k = np.asarray(k, dtype=float)
+    a = (1.0 - confidence) / 2.0
+    lo = np.where(k > 0, stats.beta.ppf(a, k, n - k + 1), 0.0)
+    hi = np.where(k < n, stats.beta.ppf(1.0 - a, k + 1, n - k), 1.0)
+    return k / n, lo, hi
+
+
+def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -> xr.Dataset:
+    """Per condition: ``<metric>_mean``, ``_p50`` / ``_p90`` / ``_p99``, ``_gumbel_mode`` and
+    ``_gumbel_p90`` (of the per-seed maxima, or minima for a height); ``exceed_<limit>`` with
+    ``_lo`` / ``_hi``; ``risk_class`` from the ``quantile`` of the seeds' largest utilisation.
+    ``ds`` is a classified sweep (:func:`risk.classify`) with a seed dimension."""
+    if SEED_DIM not in ds.dims:
+        raise ValueError(f"no {SEED_DIM!r} dimension: statistics over seeds need [wind.turbulence] seeds")
+    n = ds.sizes[SEED_DIM]
+    out = xr.Dataset(coords={d: ds[d] for d in ds["risk_class"].dims if d != SEED_DIM})
+    for name, high_is_bad in PEAKS:
+        x = ds[name].transpose(..., SEED_DIM)
+        attrs = dict(ds[name].attrs)
+        sign = 1.0 if high_is_bad else -1.0
+        out[f"{name}_mean"] = x.mean(SEED_DIM).assign_attrs(attrs)
+        for pct in PERCENTILES:  # the bad tail: the 90th worst-side percentile of a minimum is its 10th
+            q = pct / 100 if high_is_bad else 1 - pct / 100
+            out[f"{name}_p{pct}"] = x.quantile(q, dim=SEED_DIM).drop_vars("quantile").assign_attrs(attrs)
+        mu, beta = gumbel_fit(sign * x.values, axis=-1)
+        dims = x.dims[:-1]
+        out[f"{name}_gumbel_mode"] = (dims, sign * mu, {**attrs, "description": "most probable extreme (Gumbel fit)"})
+        out[f"{name}_gumbel_p90"] = (
+            dims,
+            sign * gumbel_quantile(mu, beta, 0.9),
+            {**attrs, "description": "90 % quantile of the per-seed extreme (Gumbel fit)"},
+        )
+    for k in risk.LIMITS:
+        count = (ds[f"margin_{k}"] <= 0).sum(SEED_DIM)
+        p, lo, hi = exceedance_interval(count.values, n)
+        desc = f"probability that a seed exceeds the {k} limit"
+        out[f"exceed_{k}"] = (count.dims, p, {"units": "1", "description": desc})
+        out[f"exceed_{k}_lo"] = (count.dims, lo, {"units": "1", "description": f"{CONFIDENCE:.0%} interval, low"})
+        out[f"exceed_{k}_hi"] = (count.dims, hi, {"units": "1", "description": f"{CONFIDENCE:.0%} interval, high"})
+    worst = ds["status"].copy(data=risk.severity(ds)).transpose(..., SEED_DIM)
+    finite = np.isfinite(worst.values)
+    sev = np.quantile(np.where(finite, worst.values, np.inf), quantile, axis=-1, method="higher")
+    cls = np.where(sev >= 1.0, risk.UNSAFE, np.where(sev >= limits.caution_fraction, risk.CAUTION, risk.SAFE))
+    any_bad = (ds["status"] != Status.OK).any(SEED_DIM).transpose(*worst.dims[:-1]).values
+    cls = np.where(any_bad, risk.UNKNOWN, cls)
+    out["utilisation_quantile"] = (
+        worst.dims[:-1],
+        sev,
+        {"units": "1", "description": f"P{quantile * 100:g} over seeds of the largest utilisation"},
+    )
+    out["risk_class"] = (
+        worst.dims[:-1],
+        cls.astype(np.int8),
+        {"units": "1", "description": f"class of the P{quantile * 100:g} over seeds", **risk.flags(risk.CLASSES)},
+    )
+    out.attrs.update(seeds=n, seed_quantile=quantile, exceedance_confidence=CONFIDENCE)
+    return out

@@ -1,0 +1,118 @@
+"""Statistics over turbulence seeds (balloonjax.studies.seeds).
+
+The Gumbel fit against samples of a known Gumbel, its quantile against the CDF it inverts, the
+Clopper-Pearson interval for its exact coverage (summed over the binomial, no sampling), and the
+per-condition table against numpy on a synthetic classified sweep whose answers are known by
+construction.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+from scipy import stats
+
+from balloonjax.solve.simulate import Status
+from balloonjax.studies import risk, seeds
+
+LIMITS = risk.RiskLimits(breaking_load_n=30_000.0, safety_factor=1.0, min_clearance_m=500.0, max_offset_m=100.0)
+
+
+def test_gumbel_fit_recovers_location_and_scale():
+    mu, beta = 2.0e4, 1.5e3
+    x = np.random.default_rng(1).gumbel(mu, beta, size=(3, 200_000))
+    m, b = seeds.gumbel_fit(x, axis=-1)
+    # moments of 2e5 samples: sd(mean) = pi beta / sqrt(6 n) ~ 4 N, sd(s) ~ 1.1 beta / sqrt(n) ~ 4 N
+    np.testing.assert_allclose(m, mu, atol=30.0)
+    np.testing.assert_allclose(b, beta, atol=20.0)
+
+
+@pytest.mark.parametrize("q", [0.5, 0.9, 0.99])
+def test_gumbel_quantile_inverts_the_cdf(q):
+    mu, beta = 3.0, 0.7
+    x = seeds.gumbel_quantile(mu, beta, q)
+    assert math.exp(-math.exp(-(x - mu) / beta)) == pytest.approx(q, rel=1e-12)
+    assert x == pytest.approx(stats.gumbel_r.ppf(q, mu, beta), rel=1e-12)
+
+
+@pytest.mark.parametrize("n", [4, 20, 50])
+def test_clopper_pearson_covers_at_least_its_confidence(n):
+    k = np.arange(n + 1)
+    p_hat, lo, hi = seeds.exceedance_interval(k, n)
+    np.testing.assert_allclose(p_hat, k / n)
+    assert np.all((lo <= p_hat) & (p_hat <= hi)) and lo[0] == 0.0 and hi[-1] == 1.0
+    # none exceeded: the upper end solves (1 - p)^n = alpha / 2
+    assert hi[0] == pytest.approx(1 - ((1 - seeds.CONFIDENCE) / 2) ** (1 / n), rel=1e-10)
+    for p in np.linspace(0.005, 0.995, 199):  # exact coverage: sum the binomial over the k that cover p
+        covered = (lo <= p) & (p <= hi)
+        assert stats.binom.pmf(k, n, p)[covered].sum() >= seeds.CONFIDENCE - 1e-12
+
+
+def _sweep(peaks, status=None):
+    """A classified sweep: speed (2) x seed (n); ``peaks`` (2, n) main tensions [N], offsets = tension /
+    300 m/N, the knot 1000 m windless and 2 m lower per kN."""
+    peaks = np.asarray(peaks, dtype=float)
+    n = peaks.shape[1]
+    dims = ("speed_m_s", seeds.SEED_DIM)
+    coords = {"speed_m_s": [5.0, 10.0], seeds.SEED_DIM: np.arange(n, dtype=float), "time_s": [0.0]}
+    ds = xr.Dataset(
+        {
+            "peak_main_tension_n": (dims, peaks, {"units": "N"}),
+            "peak_anchor_tension_n": (dims, 0.9 * peaks, {"units": "N"}),
+            "peak_abs_offset_m": (dims, peaks / 300.0, {"units": "m"}),
+            "max_pitch_excursion_deg": (dims, np.full_like(peaks, 2.0), {"units": "deg"}),
+            "min_knot_height_m": (dims, 1000.0 - 2e-3 * peaks, {"units": "m"}),
+            "history_knot_y_m": (dims + ("time_s",), np.full(peaks.shape + (1,), 1000.0)),
+            "status": (dims, np.full(peaks.shape, Status.OK, np.int8) if status is None else status),
+            "ground_contact": (dims, np.zeros(peaks.shape, np.int8)),
+        },
+        coords=coords,
+    )
+    return risk.classify(ds, LIMITS)
+
+
+def test_per_condition_statistics_match_numpy_and_the_class_uses_the_quantile():
+    rng = np.random.default_rng(3)
+    peaks = np.stack([rng.uniform(5e3, 2e4, 20), rng.uniform(1e4, 4e4, 20)])
+    peaks[0, 7] = 3.5e4  # one seed of the calm condition breaks the limit: P90 of 20 is not the worst
+    st = seeds.statistics(_sweep(peaks), LIMITS, quantile=0.9)
+    t = "peak_main_tension_n"
+    np.testing.assert_allclose(st[f"{t}_mean"], peaks.mean(1))
+    for pct in seeds.PERCENTILES:
+        np.testing.assert_allclose(st[f"{t}_p{pct}"], np.percentile(peaks, pct, axis=1))
+    # the lowest knot height's bad tail is its low end: P90 of the minimum = its 10th percentile
+    np.testing.assert_allclose(st["min_knot_height_m_p90"], np.percentile(1000 - 2e-3 * peaks, 10, axis=1))
+    _, beta = stats.gumbel_r.fit_loc_scale(peaks[1])  # moments with the n-divided variance
+    beta *= math.sqrt(20 / 19)  # gumbel_fit uses the unbiased one
+    mu = peaks[1].mean() - beta * stats.gumbel_r.mean()
+    assert float(st[f"{t}_gumbel_mode"][1]) == pytest.approx(mu, rel=1e-9)
+    assert float(st[f"{t}_gumbel_p90"][1]) == pytest.approx(stats.gumbel_r.ppf(0.9, mu, beta), rel=1e-9)
+    k = (peaks >= LIMITS.allowed_tension_n).sum(1)
+    np.testing.assert_allclose(st["exceed_tension"], k / 20)
+    np.testing.assert_allclose(st["exceed_tension_hi"], stats.beta.ppf(0.975, k + 1, 20 - k))
+    u = np.maximum(peaks / 3e4, peaks / 300 / 100)  # tension and offset utilisations; clearance 0.04
+    np.testing.assert_allclose(
+        st["utilisation_quantile"], np.quantile(np.maximum(u, 2 / 20), 0.9, axis=1, method="higher")
+    )
+    q90 = np.quantile(u, 0.9, axis=1, method="higher")
+    expected = np.where(q90 >= 1, risk.UNSAFE, np.where(q90 >= LIMITS.caution_fraction, risk.CAUTION, risk.SAFE))
+    assert list(st["risk_class"].values) == list(expected)
+    assert list(st["risk_class"].values) != list(
+        seeds.statistics(_sweep(peaks), LIMITS, quantile=1.0)["risk_class"].values
+    )  # the worst seed would call the calm condition unsafe
+    assert st.attrs["seeds"] == 20 and "P90" in st["risk_class"].attrs["description"]
+
+
+def test_a_seed_that_did_not_finish_makes_its_condition_unknown():
+    peaks = np.full((2, 5), 1e4)
+    status = np.full((2, 5), Status.OK, np.int8)
+    status[1, 2] = Status.DIVERGED
+    st = seeds.statistics(_sweep(peaks, status), LIMITS)
+    assert list(st["risk_class"].values) == [risk.SAFE, risk.UNKNOWN]
+
+
+def test_statistics_need_a_seed_axis():
+    ds = _sweep(np.ones((2, 3))).isel({seeds.SEED_DIM: 0})
+    with pytest.raises(ValueError, match="seeds"):
+        seeds.statistics(ds, LIMITS)
