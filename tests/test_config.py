@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -111,6 +112,12 @@ CASES = [
     (("risk", "breaking_load"), 1.0, ["risk.breaking_load", "did you mean 'breaking_load_n'"]),
     (("risk", "caution_fraction"), 1.5, ["risk.caution_fraction", "<= 1"]),
     (("risk", "min_clearance_m"), 1000.0, ["risk.min_clearance_m", "below the windless knot height 1000.0 m"]),
+    (("risk", "min_tension_n"), 2e4, ["risk.min_tension_n", "below the windless anchor tension 13885 N"]),
+    (("risk", "min_tension_n"), -1.0, ["risk.min_tension_n", ">= 0"]),
+    (("risk", "slack_limit"), "yes", ["risk.slack_limit", "true or false"]),
+    (("risk", "seed_quantile"), 0.0, ["risk.seed_quantile", "> 0"]),
+    (("metrics", "snap_factor"), 0.0, ["metrics.snap_factor", "> 0"]),
+    (("metrics", "snap_window_s"), "2 s", ["metrics.snap_window_s", "number"]),
     (("integration", "output_dt_s"), 0.0137, ["integration.output_dt_s", "whole multiple of the RK4 step"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
     (
@@ -306,3 +313,17 @@ def test_fixed_ramp_rate_with_axes_is_refused():
     del d["wind"]["ramp_s"]
     with pytest.raises(config.ConfigError, match=r'wind.ramp_rate_m_s2 = 1.0: .*"wind.ramp_rate_m_s2" = \[rate\]'):
         config.parse(d, "rate.toml")
+
+
+PRESETS = sorted((Path(__file__).parents[1] / "sweeps").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", PRESETS, ids=lambda p: p.name)
+def test_every_preset_loads_and_fits_the_grid_limit(path):
+    cfg = config.load(path)
+    n = math.prod(len(a.values) for a in cfg.sweep.axes)
+    assert 1 <= n <= config.MAX_SCENARIOS
+    if path.stem == "turbulence":  # the seeds are the last axis
+        assert cfg.sweep.dims[-1] == "turbulence_seed" and n == 5 * 2 * 20
+    if path.stem == "gusts":
+        assert cfg.sweep.params.wind.gust == "1-cosine" and n == 36

@@ -23,7 +23,7 @@ def _citations():
 
 def test_the_note_is_numbered_without_gaps():
     # 1-14 follow the modelling note; 15 (realistic winds) is the package's own
-    assert sorted(_sections()) == list(range(1, 16))
+    assert sorted(_sections()) == list(range(1, 17))
 
 
 def test_every_citation_resolves():
@@ -52,6 +52,10 @@ def test_the_readme_states_the_risk_defaults_the_code_uses():
 
     from balloonjax.studies.risk import RiskLimits
 
-    rows = re.findall(r"^\| `(\w+)` \| ([\d.]+) \|", (ROOT / "README.md").read_text(), flags=re.M)
-    documented = {k: float(v) for k, v in rows if k in {f.name for f in dataclasses.fields(RiskLimits)}}
-    assert documented == {f.name: float(f.default) for f in dataclasses.fields(RiskLimits)}
+    rows = re.findall(r"^\| `(\w+)` \| ([\d.]+|true|false) \|", (ROOT / "README.md").read_text(), flags=re.M)
+    documented = {
+        k: v == "true" if v in ("true", "false") else float(v)
+        for k, v in rows
+        if k in {f.name for f in dataclasses.fields(RiskLimits)}
+    }
+    assert documented == {f.name: f.default for f in dataclasses.fields(RiskLimits)}

@@ -31,13 +31,17 @@ def _risk_ds():
         "peak_abs_offset_m",
         "max_pitch_excursion_deg",
         "settling_time_s",
+        "min_segment_tension_n",
+        "max_snap_tension_n",
+        "slack_time_s",
     ):
         ds[k] = (dims, rng.uniform(1.0, 2e4, shape), {"units": "N"})
     ds["min_knot_height_m"] = (dims, rng.uniform(900.0, 1000.0, shape))
-    for k in ("pivot_switch", "any_slack", "ground_contact"):
+    for k in ("pivot_switch", "any_slack", "ground_contact", "snap_events"):
         ds[k] = (dims, np.zeros(shape))
     ds["status"] = (dims, np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0]]))
     ds["history_knot_y_m"] = (dims + ("time_s",), np.full(shape + (2,), 1000.0))
+    ds["history_anchor_tension_n"] = (dims + ("time_s",), np.full(shape + (2,), 2e4))
     ds.attrs["sweep_toml"] = '[wind]\nspeed_m_s = [2.0, 6.0, 10.0]  # "quoted"\n'
     return risk.classify(ds, risk.RiskLimits())
 

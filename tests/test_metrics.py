@@ -21,6 +21,7 @@ import pytest
 from balloonjax.io import config
 from balloonjax.model.constants import G_M_S2
 from balloonjax.solve import equilibrium
+from balloonjax.solve import simulate as sm
 from balloonjax.studies import risk, sweep
 
 REF = json.loads((Path(__file__).parent / "data" / "reference" / "steady_table4.json").read_text())
@@ -154,4 +155,43 @@ def test_a_compressed_cable_is_slack_and_snaps_taut(short):
     assert m["any_slack"] == 1.0
     windless = float(_at(ds, 0.0, 0.0)["peak_main_tension_n"])
     assert m["peak_main_tension_n"] > 1.5 * windless  # the snap: the hull rises under net lift and is caught
-    assert run(y0, calm)["any_slack"] == 0.0
+    assert m["slack_episodes"] >= 1 and m["snap_events"] >= 1 and 0.0 < m["slack_time_s"] < 60.0
+    assert m["max_snap_tension_n"] >= m["peak_main_tension_n"] and m["min_segment_tension_n"] == 0.0
+    steady = {k: float(v) for k, v in run(y0, calm).items()}
+    assert steady["any_slack"] == 0.0 and steady["slack_time_s"] == steady["snap_events"] == 0.0
+    assert steady["max_snap_tension_n"] == 0.0 and steady["min_segment_tension_n"] > 0.0
+
+
+def test_slack_and_snap_counts_agree_with_every_step_of_the_history(short):
+    """The running slack / snap reductions against the same quantities recomputed from a history
+    saved at every step (each step a frame boundary, so every instant reaches the monitor twice):
+    catches double counting, a missed transition, a window that never closes."""
+    cfg, _ = short
+    p = cfg.sweep.params
+    y0 = equilibrium.polished_windless_state(p)
+    lowered = y0.replace(pos_m=y0.pos_m - jnp.array([0.0, 0.05]))
+    dt = cfg.sweep.sim.dt_s
+    sim = sm.SimConfig(dt_s=dt, duration_s=1.5, output_dt_s=dt, snap_window_s=0.5)
+    _, s, fr = jax.jit(lambda y: sm.simulate(p, sim, y))(lowered)
+    t = np.asarray(sim.times_s())
+    slack = np.asarray(fr.min_tension_n) <= 0.0
+    rises = np.flatnonzero(slack[1:] & ~slack[:-1]) + 1
+    tauts = np.flatnonzero(~slack[1:] & slack[:-1]) + 1
+    assert slack[0] and len(tauts) >= 1  # slack at the start, caught taut again
+    assert float(s.slack_episodes) == 1 + len(rises)
+    np.testing.assert_allclose(float(s.slack_time_s), dt * slack[1:].sum(), rtol=1e-12)
+    t_max = np.asarray(fr.max_tension_n)
+    window = np.zeros_like(slack)
+    for i in tauts:
+        window |= (t >= t[i]) & (t <= t[i] + sim.snap_window_s)
+    window &= ~slack
+    assert float(s.max_snap_tension_n) == pytest.approx(t_max[window].max(), rel=1e-12)
+    lift = float(sm.net_lift_n(p.balloon))
+    # a snap: a re-tautening whose taut stretch (until slack again, at most the window) exceeds 1.5 L
+    ends = [next((r for r in rises if r > i), len(t)) for i in tauts]
+    snaps = sum(
+        (t_max[i:e][t[i:e] <= t[i] + sim.snap_window_s] > sim.snap_factor * lift).any()
+        for i, e in zip(tauts, ends, strict=True)
+    )
+    assert float(s.snap_events) == snaps >= 2  # caught at 0.1 s, 34 kN at 0.3 s; again at 0.8 s
+    assert float(s.min_segment_tension_n) == 0.0

@@ -20,21 +20,25 @@ LIM = risk.RiskLimits(
 )
 
 # one row per scenario: peak tension [N], min knot height [m], peak |offset| [m], pitch [deg],
-# ground contact, status, and the class and driver worked out by hand
+# ground contact, status, the class and driver worked out by hand, and the smallest segment tension
+# [N] (windless anchor tension T0 = 12 kN)
 ROWS = [
-    (5_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "safe", "tension"),  # u = .5, .1, .1, .1
-    (8_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "caution", "tension"),  # u_T = 0.8 exactly: caution
-    (7_999.0, 990.0, 20.0, 1.0, 0, Status.OK, "safe", "tension"),  # just below
-    (5_000.0, 900.0, 20.0, 1.0, 0, Status.OK, "unsafe", "clearance"),  # lost 100 of 100 m: u = 1
-    (5_000.0, 950.0, 190.0, 1.0, 0, Status.OK, "caution", "offset"),  # u_off = 0.95 drives
-    (5_000.0, 990.0, 20.0, 12.0, 0, Status.OK, "unsafe", "pitch"),  # 12 of 10 deg
-    (1_000.0, 999.0, 1.0, 0.1, 1, Status.OK, "unsafe", "tension"),  # all small, but touched ground
-    (1_000.0, 999.0, 1.0, 0.1, 0, Status.NAN, "unknown", None),  # NaN run: never safe
-    (1_000.0, 999.0, 1.0, 0.1, 0, Status.DIVERGED, "unknown", None),
-    (12_000.0, 1005.0, 20.0, 1.0, 0, Status.OK, "unsafe", "tension"),  # above start: nothing lost
-    (5_000.0, 990.0, 210.0, 1.0, 0, Status.OK, "unsafe", "offset"),  # 210 of 200 m
-    (5_000.0, 990.0, 20.0, 8.5, 0, Status.OK, "caution", "pitch"),  # 8.5 of 10 deg
-    (5_000.0, 915.0, 20.0, 1.0, 0, Status.OK, "caution", "clearance"),  # lost 85 of 100 m
+    (5_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "safe", "tension", 11_400.0),  # u = .5, .1, .1, .1
+    (8_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "caution", "tension", 11_400.0),  # u_T = 0.8 exactly: caution
+    (7_999.0, 990.0, 20.0, 1.0, 0, Status.OK, "safe", "tension", 11_400.0),  # just below
+    (5_000.0, 900.0, 20.0, 1.0, 0, Status.OK, "unsafe", "clearance", 11_400.0),  # lost 100 of 100 m: u = 1
+    (5_000.0, 950.0, 190.0, 1.0, 0, Status.OK, "caution", "offset", 11_400.0),  # u_off = 0.95 drives
+    (5_000.0, 990.0, 20.0, 12.0, 0, Status.OK, "unsafe", "pitch", 11_400.0),  # 12 of 10 deg
+    (1_000.0, 999.0, 1.0, 0.1, 1, Status.OK, "unsafe", "tension", 11_400.0),  # all small, but touched ground
+    (1_000.0, 999.0, 1.0, 0.1, 0, Status.NAN, "unknown", None, 11_400.0),  # NaN run: never safe
+    (1_000.0, 999.0, 1.0, 0.1, 0, Status.DIVERGED, "unknown", None, 11_400.0),
+    (12_000.0, 1005.0, 20.0, 1.0, 0, Status.OK, "unsafe", "tension", 11_400.0),  # above start: nothing lost
+    (5_000.0, 990.0, 210.0, 1.0, 0, Status.OK, "unsafe", "offset", 11_400.0),  # 210 of 200 m
+    (5_000.0, 990.0, 20.0, 8.5, 0, Status.OK, "caution", "pitch", 11_400.0),  # 8.5 of 10 deg
+    (5_000.0, 915.0, 20.0, 1.0, 0, Status.OK, "caution", "clearance", 11_400.0),  # lost 85 of 100 m
+    (5_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "unsafe", "slack", 0.0),  # a slack segment: u = 1
+    (5_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "caution", "slack", 1_800.0),  # lost 10 200 of 12 000 N
+    (5_000.0, 990.0, 20.0, 1.0, 0, Status.OK, "safe", "tension", 13_000.0),  # above T0: nothing lost
 ]
 
 
@@ -53,6 +57,8 @@ def _dataset(rows):
             "ground_contact": (dims, np.array(col[4], dtype=float)),
             "status": (dims, np.array([int(s) for s in col[5]], dtype=float)),
             "history_knot_y_m": (dims + ("time_s",), hist),
+            "min_segment_tension_n": (dims, np.array(col[8])),
+            "history_anchor_tension_n": (dims + ("time_s",), np.where(hist == 1000.0, 12_000.0, 9_000.0)),
         },
         coords={"case": np.arange(n, dtype=float), "time_s": [0.0, 1.0, 2.0]},
     )
@@ -68,6 +74,11 @@ def test_utilisation_by_hand():
     np.testing.assert_allclose(u["clearance"].values[12], 0.85)
     np.testing.assert_allclose(u["offset"].values[4], 0.95)
     np.testing.assert_allclose(u["pitch"].values[5], 1.2)
+    np.testing.assert_allclose(u["slack"].values[[0, 13, 14, 15]], [0.05, 1.0, 0.85, 0.0])
+    off = risk.utilisation(_dataset(ROWS), dataclasses.replace(LIM, slack_limit=False))["slack"]
+    assert np.all(off.values == 0.0)  # slack never drives the class
+    floor = risk.utilisation(_dataset(ROWS), dataclasses.replace(LIM, min_tension_n=2_000.0))["slack"]
+    np.testing.assert_allclose(floor.values[[0, 14]], [600 / 10_000, 10_200 / 10_000])  # T0 - floor = 10 kN
 
 
 def test_classes_drivers_and_margins_by_hand():
@@ -81,7 +92,7 @@ def test_classes_drivers_and_margins_by_hand():
     np.testing.assert_allclose(ds["margin_tension"].values[:2], [0.5, 0.2])
     np.testing.assert_allclose(ds["margin_clearance"].values[3], 0.0, atol=1e-15)
     assert ds["risk_class"].attrs["flag_meanings"] == "safe caution unsafe unknown"
-    assert ds["driving_limit"].attrs["flag_values"] == "0 1 2 3"
+    assert ds["driving_limit"].attrs["flag_values"] == "0 1 2 3 4"
 
 
 def test_the_peak_not_the_steady_tension_is_judged():
@@ -132,7 +143,11 @@ def test_safe_envelope_stops_at_the_first_not_safe_speed():
 
 def test_table_rows_label_status_class_and_driver():
     ds = risk.classify(_dataset(ROWS), LIM)
-    for k in ("steady_main_tension_n", "peak_anchor_tension_n", "settling_time_s", "pivot_switch", "any_slack"):
+    for k in ("steady_main_tension_n", "peak_anchor_tension_n", "settling_time_s", "pivot_switch", "any_slack") + (
+        "slack_time_s",
+        "snap_events",
+        "max_snap_tension_n",
+    ):
         ds[k] = ds["peak_main_tension_n"] * 0.0
     cols, rows = risk.table_rows(ds)
     assert cols[:4] == ["case", "status", "risk_class", "driving_limit"]

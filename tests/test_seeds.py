@@ -64,6 +64,8 @@ def _sweep(peaks, status=None):
             "max_pitch_excursion_deg": (dims, np.full_like(peaks, 2.0), {"units": "deg"}),
             "min_knot_height_m": (dims, 1000.0 - 2e-3 * peaks, {"units": "m"}),
             "history_knot_y_m": (dims + ("time_s",), np.full(peaks.shape + (1,), 1000.0)),
+            "history_anchor_tension_n": (dims + ("time_s",), np.full(peaks.shape + (1,), 1e4)),
+            "min_segment_tension_n": (dims, np.full_like(peaks, 9.5e3)),  # slack utilisation 0.05
             "status": (dims, np.full(peaks.shape, Status.OK, np.int8) if status is None else status),
             "ground_contact": (dims, np.zeros(peaks.shape, np.int8)),
         },

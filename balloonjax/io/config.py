@@ -65,7 +65,7 @@ _SECTIONS = {
         "turbulence",
     },
     "axes": None,  # any "section.field" path, checked against the parameters
-    "metrics": {"steady_window_s", "settle_band"},
+    "metrics": {"steady_window_s", "settle_band", "snap_window_s", "snap_factor"},
     "risk": {f.name for f in dataclasses.fields(RiskLimits)},
     "output": {"dir", "history_scenarios"},
     "run": {"chunk_size", "memory_budget_mb"},
@@ -455,8 +455,13 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if duration / dt > 5e7:
         src.fail("integration.duration_s", duration, f"{duration / dt:.3g} steps of dt_s: must be <= 5e7")
     unroll = _integer(src, "integration.unroll", it.get("unroll", 1), 1)
+    m = data.get("metrics", {})
+    snap = {
+        k: _number(src, f"metrics.{k}", m.get(k, getattr(SimConfig, k)), minimum=0, strict=True)
+        for k in ("snap_window_s", "snap_factor")
+    }
     try:  # SimConfig holds the rules between its fields (a whole number of steps per frame)
-        sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll)
+        sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll, **snap)
     except SimulationError as e:
         src.fail("integration.output_dt_s", out_dt, str(e).split(": ", 1)[1])
 
@@ -493,7 +498,6 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if n > MAX_SCENARIOS:
         src.fail("axes", f"{n} scenarios", f"grid too large: must be <= {MAX_SCENARIOS} scenarios")
 
-    m = data.get("metrics", {})
     start = wind["start_s"]
     window = _number(src, "metrics.steady_window_s", m.get("steady_window_s", duration / 10), minimum=0, strict=True)
     if window > duration - start:
@@ -513,10 +517,20 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         "max_pitch_excursion_deg": {"minimum": 0, "strict": True, "maximum": 180},
         "caution_fraction": {"minimum": 0, "strict": True, "maximum": 1.0},
         "seed_quantile": {"minimum": 0, "strict": True, "maximum": 1.0},
+        "min_tension_n": {"minimum": 0},
     }
     risk = RiskLimits(
-        **{k: _number(src, f"risk.{k}", r.get(k, getattr(RiskLimits, k)), **b) for k, b in bounds.items()}
+        **{k: _number(src, f"risk.{k}", r.get(k, getattr(RiskLimits, k)), **b) for k, b in bounds.items()},
+        slack_limit=_bool(src, "risk.slack_limit", r.get("slack_limit", RiskLimits.slack_limit)),
     )
+    anchor0 = P.net_lift_n(p.balloon) - p.cable.mass_per_length_kg_m * p.cable.length_m * G_M_S2
+    if risk.slack_limit and risk.min_tension_n >= anchor0:
+        src.fail(
+            "risk.min_tension_n",
+            risk.min_tension_n,
+            f"must be below the windless anchor tension {anchor0:.0f} N (net lift - cable weight): "
+            "at or above it every scenario is unsafe",
+        )
     if risk.min_clearance_m >= h0:
         src.fail(
             "risk.min_clearance_m",

@@ -40,7 +40,7 @@ class Diagnostics:
 
     main_tension_n: top segment at the knot; anchor_tension_n: |winch reaction|;
     anchor_force_n (2,); knot_pos_m (2,); pitch_rad; rate_rad_s; beta_rad; pivot (0 P, 1 P1, 2 P2);
-    min_tension_n: smallest segment tension (0 = a slack segment); min_height_m: lowest of the
+    min_tension_n / max_tension_n: smallest (0 = a slack segment) / largest segment tension; min_height_m: lowest of the
     cable nodes, the knot and the hull bottom (y_O - b); wind_m_s (2,) at the balloon.
     """
 
@@ -53,6 +53,7 @@ class Diagnostics:
     beta_rad: Array
     pivot: Array
     min_tension_n: Array
+    max_tension_n: Array
     min_height_m: Array
     wind_m_s: Array
 
@@ -197,6 +198,7 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
         beta_rad=beta,
         pivot=pivot,
         min_tension_n=jnp.min(tension),
+        max_tension_n=jnp.max(tension),
         min_height_m=lowest,
         wind_m_s=jnp.stack(w_i),
     )

@@ -28,16 +28,19 @@ class SimConfig:
     """Integration settings (all static: they set shapes and trip counts).
 
     dt_s: RK4 step [s]; duration_s: simulated time [s]; output_dt_s: history stride [s], a whole
-    number of steps; unroll: ``lax.scan`` unroll of the inner loop.
+    number of steps; unroll: ``lax.scan`` unroll of the inner loop; snap_window_s [s] and
+    snap_factor: what the summary calls a snap (docs/model.md §16).
     """
 
     dt_s: float = 2.5e-3
     duration_s: float = 300.0
     output_dt_s: float = 0.1
     unroll: int = 1
+    snap_window_s: float = 2.0  # a snap load is the largest tension this long after a slack tether goes taut
+    snap_factor: float = 1.5  # ... and a snap event one above this multiple of the net lift (§16)
 
     def __post_init__(self):
-        for name in ("dt_s", "duration_s", "output_dt_s"):
+        for name in ("dt_s", "duration_s", "output_dt_s", "snap_window_s", "snap_factor"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SimulationError(f"{name} = {v!r}: must be a finite number > 0")
@@ -85,9 +88,21 @@ class Summary:
     any_p2: Array
     first_nonfinite_s: Array
     first_runaway_s: Array
+    # slack and snap (docs/model.md §16): the tether is slack while any segment carries no tension
+    min_segment_tension_n: Array  # smallest segment tension at any step
+    slack_time_s: Array  # time spent slack
+    slack_episodes: Array  # taut -> slack transitions
+    snap_events: Array  # re-tautenings followed within snap_window_s by a tension > snap_factor x net lift
+    max_snap_tension_n: Array  # largest segment tension within snap_window_s of a re-tautening (0: none)
+    # carried between steps, not results
+    last_t_s: Array
+    slack_now: Array
+    taut_at_s: Array  # when the tether last went taut again (-inf: never slack)
+    snap_armed: Array  # that re-tautening has not been counted as a snap yet
 
 
-SUMMARY_FIELDS = data_fields(Summary)
+CARRIED_FIELDS = ("last_t_s", "slack_now", "taut_at_s", "snap_armed")
+SUMMARY_FIELDS = tuple(k for k in data_fields(Summary) if k not in CARRIED_FIELDS)
 
 
 class Status(enum.IntEnum):
@@ -125,18 +140,51 @@ RUNAWAY_POSITION_FACTOR = 5.0  # ... or the knot farther than 5 cable lengths fr
 
 
 def _initial_summary() -> Summary:
-    inf = jnp.asarray(jnp.inf)
-    false = jnp.asarray(False)
-    return Summary(-inf, -inf, -inf, inf, inf, inf, -inf, -inf, false, false, false, inf, inf)
+    inf, zero, false = jnp.asarray(jnp.inf), jnp.asarray(0.0), jnp.asarray(False)
+    return Summary(
+        max_main_tension_n=-inf,
+        max_anchor_tension_n=-inf,
+        max_offset_m=-inf,
+        min_offset_m=inf,
+        min_knot_height_m=inf,
+        min_cable_height_m=inf,
+        max_pitch_excursion_rad=-inf,
+        max_abs_rate_rad_s=-inf,
+        any_slack=false,
+        any_p1=false,
+        any_p2=false,
+        first_nonfinite_s=inf,
+        first_runaway_s=inf,
+        min_segment_tension_n=inf,
+        slack_time_s=zero,
+        slack_episodes=zero,
+        snap_events=zero,
+        max_snap_tension_n=zero,
+        last_t_s=-inf,
+        slack_now=false,
+        taut_at_s=-inf,
+        snap_armed=false,
+    )
 
 
-def _monitor(theta0, x0, tension_bound, distance_bound):
-    """Build monitor(acc, t, diag) -> acc for integrate.rk4_scan (closes over reference values)."""
+def _monitor(theta0, x0, tension_bound, distance_bound, snap_window_s, snap_tension_n):
+    """Build monitor(acc, t, diag) -> acc for integrate.rk4_scan (closes over reference values).
+
+    The scan calls it at every step and again at each saved frame (the same instant twice): time
+    sums use t - last_t, so a repeated instant adds nothing and a transition counts once."""
 
     def monitor(s: Summary, t, d: dynamics.Diagnostics) -> Summary:
         offset = -(d.knot_pos_m[0] - x0)
         finite = jnp.isfinite(d.main_tension_n) & jnp.all(jnp.isfinite(d.knot_pos_m)) & jnp.isfinite(d.pitch_rad)
         runaway = (d.main_tension_n > tension_bound) | (jnp.sum(d.knot_pos_m**2) > distance_bound**2)
+        slack = finite & (d.min_tension_n <= 0.0)
+        went_slack = slack & ~s.slack_now
+        went_taut = finite & ~slack & s.slack_now
+        taut_at = jnp.where(went_taut, t, s.taut_at_s)
+        in_window = finite & ~slack & (t - taut_at <= snap_window_s)
+        armed = (s.snap_armed | went_taut) & ~went_slack
+        snap = armed & in_window & (d.max_tension_n > snap_tension_n)
+        elapsed = jnp.where(jnp.isfinite(s.last_t_s), t - s.last_t_s, 0.0)
 
         # NaN never wins a max/min: keep the finite history's extremes
         def mx(a, b):
@@ -154,11 +202,22 @@ def _monitor(theta0, x0, tension_bound, distance_bound):
             min_cable_height_m=mn(s.min_cable_height_m, d.min_height_m),
             max_pitch_excursion_rad=mx(s.max_pitch_excursion_rad, jnp.abs(d.pitch_rad - theta0)),
             max_abs_rate_rad_s=mx(s.max_abs_rate_rad_s, jnp.abs(d.rate_rad_s)),
-            any_slack=s.any_slack | (finite & (d.min_tension_n <= 0.0)),
+            any_slack=s.any_slack | slack,
             any_p1=s.any_p1 | (finite & (d.pivot == 1.0)),
             any_p2=s.any_p2 | (finite & (d.pivot == 2.0)),
             first_nonfinite_s=jnp.where(~finite, jnp.minimum(s.first_nonfinite_s, t), s.first_nonfinite_s),
             first_runaway_s=jnp.where(finite & runaway, jnp.minimum(s.first_runaway_s, t), s.first_runaway_s),
+            min_segment_tension_n=mn(s.min_segment_tension_n, d.min_tension_n),
+            slack_time_s=s.slack_time_s + jnp.where(slack, elapsed, 0.0),
+            slack_episodes=s.slack_episodes + went_slack.astype(jnp.float64),
+            snap_events=s.snap_events + snap.astype(jnp.float64),
+            max_snap_tension_n=jnp.where(
+                in_window, jnp.maximum(s.max_snap_tension_n, d.max_tension_n), s.max_snap_tension_n
+            ),
+            last_t_s=jnp.asarray(t, jnp.float64),
+            slack_now=slack,
+            taut_at_s=taut_at,
+            snap_armed=armed & ~snap & in_window,
         )
 
     return monitor
@@ -221,6 +280,8 @@ def simulate(
         d0.knot_pos_m[0],
         RUNAWAY_TENSION_FACTOR * net_lift_n(p.balloon),
         RUNAWAY_POSITION_FACTOR * p.cable.length_m,
+        cfg.snap_window_s,
+        cfg.snap_factor * net_lift_n(p.balloon),
     )
     return integrate.rk4_scan(
         dynamics.rhs_with_aux,

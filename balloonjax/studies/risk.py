@@ -3,7 +3,9 @@
 Utilisation u = demand / capacity for each limit: tension (peak main-node tension / allowed
 tension = breaking load / safety factor), clearance (height lost / height that may be lost:
 (h0 - min knot height) / (h0 - required clearance), h0 = windless knot height),
-offset (peak |offset| / allowed offset), pitch (max |theta - theta0| / allowed). A scenario is
+offset (peak |offset| / allowed offset), pitch (max |theta - theta0| / allowed), slack (tension lost
+/ tension that may be lost: (T0 - smallest segment tension) / (T0 - min_tension_n), T0 = windless
+anchor tension; with min_tension_n = 0 a slack tether is u = 1, unsafe; 0 when slack_limit is off). A scenario is
 ``unsafe`` when any u >= 1 or the system touched the ground, ``caution`` when any
 u >= caution_fraction, ``safe`` otherwise, and ``unknown`` whenever its status is not ok (a NaN or
 diverged run is never called safe). The driving limit is the one with the largest u; margin = 1 - u.
@@ -19,7 +21,7 @@ import xarray as xr
 from balloonjax.solve.simulate import Status
 
 CLASSES = ("safe", "caution", "unsafe", "unknown")
-LIMITS = ("tension", "clearance", "offset", "pitch")
+LIMITS = ("tension", "clearance", "offset", "pitch", "slack")
 SAFE, CAUTION, UNSAFE, UNKNOWN = range(len(CLASSES))
 
 
@@ -36,6 +38,8 @@ class RiskLimits:
     max_pitch_excursion_deg: float = 20.0
     caution_fraction: float = 0.8
     seed_quantile: float = 0.9  # with a seed axis, a condition's class is that of this quantile over seeds
+    min_tension_n: float = 0.0  # lowest allowed segment tension [N]: at 0 a slack tether is unsafe
+    slack_limit: bool = True  # False: slack and low tension never drive the class
 
     @property
     def allowed_tension_n(self) -> float:
@@ -48,12 +52,17 @@ def utilisation(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     room = h0 - limits.min_clearance_m
     lost = np.maximum(h0 - ds["min_knot_height_m"], 0.0)
     clearance = xr.where(room > 0, lost / room.where(room > 0), np.inf)
+    t0 = ds["history_anchor_tension_n"].isel(time_s=0)
+    spare = t0 - limits.min_tension_n
+    drop = np.maximum(t0 - ds["min_segment_tension_n"], 0.0)
+    slack = xr.where(spare > 0, drop / spare.where(spare > 0), np.inf) if limits.slack_limit else 0.0 * drop
     return xr.Dataset(
         {
             "tension": ds["peak_main_tension_n"] / limits.allowed_tension_n,
             "clearance": clearance,
             "offset": ds["peak_abs_offset_m"] / limits.max_offset_m,
             "pitch": ds["max_pitch_excursion_deg"] / limits.max_pitch_excursion_deg,
+            "slack": slack,
         }
     )
 
@@ -118,6 +127,9 @@ def table_rows(ds: xr.Dataset) -> tuple[list[str], list[list]]:
             "settling_time_s",
             "pivot_switch",
             "any_slack",
+            "slack_time_s",
+            "snap_events",
+            "max_snap_tension_n",
             "ground_contact",
         ]
     )
