@@ -5,7 +5,7 @@ in clean ramps, side by side in one process.
 
 The full system at n = 10, dt = 5 ms, 120 s, 128 scenarios (8 mean speeds x 16 seeds; the ramp sweep
 runs 128 clean ramps of 4-18 m/s), through the sweep's own compiled runner on every CPU
-device. Each variant is compiled once, then timed alternately, best of 3. The turbulent run draws its
+device. Each variant is compiled once, then timed alternately, best of 5. The turbulent run draws its
 field (Veers synthesis, 11 heights, 0.1 s grid) inside the same call, so its cost is included.
 """
 
@@ -27,7 +27,7 @@ TABLE = {
     "integration": {"dt_s": 5e-3, "duration_s": 120.0, "output_dt_s": 1.0},
     "wind": {"speed_m_s": [4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0], "ramp_s": 10.0, "start_s": 10.0},
 }
-SEEDS, REPEATS = 16, 3
+SEEDS, REPEATS = 16, 5
 
 
 def _variant(turbulent: bool):
@@ -64,7 +64,7 @@ def main() -> int:
         "",
         f"{len(jax.devices())} {jax.devices()[0].platform} device(s).",
         "",
-        "| wind | scenarios | first call (compile + run) [s] | run, best of 3 [s] | us per scenario-step |",
+        "| wind | scenarios | first call (compile + run) [s] | run, best of 5 [s] | us per scenario-step |",
         "|---|---|---|---|---|",
     ]
     for name, (spec, _, cols, first) in variants.items():

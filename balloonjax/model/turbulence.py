@@ -14,6 +14,7 @@ import math
 import jax
 import jax.numpy as jnp
 
+from balloonjax.model import kernels
 from balloonjax.model.tree import pytree
 
 SPECTRA = ("dryden", "von-karman")
@@ -219,6 +220,7 @@ def at_time(field: Field, t_s) -> Column:
     d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
     value = h00 * p1 + h10 * m1 + h01 * p2 + h11 * m2
     rate = (d00 * p1 + d10 * m1 + d01 * p2 + d11 * m2) / dt
+    value, rate = kernels.materialize(value, rate)  # computed once, not fused into each height's use
     return Column(value=value, rate=rate, top_m=field.top_m)
 
 
