@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from balloonjax.io import config
+from balloonjax.model import cable as cable_model
 from balloonjax.model.constants import G_M_S2
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
@@ -195,3 +196,32 @@ def test_slack_and_snap_counts_agree_with_every_step_of_the_history(short):
     )
     assert float(s.snap_events) == snaps >= 2  # caught at 0.1 s, 34 kN at 0.3 s; again at 0.8 s
     assert float(s.min_segment_tension_n) == 0.0
+
+
+@pytest.mark.slow  # two 300 s runs at n = 20 and 40 (~1 min)
+def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_classifies_it():
+    """The demo grid's harshest cell (8 m/s with a 6 m/s downdraft over 2 s): slack half the run,
+    snapped taut ~26 times at 3.5x net lift (benchmarks/SNAP_STUDY.md). Between n = 20 and 40 (each at
+    a third of its step limit) the snap count must agree, the time slack to 1 % and the peak and
+    largest snap load to 5 % (the study's scatter over steps is ~4 %)."""
+    wind = {"speed_m_s": 8.0, "vertical_m_s": -6.0, "start_s": 10.0, "ramp_s": 2.0}
+    runs = {}
+    for n in (20, 40):
+        limit = cable_model.max_stable_dt_s(config.P.full_system(n).cable)
+        dt = 1.0 / np.ceil(1.0 / (limit / 3))
+        table = {
+            "system": {"preset": "full", "segments": n},
+            "integration": {"dt_s": dt, "duration_s": 300.0, "output_dt_s": 1.0},
+            "wind": wind,
+            "risk": {"breaking_load_n": 1e6, "max_offset_m": 1e3, "max_pitch_excursion_deg": 90.0},
+        }
+        runs[n] = _sweep(table)[1].squeeze()
+    a, b = runs[20], runs[40]
+    assert float(a["snap_events"]) == float(b["snap_events"]) >= 10
+    assert float(a["slack_time_s"]) == pytest.approx(float(b["slack_time_s"]), rel=0.01)
+    for k in ("peak_main_tension_n", "max_snap_tension_n"):
+        assert float(a[k]) == pytest.approx(float(b[k]), rel=0.05)
+    lift = float(config.P.net_lift_n(config.P.full_system(20).balloon))
+    assert float(b["max_snap_tension_n"]) > 3 * lift
+    for ds in (a, b):  # tension, offset and pitch allow it: slack alone makes it unsafe
+        assert int(ds["risk_class"]) == risk.UNSAFE and risk.LIMITS[int(ds["driving_limit"])] == "slack"
