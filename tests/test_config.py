@@ -326,4 +326,4 @@ def test_every_preset_loads_and_fits_the_grid_limit(path):
     if path.stem == "turbulence":  # the seeds are the last axis
         assert cfg.sweep.dims[-1] == "turbulence_seed" and n == 5 * 2 * 20
     if path.stem == "gusts":
-        assert cfg.sweep.params.wind.gust == "1-cosine" and n == 36
+        assert cfg.sweep.params.wind.gust == "1-cosine" and n == 6 * 3 * 2
