@@ -308,4 +308,6 @@ def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys):
     assert rows[0].startswith("speed_m_s,") and "exceed_offset_hi" in rows[0] and len(rows) == 1 + 2
     summary = (out / "summary.md").read_text()
     assert "## Over 5 turbulence seeds" in summary and "P90 over seeds" in summary
+    assert "are safe (P90 over 5 seeds):" in summary  # the envelope and maps judge conditions, not seeds
+    assert (out / "map_risk.png").exists() and not any("seed" in p.name for p in out.glob("map_*.png"))
     assert (out / "exceedance.png").stat().st_size > 10_000

@@ -324,6 +324,6 @@ def test_every_preset_loads_and_fits_the_grid_limit(path):
     n = math.prod(len(a.values) for a in cfg.sweep.axes)
     assert 1 <= n <= config.MAX_SCENARIOS
     if path.stem == "turbulence":  # the seeds are the last axis
-        assert cfg.sweep.dims[-1] == "turbulence_seed" and n == 5 * 2 * 20
+        assert cfg.sweep.dims[-1] == "turbulence_seed" and n == 10 * 5 * 20
     if path.stem == "gusts":
         assert cfg.sweep.params.wind.gust == "1-cosine" and n == 6 * 3 * 2

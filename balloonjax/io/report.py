@@ -72,14 +72,37 @@ def _map_layout(ds: xr.Dataset) -> tuple[str, str | None, list[dict]]:
     return x, y, combos[:MAX_MAPS]
 
 
-def _maps(ds: xr.Dataset, out: Path, lim: risk.RiskLimits) -> list[Path]:
+def _judged(cfg: SweepConfig, ds: xr.Dataset) -> tuple[xr.Dataset, str]:
+    """What maps and the safe envelope show: the scenarios, or with a seed axis the conditions (the
+    class of the seed_quantile over seeds, peaks at that quantile, the steady tension's mean), and a
+    note for titles."""
+    if seeds.SEED_DIM not in ds.dims:
+        return ds, ""
+    q, dim = cfg.risk.seed_quantile, seeds.SEED_DIM
+    st = seeds.statistics(ds, cfg.risk, q)
+
+    def at_q(name):
+        return ds[name].quantile(q, dim=dim, method="higher").drop_vars("quantile").assign_attrs(ds[name].attrs)
+
+    cond = xr.Dataset(
+        {
+            "risk_class": st["risk_class"],
+            "peak_main_tension_n": at_q("peak_main_tension_n"),
+            "peak_abs_offset_m": at_q("peak_abs_offset_m"),
+            "steady_main_tension_n": ds["steady_main_tension_n"].mean(dim),
+        }
+    )
+    return cond, f" (P{q * 100:g} over {ds.sizes[dim]} seeds)"
+
+
+def _maps(ds: xr.Dataset, out: Path, lim: risk.RiskLimits, note: str = "") -> list[Path]:
     x, y, combos = _map_layout(ds)
     paths = []
     for sel in combos:
         sub = ds.sel(sel)
         varying = {d: v for d, v in sel.items() if ds.sizes[d] > 1}
         suffix = "".join(f"_{d}_{v:g}" for d, v in varying.items())
-        where = f" ({_label(ds, sel)})" if sel else ""
+        where = (f" ({_label(ds, sel)})" if sel else "") + note
 
         def grid_of(var, sub=sub):
             v = sub[var]
@@ -190,18 +213,19 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
             f"{flat['steady_main_tension_n'].values[i]:.0f} | {flat['peak_abs_offset_m'].values[i]:.1f} | "
             f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} |"
         )
-    along = risk.envelope_dim(ds)
-    others = [d for d in dims if d != along]
+    judged, note = _judged(cfg, ds)
+    along = risk.envelope_dim(judged)
+    others = [d for d in judged["risk_class"].dims if d != along]
     lines += [
         "",
         "## Safe envelope",
         "",
-        f"Largest {along} such that it and every smaller value are safe:",
+        f"Largest {along} such that it and every smaller value are safe{note}:",
         "",
         "| " + " | ".join(others + [f"largest safe {along}"]) + " |",
         "|" + "---|" * (len(others) + 1),
     ]
-    for sel, best in risk.safe_envelope(ds):
+    for sel, best in risk.safe_envelope(judged):
         lines.append(
             "| " + " | ".join([f"{sel[d]:g}" for d in others] + ["none" if best is None else f"{best:g}"]) + " |"
         )
@@ -228,7 +252,8 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     ]
     if cfg.text:
         paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
-    paths += _maps(ds, out, cfg.risk)
+    judged, note = _judged(cfg, ds)
+    paths += _maps(judged, out, cfg.risk, note)
     sels = _scenario_sels(ds, cfg)
     lim = cfg.risk
     limits = {
