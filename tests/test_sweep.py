@@ -163,6 +163,11 @@ def test_estimate_before_compiling(cfg):
     m4, t4 = sweep.estimate(cfg, 4)
     assert m4 == pytest.approx(4 * m1) and t4 == t1 > 0
     assert sweep.chunk_size(cfg) <= min(cfg.n_scenarios, sweep.MAX_AUTO_CHUNK)
+    turbulent = dataclasses.replace(
+        cfg, params=cfg.params.replace(wind=cfg.params.wind.replace(turbulence="dryden", turbulence_intensity=0.1))
+    )
+    assert sweep.estimate(turbulent, 1)[1] == pytest.approx(sweep.TURBULENCE_COST_FACTOR * t1)
+    assert sweep.estimate(turbulent, 1)[0] > m1  # the field counts in the chunk's memory
 
 
 def test_cache_blocks_change_nothing(cfg, flat):

@@ -253,6 +253,7 @@ def bytes_per_scenario(spec: SweepSpec) -> int:
 NOMINAL_US_PER_SCENARIO_STEP = (
     0.11  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md, Xeon 2.6 GHz)
 )
+TURBULENCE_COST_FACTOR = 2.0  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
 MAX_AUTO_CHUNK = (
     512  # for progress and checkpoints: the cost per scenario is flat in the chunk (devices.BLOCK_PER_DEVICE)
 )
@@ -268,6 +269,8 @@ def estimate(spec: SweepSpec, size: int, n_devices: int = 1) -> tuple[float, flo
     """(device memory per chunk [MB], rough CPU run time [s] on ``n_devices`` cores) before anything compiles."""
     steps = spec.sim.n_steps * spec.n_scenarios
     seconds = steps * NOMINAL_US_PER_SCENARIO_STEP * spec.params.cable.n_segments * 1e-6 / n_devices
+    if spec.params.wind.turbulence != "none":
+        seconds *= TURBULENCE_COST_FACTOR
     return size * bytes_per_scenario(spec) / 2**20, seconds
 
 
