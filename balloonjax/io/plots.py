@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import matplotlib.cm
 import matplotlib.colors
 import matplotlib.patches
 import matplotlib.ticker
@@ -202,17 +203,27 @@ MAX_LEGEND_LINES = 12  # more conditions than this: lines without a legend (the 
 
 
 def exceedance(
-    panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray]], float | None]], path: Path, *, title: str
+    panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray]], float | None]],
+    path: Path,
+    *,
+    title: str,
+    shade: tuple[str, Sequence[float]] | None = None,
 ) -> Path:
     """Exceedance curves side by side: per panel (xlabel, [(condition label, per-seed values)], limit),
     the empirical probability that a seed's value exceeds x (rank / (n + 1), log scale), one line per
-    condition, the limit as a dashed red line."""
+    condition, the limit as a dashed red line. Beyond MAX_LEGEND_LINES conditions the lines have no
+    legend; ``shade`` (label, one value per condition) then colours them by that value with a colour bar."""
     fig, axes = _subplots(1, len(panels), figsize=(5.5 * len(panels), 4.8), squeeze=False)
     n_lines = max(len(c) for _, c, _ in panels)
+    shaded = shade is not None and n_lines > MAX_LEGEND_LINES
+    if shaded:
+        norm = matplotlib.colors.Normalize(min(shade[1]), max(shade[1]))
+        cmap = matplotlib.colormaps["viridis"]
     for ax, (xlabel, conditions, limit) in zip(axes[0], panels, strict=True):
-        for label, values in conditions:
+        for i, (label, values) in enumerate(conditions):
             v = np.sort(np.asarray(values, dtype=float))[::-1]
-            ax.step(v, np.arange(1, v.size + 1) / (v.size + 1), where="post", lw=1.0, label=label)
+            colour = {"color": cmap(norm(shade[1][i]))} if shaded else {}
+            ax.step(v, np.arange(1, v.size + 1) / (v.size + 1), where="post", lw=1.0, label=label, **colour)
         if limit is not None:
             ax.axvline(limit, color="tab:red", ls="--", lw=1.0, label="limit")
         ax.set_yscale("log")
@@ -221,6 +232,9 @@ def exceedance(
         ax.grid(alpha=0.3, which="both")
     if n_lines <= MAX_LEGEND_LINES:
         _legend_below(fig, axes[0][0], n_lines + 1)
+    elif shaded:
+        fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[0].tolist(), label=shade[0])
+        title += f" ({n_lines} conditions, coloured by {shade[0]})"
     else:
         title += f" ({n_lines} conditions, no legend)"
     fig.suptitle(title, fontsize=10)

@@ -292,6 +292,7 @@ def _seed_outputs(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     """seed_statistics.nc / .csv and exceedance curves of peak tension and offset per condition."""
     st = seeds.statistics(ds, cfg.risk, cfg.risk.seed_quantile)
     conds = list(_conditions(ds))
+    along = risk.envelope_dim(st) if st["risk_class"].dims else None  # the colour of many lines
     panels = [
         (labels.axis_label(name), [(lab, ds[name].sel(sel).values) for lab, sel in conds], limit)
         for name, limit in (
@@ -303,7 +304,10 @@ def _seed_outputs(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
         results.write_netcdf(st, out / "seed_statistics.nc"),
         atomic_write_text(out / "seed_statistics.csv", results.condition_table_csv(st)),
         plots.exceedance(
-            panels, out / "exceedance.png", title=f"{cfg.source}: {st.attrs['seeds']} seeds per condition"
+            panels,
+            out / "exceedance.png",
+            title=f"{cfg.source}: {st.attrs['seeds']} seeds per condition",
+            shade=(labels.axis_label(along), [sel[along] for _, sel in conds]) if along else None,
         ),
     ]
 
