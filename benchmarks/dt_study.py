@@ -26,9 +26,9 @@ FRACTIONS = (0.98, 0.9, 0.5, 1 / 3, 1 / 6)  # of the stability limit
 REFERENCE_FRACTION = 1 / 12
 
 
-def _dt(limit_s: float, fraction: float) -> float:
-    """The largest step <= fraction x limit that divides the output stride."""
-    return OUTPUT_DT_S / math.ceil(OUTPUT_DT_S / (limit_s * fraction))
+def step_dividing(limit_s: float, fraction: float, stride_s: float = OUTPUT_DT_S) -> float:
+    """The largest step <= fraction x limit that divides the output stride [s]."""
+    return stride_s / math.ceil(stride_s / (limit_s * fraction))
 
 
 def _run(p, dt_s: float) -> tuple[dict, float]:
@@ -56,9 +56,9 @@ def main() -> int:
             w = bj.WindParams(speed_m_s=15.0, vertical_m_s=2.0, start_s=5.0, ramp_s=10.0, smooth_ramp=smooth)
             p = bj.full_system(n).replace(wind=w)
             limit = cable.max_stable_dt_s(p.cable)
-            ref, _ = _run(p, _dt(limit, REFERENCE_FRACTION))
+            ref, _ = _run(p, step_dividing(limit, REFERENCE_FRACTION))
             for f in FRACTIONS:
-                dt = _dt(limit, f)
+                dt = step_dividing(limit, f)
                 h, wall = _run(p, dt)
                 e_hist = np.max(np.abs(h["main_tension_n"] - ref["main_tension_n"])) / np.max(ref["main_tension_n"])
                 e_peak = abs(h["summary_max_main_tension_n"] / ref["summary_max_main_tension_n"] - 1)

@@ -12,8 +12,9 @@ tension, the largest snap load (largest segment tension within 2 s of a re-taute
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
+
+from dt_study import step_dividing  # benchmarks/ is on the path of a script run from it
 
 import balloonjax as bj
 from balloonjax.model import cable
@@ -23,11 +24,6 @@ OUTPUT_DT_S = 1.0
 SEGMENTS = (10, 20, 40)
 FRACTIONS = (1 / 3, 1 / 6, 1 / 12)  # of the stability limit
 WIND = bj.WindParams(speed_m_s=8.0, vertical_m_s=-6.0, start_s=10.0, ramp_s=2.0)
-
-
-def _dt(limit_s: float, fraction: float) -> float:
-    """The largest step <= fraction x limit that divides the output stride."""
-    return OUTPUT_DT_S / math.ceil(OUTPUT_DT_S / (limit_s * fraction))
 
 
 def main() -> int:
@@ -47,7 +43,7 @@ def main() -> int:
         p = bj.full_system(n).replace(wind=WIND)
         limit = cable.max_stable_dt_s(p.cable)
         for f in FRACTIONS:
-            dt = _dt(limit, f)
+            dt = step_dividing(limit, f, OUTPUT_DT_S)
             h = sm.run(p, sm.SimConfig(dt_s=dt, duration_s=300.0, output_dt_s=OUTPUT_DT_S))
             row = (
                 f"| {n} | {dt * 1e3:.3f} | {dt / limit:.2f} | {h['summary_max_main_tension_n'] / 1e3:.2f} | "
