@@ -118,6 +118,7 @@ CASES = [
     (("risk", "seed_quantile"), 0.0, ["risk.seed_quantile", "> 0"]),
     (("metrics", "snap_factor"), 0.0, ["metrics.snap_factor", "> 0"]),
     (("metrics", "snap_window_s"), "2 s", ["metrics.snap_window_s", "number"]),
+    (("metrics", "snap_window_s"), 0.001, ["metrics.snap_window_s", ">= 2 dt_s"]),
     (("integration", "output_dt_s"), 0.0137, ["integration.output_dt_s", "whole multiple of the RK4 step"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
     (
@@ -327,3 +328,21 @@ def test_every_preset_loads_and_fits_the_grid_limit(path):
         assert cfg.sweep.dims[-1] == "turbulence_seed" and n == 10 * 5 * 20
     if path.stem == "gusts":
         assert cfg.sweep.params.wind.gust == "1-cosine" and n == 6 * 3 * 2
+
+
+def test_min_tension_is_checked_against_every_design_variant():
+    d = mutate(("axes", "cable.mass_per_length_kg_m"), [0.095, 0.25])  # 13 885 N and ~12 370 N windless anchor
+    d["risk"]["min_tension_n"] = 13_000.0
+    d["axes"]["cable.mass_per_length_kg_m"] = [0.095]
+    config.parse(d, "ok.toml")
+    d["axes"]["cable.mass_per_length_kg_m"] = [0.095, 0.25]
+    with pytest.raises(config.ConfigError) as e:
+        config.parse(d, "bad.toml")
+    assert "risk.min_tension_n" in str(e.value) and "cable.mass_per_length_kg_m = 0.25" in str(e.value)
+
+
+def test_seed_statistics_need_two_seeds():
+    d = mutate(("wind", "kind"), "turbulence")
+    d["wind"]["turbulence"] = {"intensity": 0.1, "seeds": 1}
+    with pytest.raises(config.ConfigError, match="wind.turbulence.seeds"):
+        config.parse(d, "bad.toml")

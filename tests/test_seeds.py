@@ -60,6 +60,7 @@ def _sweep(peaks, status=None):
         {
             "peak_main_tension_n": (dims, peaks, {"units": "N"}),
             "peak_anchor_tension_n": (dims, 0.9 * peaks, {"units": "N"}),
+            "steady_main_tension_n": (dims, 0.8 * peaks, {"units": "N"}),
             "peak_abs_offset_m": (dims, peaks / 300.0, {"units": "m"}),
             "max_pitch_excursion_deg": (dims, np.full_like(peaks, 2.0), {"units": "deg"}),
             "min_knot_height_m": (dims, 1000.0 - 2e-3 * peaks, {"units": "m"}),
@@ -81,10 +82,11 @@ def test_per_condition_statistics_match_numpy_and_the_class_uses_the_quantile():
     st = seeds.statistics(_sweep(peaks), LIMITS, quantile=0.9)
     t = "peak_main_tension_n"
     np.testing.assert_allclose(st[f"{t}_mean"], peaks.mean(1))
-    for pct in seeds.PERCENTILES:
-        np.testing.assert_allclose(st[f"{t}_p{pct}"], np.percentile(peaks, pct, axis=1))
-    # the lowest knot height's bad tail is its low end: P90 of the minimum = its 10th percentile
-    np.testing.assert_allclose(st["min_knot_height_m_p90"], np.percentile(1000 - 2e-3 * peaks, 10, axis=1))
+    for pct in seeds.PERCENTILES:  # order statistics, rank ceil(19 q) + 1 of 20: P90 is the 19th value
+        np.testing.assert_allclose(st[f"{t}_p{pct}"], np.percentile(peaks, pct, axis=1, method="higher"))
+    np.testing.assert_allclose(st[f"{t}_p90"], np.sort(peaks, axis=1)[:, 18])
+    # the lowest knot height's bad tail is its low end: P90 of the minimum = its 2nd smallest of 20
+    np.testing.assert_allclose(st["min_knot_height_m_p90"], np.sort(1000 - 2e-3 * peaks, axis=1)[:, 1])
     _, beta = stats.gumbel_r.fit_loc_scale(peaks[1])  # moments with the n-divided variance
     beta *= math.sqrt(20 / 19)  # gumbel_fit uses the unbiased one
     mu = peaks[1].mean() - beta * stats.gumbel_r.mean()
@@ -106,12 +108,31 @@ def test_per_condition_statistics_match_numpy_and_the_class_uses_the_quantile():
     assert st.attrs["seeds"] == 20 and "P90" in st["risk_class"].attrs["description"]
 
 
-def test_a_seed_that_did_not_finish_makes_its_condition_unknown():
+def test_a_seed_that_did_not_finish_makes_its_condition_unknown_and_is_left_out():
     peaks = np.full((2, 5), 1e4)
+    peaks[1, 3] = 3.2e4  # one ok seed exceeds the tension limit
+    peaks[1, 2] = 9e5  # the diverged run's runaway peak: in no statistic
     status = np.full((2, 5), Status.OK, np.int8)
     status[1, 2] = Status.DIVERGED
     st = seeds.statistics(_sweep(peaks, status), LIMITS)
     assert list(st["risk_class"].values) == [risk.SAFE, risk.UNKNOWN]
+    assert list(st["seeds_ok"].values) == [5, 4]
+    np.testing.assert_allclose(st["exceed_tension"], [0.0, 1 / 4])  # of the 4 ok seeds
+    np.testing.assert_allclose(st["peak_main_tension_n_mean"][1], (3 * 1e4 + 3.2e4) / 4)
+    np.testing.assert_allclose(st["peak_main_tension_n_p99"][1], 3.2e4)
+    p, lo, hi = seeds.exceedance_interval(np.array([0, 1]), np.array([0, 4]))
+    assert np.isnan(p[0]) and np.isnan(lo[0]) and np.isnan(hi[0]) and p[1] == 0.25
+
+
+def test_with_seeds_as_the_only_axis_the_report_judges_one_condition():
+    import types
+
+    from balloonjax.io import report
+
+    one = _sweep(np.linspace(1e4, 2e4, 10)[None].repeat(2, 0)).isel(speed_m_s=0, drop=True)
+    judged, note = report._judged(types.SimpleNamespace(risk=LIMITS), one)
+    assert judged["risk_class"].dims == () and note == " (P90 over 10 seeds)"
+    assert float(judged["peak_main_tension_n"]) == 2e4  # the 10th of 10: the largest
 
 
 def test_statistics_need_a_seed_axis():

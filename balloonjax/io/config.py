@@ -317,7 +317,7 @@ def _wind_kinds(src: _Src, w: dict, p: P.Params, sim: SimConfig, knot_m: float) 
     if "seeds" in t:
         if "seed" in t:
             src.fail("wind.turbulence.seeds", t["seeds"], "give either seed (one) or seeds (a count), not both")
-        n = _integer(src, "wind.turbulence.seeds", t["seeds"], 1)
+        n = _integer(src, "wind.turbulence.seeds", t["seeds"], 2)  # statistics over seeds need two; seed = k for one
         seed_axis = Axis(SEED_PATH, tuple(float(k) for k in range(n)))
     return out, seed_axis
 
@@ -386,9 +386,12 @@ def _grid_axes(src: _Src, t: dict, w: dict, p: P.Params) -> tuple[tuple[Axis, ..
 MAX_CHECKED_VARIANTS = 100_000  # design combinations validated one by one on the host
 
 
-def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConfig, window_s: float) -> None:
+def _check_variants(
+    src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConfig, window_s: float
+) -> list[tuple[str, P.Params]]:
     """Every value of an axis must be valid for its field; a swept start must leave the steady window
-    after it; every combination of the design (non-wind) axes must fly and keep the RK4 step stable."""
+    after it; every combination of the design (non-wind) axes must fly and keep the RK4 step stable.
+    Returns (description, parameters) of each design variant (the base alone without design axes)."""
     for a in axes:
         if a.path in DERIVED_AXES:
             continue
@@ -404,6 +407,7 @@ def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConf
     n = int(np.prod([len(a.values) for a in design]))
     if n > MAX_CHECKED_VARIANTS:
         src.fail("axes", f"{n} design combinations", f"must be <= {MAX_CHECKED_VARIANTS} (each is validated)")
+    variants = []
     for combo in np.ndindex(*[len(a.values) for a in design]):
         values = {a.path: a.values[i] for a, i in zip(design, combo, strict=True)}
         where = ", ".join(f"{k} = {v:g}" for k, v in values.items())
@@ -417,6 +421,8 @@ def _check_variants(src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConf
         limit = C.max_stable_dt_s(q.cable)
         if sim.dt_s > limit:
             src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} exceeds this variant's RK4 limit {limit:.4g} s")
+        variants.append((where, q))
+    return variants
 
 
 def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None) -> SweepConfig:
@@ -460,6 +466,8 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         k: _number(src, f"metrics.{k}", m.get(k, getattr(SimConfig, k)), minimum=0, strict=True)
         for k in ("snap_window_s", "snap_factor")
     }
+    if snap["snap_window_s"] < 2 * dt:
+        src.fail("metrics.snap_window_s", snap["snap_window_s"], f"must be >= 2 dt_s = {2 * dt:g} to hold a snap")
     try:  # SimConfig holds the rules between its fields (a whole number of steps per frame)
         sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll, **snap)
     except SimulationError as e:
@@ -502,7 +510,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     window = _number(src, "metrics.steady_window_s", m.get("steady_window_s", duration / 10), minimum=0, strict=True)
     if window > duration - start:
         src.fail("metrics.steady_window_s", window, f"must be <= duration_s - start_s = {duration - start:g}")
-    _check_variants(src, p, axes, sim, window)
+    variants = _check_variants(src, p, axes, sim, window)
     # checked in file order (messages cite the file's index), stored ascending: results, maps and
     # tables read in order whatever order the file gave
     axes = tuple(dataclasses.replace(a, values=tuple(sorted(a.values))) for a in axes)
@@ -523,14 +531,15 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         **{k: _number(src, f"risk.{k}", r.get(k, getattr(RiskLimits, k)), **b) for k, b in bounds.items()},
         slack_limit=_bool(src, "risk.slack_limit", r.get("slack_limit", RiskLimits.slack_limit)),
     )
-    anchor0 = P.net_lift_n(p.balloon) - p.cable.mass_per_length_kg_m * p.cable.length_m * G_M_S2
-    if risk.slack_limit and risk.min_tension_n >= anchor0:
-        src.fail(
-            "risk.min_tension_n",
-            risk.min_tension_n,
-            f"must be below the windless anchor tension {anchor0:.0f} N (net lift - cable weight): "
-            "at or above it every scenario is unsafe",
-        )
+    for where, q in variants if risk.slack_limit else ():
+        anchor0 = P.net_lift_n(q.balloon) - q.cable.mass_per_length_kg_m * q.cable.length_m * G_M_S2
+        if risk.min_tension_n >= anchor0:
+            src.fail(
+                "risk.min_tension_n",
+                risk.min_tension_n,
+                f"must be below the windless anchor tension {anchor0:.0f} N (net lift - cable weight"
+                f"{'; ' + where if where else ''}): at or above it every scenario is unsafe",
+            )
     if risk.min_clearance_m >= h0:
         src.fail(
             "risk.min_clearance_m",

@@ -34,7 +34,9 @@ def _scenario_sels(ds: xr.Dataset, cfg: SweepConfig) -> list[tuple[str, dict]]:
             for h in cfg.history_scenarios
         ]
     flat = ds.stack(scenario=dims)
-    picks = [(f"worst {k}", int(np.argmin(np.nan_to_num(flat[f"margin_{k}"].values, nan=np.inf)))) for k in risk.LIMITS]
+    margins = {k: np.nan_to_num(flat[f"margin_{k}"].values, nan=np.inf) for k in risk.LIMITS}
+    # the worst of each limit that any scenario used (u > 0: not an idle or switched-off limit)
+    picks = [(f"worst {k}", int(np.argmin(m))) for k, m in margins.items() if np.min(m) < 1.0]
     bad = np.nonzero(flat["risk_class"].values >= risk.UNSAFE)[0]
     for i in bad[np.argsort(-risk.severity(flat)[bad], kind="stable")]:
         picks.append((risk.CLASSES[int(flat["risk_class"].values[i])], int(i)))
@@ -82,7 +84,7 @@ def _judged(cfg: SweepConfig, ds: xr.Dataset) -> tuple[xr.Dataset, str]:
     st = seeds.statistics(ds, cfg.risk, q)
 
     def at_q(name):
-        return ds[name].quantile(q, dim=dim, method="higher").drop_vars("quantile").assign_attrs(ds[name].attrs)
+        return seeds.seed_quantile(ds[name], q).assign_attrs(ds[name].attrs)
 
     cond = xr.Dataset(
         {
@@ -168,6 +170,25 @@ def _seed_summary(cfg: SweepConfig, ds: xr.Dataset) -> list[str]:
     return lines
 
 
+def _envelope_lines(judged: xr.Dataset, note: str) -> list[str]:
+    along = risk.envelope_dim(judged)
+    others = [d for d in judged["risk_class"].dims if d != along]
+    lines = [
+        "",
+        "## Safe envelope",
+        "",
+        f"Largest {along} such that it and every smaller value are safe{note}:",
+        "",
+        "| " + " | ".join(others + [f"largest safe {along}"]) + " |",
+        "|" + "---|" * (len(others) + 1),
+    ]
+    for sel, best in risk.safe_envelope(judged):
+        lines.append(
+            "| " + " | ".join([f"{sel[d]:g}" for d in others] + ["none" if best is None else f"{best:g}"]) + " |"
+        )
+    return lines
+
+
 def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
     spec, lim = cfg.sweep, cfg.risk
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
@@ -189,6 +210,11 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
         f"{lim.safety_factor:g})",
         f"- knot clearance >= {lim.min_clearance_m:g} m; |horizontal offset| <= {lim.max_offset_m:g} m; "
         f"pitch excursion <= {lim.max_pitch_excursion_deg:g} deg",
+        (
+            f"- lowest segment tension >= {lim.min_tension_n:g} N (a slack tether is unsafe)"
+            if lim.slack_limit
+            else "- slack: not a limit ([risk] slack_limit = false)"
+        ),
         f"- caution above {lim.caution_fraction:.0%} of any limit; unknown = status not ok (never safe)",
         "",
         "## Worst cases",
@@ -214,21 +240,10 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
             f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} |"
         )
     judged, note = _judged(cfg, ds)
-    along = risk.envelope_dim(judged)
-    others = [d for d in judged["risk_class"].dims if d != along]
-    lines += [
-        "",
-        "## Safe envelope",
-        "",
-        f"Largest {along} such that it and every smaller value are safe{note}:",
-        "",
-        "| " + " | ".join(others + [f"largest safe {along}"]) + " |",
-        "|" + "---|" * (len(others) + 1),
-    ]
-    for sel, best in risk.safe_envelope(judged):
-        lines.append(
-            "| " + " | ".join([f"{sel[d]:g}" for d in others] + ["none" if best is None else f"{best:g}"]) + " |"
-        )
+    if not judged["risk_class"].dims:  # seeds are the only axis: one condition, no envelope
+        lines += ["", f"One condition: {risk.CLASSES[int(judged['risk_class'])]}{note}."]
+    else:
+        lines += _envelope_lines(judged, note)
     if seeds.SEED_DIM in ds.dims:
         lines += _seed_summary(cfg, ds)
     bad = flat.where(flat["status"] != Status.OK, drop=True)
@@ -253,7 +268,8 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     if cfg.text:
         paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
     judged, note = _judged(cfg, ds)
-    paths += _maps(judged, out, cfg.risk, note)
+    if judged["risk_class"].dims:
+        paths += _maps(judged, out, cfg.risk, note)
     sels = _scenario_sels(ds, cfg)
     lim = cfg.risk
     limits = {

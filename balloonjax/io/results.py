@@ -70,7 +70,8 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
 RISK_TABLE_NOTE = (
     "# margin_<limit> = 1 - u, u = demand / allowed for each limit (tension: peak main-node tension / "
     "(breaking load / safety factor); clearance: knot height lost / height that may be lost; offset: peak "
-    "|offset| / allowed; pitch: excursion / allowed); u >= 1 (margin <= 0) exceeds the limit. x is downwind-positive."
+    "|offset| / allowed; pitch: excursion / allowed; slack: segment tension lost / tension that may be lost above "
+    "min_tension_n, 1 for a slack tether); u >= 1 (margin <= 0) exceeds the limit. x is downwind-positive."
 )
 
 

@@ -93,7 +93,7 @@ class Summary:
     slack_time_s: Array  # time spent slack
     slack_episodes: Array  # taut -> slack transitions
     snap_events: Array  # re-tautenings followed within snap_window_s by a tension > snap_factor x net lift
-    max_snap_tension_n: Array  # largest segment tension within snap_window_s of a re-tautening (0: none)
+    max_snap_tension_n: Array  # largest segment tension within snap_window_s of a re-tautening (0: none happened)
     # carried between steps, not results
     last_t_s: Array
     slack_now: Array
@@ -175,7 +175,16 @@ def _monitor(theta0, x0, tension_bound, distance_bound, snap_window_s, snap_tens
 
     def monitor(s: Summary, t, d: dynamics.Diagnostics) -> Summary:
         offset = -(d.knot_pos_m[0] - x0)
-        finite = jnp.isfinite(d.main_tension_n) & jnp.all(jnp.isfinite(d.knot_pos_m)) & jnp.isfinite(d.pitch_rad)
+        finite = (  # every diagnostic the summary reduces: a NaN low in the cable reaches the knot steps later
+            jnp.isfinite(d.main_tension_n)
+            & jnp.isfinite(d.anchor_tension_n)
+            & jnp.isfinite(d.min_tension_n)
+            & jnp.isfinite(d.max_tension_n)
+            & jnp.all(jnp.isfinite(d.knot_pos_m))
+            & jnp.isfinite(d.pitch_rad)
+            & jnp.isfinite(d.rate_rad_s)
+            & jnp.isfinite(d.min_height_m)
+        )
         runaway = (d.main_tension_n > tension_bound) | (jnp.sum(d.knot_pos_m**2) > distance_bound**2)
         slack = finite & (d.min_tension_n <= 0.0)
         went_slack = slack & ~s.slack_now

@@ -34,10 +34,22 @@ PEAKS = (
 
 def gumbel_fit(x: np.ndarray, axis: int = -1) -> tuple[np.ndarray, np.ndarray]:
     """Gumbel (largest values) location mu and scale beta of samples along ``axis`` by the method of
-    moments: beta = s sqrt(6) / pi, mu = mean - gamma beta. mu is the most probable maximum."""
+    moments: beta = s sqrt(6) / pi, mu = mean - gamma beta. mu is the most probable maximum. NaN
+    samples are left out; fewer than two give NaN."""
     x = np.asarray(x, dtype=float)
-    beta = np.std(x, axis=axis, ddof=1) * math.sqrt(6.0) / math.pi
-    return np.mean(x, axis=axis) - EULER_GAMMA * beta, beta
+    n = np.sum(np.isfinite(x), axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.nansum(x, axis=axis) / n
+        var = np.nansum((x - np.expand_dims(mean, axis)) ** 2, axis=axis) / (n - 1)
+    beta = np.where(n >= 2, np.sqrt(np.where(n >= 2, var, 0.0)), np.nan) * math.sqrt(6.0) / math.pi
+    return mean - EULER_GAMMA * beta, beta
+
+
+def seed_quantile(x: xr.DataArray, q: float) -> xr.DataArray:
+    """The q-quantile over seeds as an order statistic, rank ceil((n - 1) q) + 1 of the n finite
+    values (numpy's "higher": with 10 seeds P90 is the largest, with 20 the 19th): never below the
+    interpolated quantile, so a class or a P90 read from it errs on the unsafe side."""
+    return x.quantile(q, dim=SEED_DIM, method="higher", skipna=True).drop_vars("quantile")
 
 
 def gumbel_quantile(mu, beta, q: float):
@@ -45,14 +57,16 @@ def gumbel_quantile(mu, beta, q: float):
     return np.asarray(mu) - np.asarray(beta) * math.log(-math.log(q))
 
 
-def exceedance_interval(k, n: int, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def exceedance_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Probability estimate k / n of k exceedances in n seeds and its Clopper-Pearson interval (exact:
     it covers the true probability at least ``confidence`` of the time)."""
-    k = np.asarray(k, dtype=float)
+    k, n = np.asarray(k, dtype=float), np.asarray(n, dtype=float)
     a = (1.0 - confidence) / 2.0
-    lo = np.where(k > 0, stats.beta.ppf(a, k, n - k + 1), 0.0)
-    hi = np.where(k < n, stats.beta.ppf(1.0 - a, k + 1, n - k), 1.0)
-    return k / n, lo, hi
+    with np.errstate(invalid="ignore", divide="ignore"):  # n = 0 (no seed ok): NaN
+        lo = np.where(k > 0, stats.beta.ppf(a, k, n - k + 1), 0.0)
+        hi = np.where(k < n, stats.beta.ppf(1.0 - a, k + 1, n - k), 1.0)
+        none = n == 0
+        return np.where(none, np.nan, k / n), np.where(none, np.nan, lo), np.where(none, np.nan, hi)
 
 
 def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -> xr.Dataset:
@@ -63,15 +77,17 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
     if SEED_DIM not in ds.dims:
         raise ValueError(f"no {SEED_DIM!r} dimension: statistics over seeds need [wind.turbulence] seeds")
     n = ds.sizes[SEED_DIM]
+    ok = ds["status"] == Status.OK  # a seed whose run is not ok is left out of every statistic
+    n_ok = ok.sum(SEED_DIM)
     out = xr.Dataset(coords={d: ds[d] for d in ds["risk_class"].dims if d != SEED_DIM})
+    out["seeds_ok"] = n_ok.assign_attrs(units="1", description="seeds whose run is ok (the statistics' sample)")
     for name, high_is_bad in PEAKS:
-        x = ds[name].transpose(..., SEED_DIM)
+        x = ds[name].where(ok).transpose(..., SEED_DIM)
         attrs = dict(ds[name].attrs)
         sign = 1.0 if high_is_bad else -1.0
         out[f"{name}_mean"] = x.mean(SEED_DIM).assign_attrs(attrs)
-        for pct in PERCENTILES:  # the bad tail: the 90th worst-side percentile of a minimum is its 10th
-            q = pct / 100 if high_is_bad else 1 - pct / 100
-            out[f"{name}_p{pct}"] = x.quantile(q, dim=SEED_DIM).drop_vars("quantile").assign_attrs(attrs)
+        for pct in PERCENTILES:  # the bad tail: the P90 of a minimum is its low end
+            out[f"{name}_p{pct}"] = (sign * seed_quantile(sign * x, pct / 100)).assign_attrs(attrs)
         mu, beta = gumbel_fit(sign * x.values, axis=-1)
         dims = x.dims[:-1]
         out[f"{name}_gumbel_mode"] = (dims, sign * mu, {**attrs, "description": "most probable extreme (Gumbel fit)"})
@@ -81,8 +97,8 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
             {**attrs, "description": "90 % quantile of the per-seed extreme (Gumbel fit)"},
         )
     for k in risk.LIMITS:
-        count = (ds[f"margin_{k}"] <= 0).sum(SEED_DIM)
-        p, lo, hi = exceedance_interval(count.values, n)
+        count = ((ds[f"margin_{k}"] <= 0) & ok).sum(SEED_DIM)
+        p, lo, hi = exceedance_interval(count.values, n_ok.transpose(*count.dims).values)
         desc = f"probability that a seed exceeds the {k} limit"
         out[f"exceed_{k}"] = (count.dims, p, {"units": "1", "description": desc})
         out[f"exceed_{k}_lo"] = (count.dims, lo, {"units": "1", "description": f"{CONFIDENCE:.0%} interval, low"})

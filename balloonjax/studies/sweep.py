@@ -133,7 +133,7 @@ METRICS = {
     "slack_time_s": "time the tether spent slack (a segment without tension)",
     "slack_episodes": "times the tether went slack",
     "snap_events": "re-tautenings followed by a tension above snap_factor x net lift within snap_window_s",
-    "max_snap_tension_n": "largest segment tension within snap_window_s of a re-tautening (0: never slack)",
+    "max_snap_tension_n": "largest segment tension within snap_window_s of a re-tautening (0: none)",
     "ground_contact": "1 if any cable node, the knot or the hull reached y <= 0",
     "status": sm.Status.describe(),
     "first_bad_time_s": "first time of non-finite or runaway state (inf if none)",
