@@ -119,6 +119,8 @@ CASES = [
     (("metrics", "snap_factor"), 0.0, ["metrics.snap_factor", "> 0"]),
     (("metrics", "snap_window_s"), "2 s", ["metrics.snap_window_s", "number"]),
     (("metrics", "snap_window_s"), 0.001, ["metrics.snap_window_s", ">= 2 dt_s"]),
+    (("wind", "shear"), "logarithmic", ["wind.shear", "power, log"]),
+    (("wind", "roughness_m"), 0.0, ["wind.roughness_m", "> 0"]),
     (("integration", "output_dt_s"), 0.0137, ["integration.output_dt_s", "whole multiple of the RK4 step"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
     (
@@ -345,4 +347,14 @@ def test_seed_statistics_need_two_seeds():
     d = mutate(("wind", "kind"), "turbulence")
     d["wind"]["turbulence"] = {"intensity": 0.1, "seeds": 1}
     with pytest.raises(config.ConfigError, match="wind.turbulence.seeds"):
+        config.parse(d, "bad.toml")
+
+
+def test_log_shear_from_the_file_and_no_exponent_with_it():
+    d = mutate(("wind", "shear"), "log")
+    d["wind"]["roughness_m"] = 0.1
+    w = config.parse(d, "log.toml").sweep.params.wind
+    assert (w.shear, float(w.roughness_m)) == ("log", 0.1)
+    d["wind"]["shear_exponent"] = 0.14
+    with pytest.raises(config.ConfigError, match="wind.shear_exponent"):
         config.parse(d, "bad.toml")

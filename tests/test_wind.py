@@ -64,3 +64,22 @@ def test_the_steady_time_is_after_the_ramp_and_any_exponent_shears():
     np.testing.assert_array_equal(np.asarray(wind.acceleration(w, t, 500.0)), [0.0, 0.0])
     linear = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0, shear_exponent=1.0, ref_height_m=100.0)
     np.testing.assert_allclose(wind.velocity(linear, 5.0, jnp.array([50.0]))[:, 0], [-5.0], rtol=1e-14)
+
+
+def test_log_profile_by_hand_and_its_doubling_rule():
+    """ln(y/z0)/ln(y_ref/z0): 1 at the reference height, the open-terrain numbers by hand, the same
+    increment per doubling of height (a log law's signature, which no power law has), 0 at and below
+    the roughness length, clamped at 1 m like the power law."""
+    w = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0, shear="log", roughness_m=0.03, ref_height_m=1000.0)
+    y = jnp.array([10.0, 100.0, 1000.0])
+    got = -wind.velocity(w, 5.0, y)[:, 0]
+    np.testing.assert_allclose(got, 10.0 * np.log(np.asarray(y) / 0.03) / np.log(1000.0 / 0.03), rtol=1e-14)
+    assert float(got[-1]) == pytest.approx(10.0, rel=1e-15) and float(got[0]) == pytest.approx(5.5780, abs=1e-4)
+    doubling = -wind.velocity(w, 5.0, jnp.array([50.0, 100.0, 200.0, 400.0]))[:, 0]
+    np.testing.assert_allclose(np.diff(doubling), 10.0 * np.log(2.0) / np.log(1000.0 / 0.03), rtol=1e-12)
+    rough = bj.WindParams(speed_m_s=10.0, start_s=0.0, ramp_s=1.0, shear="log", roughness_m=2.0)
+    np.testing.assert_array_equal(np.asarray(wind.velocity(rough, 5.0, jnp.array([0.5, 2.0]))[:, 0]), [0.0, 0.0])
+    with pytest.raises(bj.ParameterError, match="roughness_m"):
+        bj.WindParams(shear="log", roughness_m=0.0)
+    with pytest.raises(bj.ParameterError, match="shear"):
+        bj.WindParams(shear="logarithmic")

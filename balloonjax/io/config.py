@@ -61,6 +61,8 @@ _SECTIONS = {
         "start_s",
         "smooth_ramp",
         "shear_exponent",
+        "shear",
+        "roughness_m",
         "gust",
         "turbulence",
     },
@@ -211,12 +213,18 @@ def _flight_problem(p: P.Params) -> str | None:
 
 
 def _wind_fixed(src: _Src, w: dict) -> dict:
-    """[wind] fields that are the same in every scenario (start, smoothing, shear)."""
+    """[wind] fields that are the same in every scenario (start, smoothing, shear profile)."""
     start = _number(src, "wind.start_s", w.get("start_s", 10.0), minimum=0.0)
+    if w.get("shear", "power") == "log" and "shear_exponent" in w:
+        src.fail("wind.shear_exponent", w["shear_exponent"], 'is the power law\'s: give it with shear = "power"')
     return {
         "start_s": start,
         "smooth_ramp": _bool(src, "wind.smooth_ramp", w.get("smooth_ramp", False)),
         "shear_exponent": _number(src, "wind.shear_exponent", w.get("shear_exponent", 0.0), minimum=0.0),
+        "shear": _choice(src, "wind.shear", w.get("shear", "power"), P.SHEARS),
+        "roughness_m": _number(
+            src, "wind.roughness_m", w.get("roughness_m", P.WindParams.roughness_m), minimum=0.0, strict=True
+        ),
     }
 
 

@@ -212,16 +212,18 @@ class AeroParams:
 GUSTS = ("none", "1-cosine", "iec-eog")  # discrete gust shapes (docs/model.md §15)
 TURBULENCE = ("none", "dryden", "von-karman")
 COHERENCES = ("frozen", "davenport", "iec")
+SHEARS = ("power", "log")  # mean-wind profiles over height (docs/model.md §10)
 
 
-@pytree(meta=("smooth_ramp", "gust", "turbulence", "coherence", "turbulence_heights", "turbulence_dt_s"))
+@pytree(meta=("smooth_ramp", "shear", "gust", "turbulence", "coherence", "turbulence_heights", "turbulence_dt_s"))
 class WindParams:
     """One wind scenario (docs/model.md §10, §15): a mean wind ramped in, a discrete gust and
     turbulence on top; x upwind, so the mean is W(t) = (-speed r(t) s(y), vertical r(t)).
 
     speed_m_s >= 0 blows toward -x (downwind); vertical_m_s > 0 updraft, < 0 downdraft.
     r(t) = clip((t - start_s)/ramp_s, 0, 1), or a C1 smoothstep when ``smooth_ramp``.
-    ``shear_exponent`` > 0 gives s(y) = (max(y, 1)/ref_height_m)^p (0: uniform, the paper).
+    ``shear`` "power": s(y) = (max(y, 1)/ref_height_m)^p with p = ``shear_exponent`` (0: uniform, the
+    paper); "log": s(y) = ln(max(y, 1, z0)/z0) / ln(ref_height_m/z0) with z0 = ``roughness_m``.
     ``gust`` ("1-cosine" or IEC's "iec-eog") adds gust_speed_m_s (downwind) and gust_vertical_m_s (up)
     times its shape over [gust_start_s, + duration], the duration gust_length_m / speed when that is
     > 0, else gust_duration_s; uniform in height. ``turbulence`` ("dryden" or "von-karman") adds a
@@ -237,6 +239,7 @@ class WindParams:
     ramp_s: ArrayLike = 10.0
     shear_exponent: ArrayLike = 0.0
     ref_height_m: ArrayLike = 1000.0
+    roughness_m: ArrayLike = 0.03  # open flat terrain (WMO / Eurocode category II: z0 = 0.03-0.05 m)
     gust_speed_m_s: ArrayLike = 0.0
     gust_vertical_m_s: ArrayLike = 0.0
     gust_start_s: ArrayLike = 30.0
@@ -251,6 +254,7 @@ class WindParams:
     coherence_decay: ArrayLike = 12.0  # IEC 61400-1: a = 12
     coherence_length_m: ArrayLike = 340.2  # IEC 61400-1: L_c = 8.1 x 42 m
     smooth_ramp: bool = False
+    shear: str = "power"
     gust: str = "none"
     turbulence: str = "none"
     coherence: str = "iec"
@@ -270,9 +274,10 @@ class WindParams:
             _check(n, f, getattr(self, f), lambda x: (x >= 0) & (x <= 1), "in [0, 1] (sigma / mean speed)")
         for f in ("ramp_s", "ref_height_m", "gust_duration_s", "length_u_m", "length_w_m", "turbulence_top_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
-        for f in ("coherence_decay", "coherence_length_m"):
+        for f in ("coherence_decay", "coherence_length_m", "roughness_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
-        for f, allowed in (("gust", GUSTS), ("turbulence", TURBULENCE), ("coherence", COHERENCES)):
+        _check(n, "roughness_m", self.roughness_m, lambda z: z < self.ref_height_m, "< ref_height_m")
+        for f, allowed in (("shear", SHEARS), ("gust", GUSTS), ("turbulence", TURBULENCE), ("coherence", COHERENCES)):
             if getattr(self, f) not in allowed:
                 raise ParameterError(f"{n}.{f} = {getattr(self, f)!r}: must be one of {', '.join(allowed)}")
         h = self.turbulence_heights

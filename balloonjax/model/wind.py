@@ -50,7 +50,11 @@ def gust(w: WindParams, t_s) -> tuple:
 
 
 def _shear(w: WindParams, y_m):
-    """Power-law profile factor (max(y, 1)/y_ref)^p; exactly 1 for p = 0 (uniform, the paper)."""
+    """Profile factor s(y), 1 at the reference height: power law (max(y, 1)/y_ref)^p, exactly 1 for
+    p = 0 (uniform, the paper); or logarithmic ln(max(y, 1, z0)/z0) / ln(y_ref/z0) (0 at and below z0)."""
+    if w.shear == "log":
+        z0 = w.roughness_m
+        return jnp.log(jnp.maximum(jnp.maximum(y_m, 1.0), z0) / z0) / jnp.log(w.ref_height_m / z0)
     ratio = jnp.maximum(y_m, 1.0) / w.ref_height_m
     return jnp.where(w.shear_exponent == 0.0, 1.0, ratio**w.shear_exponent)
 
