@@ -201,10 +201,14 @@ def _build_params(src: _Src, sys_t: dict) -> tuple[str, Any]:
     return preset, p
 
 
+def _lift_and_cable_weight_n(p: P.Params) -> tuple[float, float]:
+    """Net lift and cable weight [N]; their difference is the windless anchor tension."""
+    return float(P.net_lift_n(p.balloon)), float(p.cable.mass_per_length_kg_m * p.cable.length_m) * G_M_S2
+
+
 def _flight_problem(p: P.Params) -> str | None:
     """Why a system cannot fly without wind (no net lift, or too little for the cable), or None."""
-    lift = float(P.net_lift_n(p.balloon))
-    cable_n = float(p.cable.mass_per_length_kg_m * p.cable.length_m) * G_M_S2
+    lift, cable_n = _lift_and_cable_weight_n(p)
     if lift <= 0:
         return f"net lift {lift:.1f} N <= 0: the balloon cannot fly without wind"
     if lift <= cable_n:
@@ -540,7 +544,8 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         slack_limit=_bool(src, "risk.slack_limit", r.get("slack_limit", RiskLimits.slack_limit)),
     )
     for where, q in variants if risk.slack_limit else ():
-        anchor0 = P.net_lift_n(q.balloon) - q.cable.mass_per_length_kg_m * q.cable.length_m * G_M_S2
+        lift, cable_n = _lift_and_cable_weight_n(q)
+        anchor0 = lift - cable_n
         if risk.min_tension_n >= anchor0:
             src.fail(
                 "risk.min_tension_n",

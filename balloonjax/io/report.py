@@ -74,12 +74,12 @@ def _map_layout(ds: xr.Dataset) -> tuple[str, str | None, list[dict]]:
     return x, y, combos[:MAX_MAPS]
 
 
-def _judged(cfg: SweepConfig, ds: xr.Dataset) -> tuple[xr.Dataset, str]:
+def _judged(cfg: SweepConfig, ds: xr.Dataset) -> tuple[xr.Dataset, str, xr.Dataset | None]:
     """What maps and the safe envelope show: the scenarios, or with a seed axis the conditions (the
-    class of the seed_quantile over seeds, peaks at that quantile, the steady tension's mean), and a
-    note for titles."""
+    class of the seed_quantile over seeds, peaks at that quantile, the steady tension's mean); a note
+    for titles; and the statistics over seeds (None without a seed axis), computed once per report."""
     if seeds.SEED_DIM not in ds.dims:
-        return ds, ""
+        return ds, "", None
     q, dim = cfg.risk.seed_quantile, seeds.SEED_DIM
     st = seeds.statistics(ds, cfg.risk, q)
 
@@ -94,7 +94,7 @@ def _judged(cfg: SweepConfig, ds: xr.Dataset) -> tuple[xr.Dataset, str]:
             "steady_main_tension_n": ds["steady_main_tension_n"].mean(dim),
         }
     )
-    return cond, f" (P{q * 100:g} over {ds.sizes[dim]} seeds)"
+    return cond, f" (P{q * 100:g} over {ds.sizes[dim]} seeds)", st
 
 
 def _maps(ds: xr.Dataset, out: Path, lim: risk.RiskLimits, note: str = "") -> list[Path]:
@@ -140,8 +140,7 @@ def _maps(ds: xr.Dataset, out: Path, lim: risk.RiskLimits, note: str = "") -> li
     return paths
 
 
-def _seed_summary(cfg: SweepConfig, ds: xr.Dataset) -> list[str]:
-    st = seeds.statistics(ds, cfg.risk, cfg.risk.seed_quantile)
+def _seed_summary(cfg: SweepConfig, ds: xr.Dataset, st: xr.Dataset) -> list[str]:
     q = f"P{cfg.risk.seed_quantile * 100:g}"
     lines = [
         "",
@@ -189,7 +188,8 @@ def _envelope_lines(judged: xr.Dataset, note: str) -> list[str]:
     return lines
 
 
-def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
+def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None) -> str:
+    """summary.md; ``view``: :func:`_judged` of (cfg, ds) when the caller has it already."""
     spec, lim = cfg.sweep, cfg.risk
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
     status = {s.label: int((ds["status"] == s).sum()) for s in Status}
@@ -239,13 +239,13 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
             f"{flat['steady_main_tension_n'].values[i]:.0f} | {flat['peak_abs_offset_m'].values[i]:.1f} | "
             f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} |"
         )
-    judged, note = _judged(cfg, ds)
+    judged, note, st = _judged(cfg, ds) if view is None else view
     if not judged["risk_class"].dims:  # seeds are the only axis: one condition, no envelope
         lines += ["", f"One condition: {risk.CLASSES[int(judged['risk_class'])]}{note}."]
     else:
         lines += _envelope_lines(judged, note)
-    if seeds.SEED_DIM in ds.dims:
-        lines += _seed_summary(cfg, ds)
+    if st is not None:
+        lines += _seed_summary(cfg, ds, st)
     bad = flat.where(flat["status"] != Status.OK, drop=True)
     if bad.sizes.get("scenario", 0):
         lines += ["", "## Scenarios flagged (not status ok)", ""]
@@ -260,14 +260,15 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
 def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     """Write every output of a sweep into ``out``; returns the paths."""
     out = ensure_dir(out)
+    view = _judged(cfg, ds)
+    judged, note, st = view
     paths = [
         results.write_netcdf(ds, out / "results.nc"),
         atomic_write_text(out / "risk_table.csv", results.risk_table_csv(ds)),
-        atomic_write_text(out / "summary.md", summary_markdown(cfg, ds)),
+        atomic_write_text(out / "summary.md", summary_markdown(cfg, ds, view)),
     ]
     if cfg.text:
         paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
-    judged, note = _judged(cfg, ds)
     if judged["risk_class"].dims:
         paths += _maps(judged, out, cfg.risk, note)
     sels = _scenario_sels(ds, cfg)
@@ -291,8 +292,8 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
         sub = ds.sel(s)
         profiles.append((name, np.stack([sub["final_node_x_downwind_m"].values, sub["final_node_y_m"].values], -1)))
     paths.append(plots.cable_profiles(profiles, out / "cable_profiles.png", title="final cable shapes"))
-    if seeds.SEED_DIM in ds.dims:
-        paths += _seed_outputs(cfg, ds, out)
+    if st is not None:
+        paths += _seed_outputs(cfg, ds, st, out)
     return paths
 
 
@@ -304,9 +305,8 @@ def _conditions(ds: xr.Dataset):
         yield _label(ds, sel), sel
 
 
-def _seed_outputs(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
+def _seed_outputs(cfg: SweepConfig, ds: xr.Dataset, st: xr.Dataset, out: Path) -> list[Path]:
     """seed_statistics.nc / .csv and exceedance curves of peak tension and offset per condition."""
-    st = seeds.statistics(ds, cfg.risk, cfg.risk.seed_quantile)
     conds = list(_conditions(ds))
     along = risk.envelope_dim(st) if st["risk_class"].dims else None  # the colour of many lines
     panels = [

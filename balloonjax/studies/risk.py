@@ -67,6 +67,11 @@ def utilisation(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     )
 
 
+def class_of(worst, limits: RiskLimits) -> np.ndarray:
+    """Class of a largest utilisation: unsafe from 1, caution from caution_fraction, else safe."""
+    return np.where(worst >= 1.0, UNSAFE, np.where(worst >= limits.caution_fraction, CAUTION, SAFE))
+
+
 def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     """Add risk_class (index into CLASSES), driving_limit (index into LIMITS) and margin_<limit>."""
     u = utilisation(ds, limits)
@@ -76,8 +81,7 @@ def classify(ds: xr.Dataset, limits: RiskLimits) -> xr.Dataset:
     driver = np.argmax(finite, axis=-1)
     ok = np.asarray(ds["status"]) == Status.OK
     contact = np.asarray(ds["ground_contact"]) > 0
-    cls = np.where(worst >= 1.0, UNSAFE, np.where(worst >= limits.caution_fraction, CAUTION, SAFE))
-    cls = np.where(contact, UNSAFE, cls)
+    cls = np.where(contact, UNSAFE, class_of(worst, limits))
     cls = np.where(ok, cls, UNKNOWN)
     dims = ds["status"].dims
     out = ds.copy()

@@ -104,9 +104,8 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
         out[f"exceed_{k}_lo"] = (count.dims, lo, {"units": "1", "description": f"{CONFIDENCE:.0%} interval, low"})
         out[f"exceed_{k}_hi"] = (count.dims, hi, {"units": "1", "description": f"{CONFIDENCE:.0%} interval, high"})
     worst = ds["status"].copy(data=risk.severity(ds)).transpose(..., SEED_DIM)
-    finite = np.isfinite(worst.values)
-    sev = np.quantile(np.where(finite, worst.values, np.inf), quantile, axis=-1, method="higher")
-    cls = np.where(sev >= 1.0, risk.UNSAFE, np.where(sev >= limits.caution_fraction, risk.CAUTION, risk.SAFE))
+    sev = np.quantile(worst.values, quantile, axis=-1, method="higher")  # severity: inf, never NaN, when not ok
+    cls = risk.class_of(sev, limits)
     any_bad = (ds["status"] != Status.OK).any(SEED_DIM).transpose(*worst.dims[:-1]).values
     cls = np.where(any_bad, risk.UNKNOWN, cls)
     out["utilisation_quantile"] = (
