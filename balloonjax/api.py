@@ -1,12 +1,13 @@
 """Python entry points that mirror the commands: a sweep file in, a labelled Dataset out.
 
 ``run_sweep`` is what ``balloonjax sweep`` runs (without writing the report); ``run_sensitivity``
-what ``balloonjax sensitivity`` runs. Call ``balloonjax.solve.devices.use_cpu_cores()`` first to use
-every core, as the CLI does.
+what ``balloonjax sensitivity`` runs; ``run_stability`` what ``balloonjax stability`` runs. Call
+``balloonjax.solve.devices.use_cpu_cores()`` first to use every core, as the CLI does.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from balloonjax.io import config
 from balloonjax.io.config import ConfigError, SweepConfig
 from balloonjax.io.store import ChunkStore
 from balloonjax.solve.devices import batch_devices
-from balloonjax.studies import risk, sensitivity, sweep
+from balloonjax.studies import risk, sensitivity, stability, sweep
 
 
 def load(source: SweepConfig | str | Path | dict) -> SweepConfig:
@@ -93,3 +94,25 @@ def run_sensitivity(
     return sensitivity.sensitivity_dataset(
         cfg.sweep, cfg.sensitivity, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
     )
+
+
+def run_stability(
+    source: SweepConfig | str | Path | dict,
+    *,
+    on_compiled: Callable[[float], None] | None = None,
+    on_points: Callable[[int], None] | None = None,
+) -> xr.Dataset:
+    """Modes of the linearised system over the file's steady winds (its [stability] table; without
+    one, the defaults of :class:`~balloonjax.studies.stability.StabilityConfig`). Callbacks: as
+    :func:`run_sensitivity`."""
+    cfg = with_stability(load(source))
+    return stability.stability_dataset(
+        cfg.sweep, cfg.stability, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
+    )
+
+
+def with_stability(cfg: SweepConfig) -> SweepConfig:
+    """The config, with the default [stability] table when it has none (checked as the file's would be)."""
+    if cfg.stability is not None:
+        return cfg
+    return dataclasses.replace(cfg, stability=config.default_stability(cfg))

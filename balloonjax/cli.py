@@ -1,4 +1,4 @@
-"""Command line: ``balloonjax simulate | sweep | sensitivity | validate``: every argparse and every command.
+"""Command line: ``balloonjax simulate | sweep | sensitivity | stability | validate``: every argparse and every command.
 
 Errors are one line (``--debug``: traceback). Progress bars and Ctrl-C handling live here, not in the library.
 """
@@ -134,6 +134,11 @@ def _parser() -> argparse.ArgumentParser:
     z.add_argument("config", type=Path, help="sensitivity file (sweeps/*.toml with a [sensitivity] table)")
     z.add_argument("--out", type=Path, default=None, help="output directory")
     z.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    b = sub.add_parser("stability", help="modes of the linearised system about steady winds: frequency, damping")
+    b.add_argument("config", type=Path, help="sweep file (sweeps/stability_*.toml; its [stability] table, if any)")
+    b.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     v = sub.add_parser("validate", help="the paper's wind-field claims checked on the four paper sweeps")
     v.add_argument("runs", type=Path, help="directory holding paper_{amplitude,ramp,updraft,downdraft}/results.nc")
@@ -352,6 +357,29 @@ def _cmd_sensitivity(args) -> int:
     return 0
 
 
+def _cmd_stability(args) -> int:
+    from balloonjax import api
+    from balloonjax.io import files, report
+    from balloonjax.studies import stability
+
+    cfg = api.with_stability(api.load(args.config))
+    out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
+    n = stability.steady_axes(cfg.sweep).n_scenarios
+    print(f"{cfg.source}: linearising about {n} steady winds -> {out}", flush=True)
+    bar = _Progress(not args.no_progress, n, 1, unit="wind", desc="steady winds")
+    ds = api.run_stability(cfg, on_compiled=bar.compiled, on_points=lambda k: bar(k, False))
+    bar.close()
+    report.write_stability(cfg, ds, out)
+    growing = int((ds["growing"].sum("mode") > 0).sum())
+    low = int(((ds["least_damped_zeta"] < ds.attrs["zeta_min"]) & (ds["least_damped_zeta"] >= 0)).sum())
+    failed = int((ds["converged"] == 0).sum())
+    print(
+        f"done: {n} winds, {growing} with a growing mode, {low} more damped below zeta_min = "
+        f"{ds.attrs['zeta_min']:g}, {failed} not converged -> {out / 'summary.md'}"
+    )
+    return 0
+
+
 def _cmd_validate(args) -> int:
     from balloonjax.io import results
     from balloonjax.studies import validation
@@ -367,7 +395,13 @@ def _cmd_validate(args) -> int:
     return 0
 
 
-COMMANDS = {"simulate": _cmd_simulate, "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "validate": _cmd_validate}
+COMMANDS = {
+    "simulate": _cmd_simulate,
+    "sweep": _cmd_sweep,
+    "sensitivity": _cmd_sensitivity,
+    "stability": _cmd_stability,
+    "validate": _cmd_validate,
+}
 
 
 # the options of `simulate` set these fields: its errors name the option the user typed

@@ -27,6 +27,7 @@ from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
 from balloonjax.studies.risk import RiskLimits
 from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig, path_of
+from balloonjax.studies.stability import StabilityConfig
 from balloonjax.studies.sweep import DERIVED_AXES, RAMP_RATE, Axis, MetricSettings, SweepSpec
 
 MAX_SCENARIOS = 1_000_000  # a grid larger than this is refused before anything is compiled
@@ -45,6 +46,7 @@ class SweepConfig:
     out_dir: Path
     history_scenarios: tuple[tuple[float, ...], ...] = ()
     sensitivity: SensitivityConfig | None = None
+    stability: StabilityConfig | None = None
 
 
 # ---- schema ---------------------------------------------------------------------------------
@@ -72,6 +74,7 @@ _SECTIONS = {
     "output": {"dir", "history_scenarios"},
     "run": {"chunk_size", "memory_budget_mb"},
     "sensitivity": {"params", "tornado_speeds_m_s", "smooth"},
+    "stability": {f.name for f in dataclasses.fields(StabilityConfig)},
 }
 _REQUIRED = {"system": {"preset"}}
 
@@ -583,7 +586,8 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     chunk = None if chunk is None or chunk == 0 else _integer(src, "run.chunk_size", chunk, 1)
     budget = _number(src, "run.memory_budget_mb", rn.get("memory_budget_mb", 2048.0), minimum=1.0)
     sens = _sensitivity(src, data["sensitivity"], axes) if "sensitivity" in data else None
-    if sens is not None and sens.smooth:
+    stab = _stability(src, data["stability"], axes, p) if "stability" in data else None
+    if (sens is not None and sens.smooth) or (stab is not None and stab.smooth):
         p = p.replace(options=dataclasses.replace(p.options, smooth_switch=True, smooth_tension=True))
     spec = SweepSpec(
         system=system,
@@ -595,32 +599,73 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         memory_budget_mb=budget,
     )
     return SweepConfig(
-        source=source, text=text, sweep=spec, risk=risk, out_dir=out_dir, history_scenarios=tuple(hs), sensitivity=sens
+        source=source,
+        text=text,
+        sweep=spec,
+        risk=risk,
+        out_dir=out_dir,
+        history_scenarios=tuple(hs),
+        sensitivity=sens,
+        stability=stab,
     )
 
 
-def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfig:
+def _speeds(src: _Src, table: str, t: dict, axes: tuple[Axis, ...]) -> tuple[float, ...]:
     speed_axis = next((a for a in axes if a.path == "wind.speed_m_s"), None)
     if speed_axis is None:
-        src.fail("sensitivity", t, 'needs a wind speed axis ([wind] speed_m_s or [axes] "wind.speed_m_s")')
-    speeds = speed_axis.values
+        src.fail(table, t, 'needs a wind speed axis ([wind] speed_m_s or [axes] "wind.speed_m_s")')
+    return speed_axis.values
 
-    names = t.get("params", list(SENS_PARAMS))
-    if not isinstance(names, list) or not names:
-        src.fail("sensitivity.params", names, "must be a non-empty list of parameter names")
+
+def _param_names(src: _Src, table: str, names: Any, axes: tuple[Axis, ...], *, empty: bool = False) -> tuple:
+    """[table] params: sensitivity names (SENS_PARAMS), none of them also a sweep axis."""
+    if not isinstance(names, list) or (not names and not empty):
+        src.fail(f"{table}.params", names, "must be a " + ("" if empty else "non-empty ") + "list of parameter names")
     for i, n in enumerate(names):
         if n not in SENS_PARAMS:
             close = difflib.get_close_matches(str(n), SENS_PARAMS, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            src.fail(f"sensitivity.params[{i}]", n, f"unknown parameter (allowed: {', '.join(SENS_PARAMS)}){hint}")
+            src.fail(f"{table}.params[{i}]", n, f"unknown parameter (allowed: {', '.join(SENS_PARAMS)}){hint}")
         if path_of(n) in {a.path for a in axes}:
-            src.fail(f"sensitivity.params[{i}]", n, f"is also the axis {path_of(n)!r}: differentiate it or sweep it")
-    tornado = _axis(src, "sensitivity.tornado_speeds_m_s", t.get("tornado_speeds_m_s", [speeds[-1]]), minimum=0.0)
+            src.fail(f"{table}.params[{i}]", n, f"is also the axis {path_of(n)!r}: differentiate it or sweep it")
+    return tuple(names)
+
+
+def _tornado(src: _Src, table: str, t: dict, speeds: tuple[float, ...]) -> tuple[float, ...]:
+    tornado = _axis(src, f"{table}.tornado_speeds_m_s", t.get("tornado_speeds_m_s", [speeds[-1]]), minimum=0.0)
     for i, v in enumerate(tornado):
         if v not in speeds:
-            src.fail(f"sensitivity.tornado_speeds_m_s[{i}]", v, f"must be one of wind.speed_m_s {list(speeds)}")
+            src.fail(f"{table}.tornado_speeds_m_s[{i}]", v, f"must be one of wind.speed_m_s {list(speeds)}")
+    return tornado
+
+
+def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfig:
+    speeds = _speeds(src, "sensitivity", t, axes)
     return SensitivityConfig(
-        params=tuple(names), tornado_speeds_m_s=tornado, smooth=_bool(src, "sensitivity.smooth", t.get("smooth", False))
+        params=_param_names(src, "sensitivity", t.get("params", list(SENS_PARAMS)), axes),
+        tornado_speeds_m_s=_tornado(src, "sensitivity", t, speeds),
+        smooth=_bool(src, "sensitivity.smooth", t.get("smooth", False)),
+    )
+
+
+def default_stability(cfg: SweepConfig) -> StabilityConfig:
+    """An empty [stability] table's settings for a file that has none (its grid checked as for one)."""
+    return _stability(_Src(cfg.source), {}, cfg.sweep.axes, cfg.sweep.params)
+
+
+def _stability(src: _Src, t: dict, axes: tuple[Axis, ...], p: P.Params) -> StabilityConfig:
+    """[stability] (docs/model.md §17): about a steady wind only, so no gust or turbulence kind."""
+    speeds = _speeds(src, "stability", t, axes)
+    if p.wind.gust != "none" or p.wind.turbulence != "none":
+        kinds = [k for k in (p.wind.gust, p.wind.turbulence) if k != "none"]
+        src.fail("wind.kind", kinds, 'stability linearises about a steady wind: use kind = "ramp" in a stability file')
+    d = StabilityConfig()
+    return StabilityConfig(
+        zeta_min=_number(src, "stability.zeta_min", t.get("zeta_min", d.zeta_min), minimum=0.0),
+        params=_param_names(src, "stability", t.get("params", list(d.params)), axes, empty=True),
+        modes=_integer(src, "stability.modes", t.get("modes", d.modes), 1),
+        tornado_speeds_m_s=_tornado(src, "stability", t, speeds),
+        smooth=_bool(src, "stability.smooth", t.get("smooth", d.smooth)),
     )
 
 

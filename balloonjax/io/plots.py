@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -237,5 +238,61 @@ def exceedance(
         title += f" ({n_lines} conditions, coloured by {shade[0]})"
     else:
         title += f" ({n_lines} conditions, no legend)"
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
+def modes_vs_wind(
+    speed: np.ndarray,
+    modes: Sequence[tuple[str, np.ndarray, np.ndarray]],
+    path: Path,
+    *,
+    zeta_min: float,
+    title: str,
+) -> Path:
+    """Frequency [Hz] and damping ratio against wind speed, one line per tracked mode (label, f, zeta);
+    zeta_min as a dashed line and zeta = 0 (the stability boundary) as a solid one."""
+    fig, (top, bottom) = _subplots(2, 1, figsize=(8, 7), sharex=True)
+    for label, f, z in modes:
+        top.plot(speed, f, marker="o", ms=3, label=label)
+        bottom.plot(speed, z, marker="o", ms=3)
+    top.set_ylabel("frequency [Hz]")
+    top.set_yscale("log")
+    bottom.axhline(zeta_min, color="tab:red", ls="--", lw=1.0, label=f"ζ_min = {zeta_min:g}")
+    bottom.axhline(0.0, color="k", lw=0.8)
+    bottom.set_ylabel("damping ratio ζ")
+    bottom.set_yscale("symlog", linthresh=1e-3)  # growing (< 0) and lightly damped modes stay visible
+    bottom.set_xlabel("wind speed [m/s]")
+    bottom.legend(fontsize=7, frameon=False)
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3, which="both")
+    top.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    top.set_title(title, fontsize=10)
+    return _save(fig, path)
+
+
+def root_locus(speed: np.ndarray, eigenvalues: np.ndarray, path: Path, *, zeta_min: float, title: str) -> Path:
+    """Eigenvalues (speeds, modes) in the complex plane coloured by wind speed, upper half plane, the
+    zeta = zeta_min ray dashed. Both panels: all modes (symlog real axis) and the low ones (linear)."""
+    fig, axes = _subplots(1, 2, figsize=(11, 4.8), squeeze=False)
+    norm = matplotlib.colors.Normalize(float(np.min(speed)), float(np.max(speed)))
+    cmap = matplotlib.colormaps["viridis"]
+    lam = np.asarray(eigenvalues)
+    colours = np.broadcast_to(np.asarray(speed)[:, None], lam.shape)
+    ok = np.isfinite(lam)
+    low = ok & (np.abs(lam) <= np.nanpercentile(np.abs(lam[ok]), 40) if ok.any() else ok)
+    for ax, keep, name in ((axes[0][0], ok, "all modes"), (axes[0][1], low, "the slowest 40 %")):
+        ax.scatter(lam.real[keep], lam.imag[keep], c=colours[keep], cmap=cmap, norm=norm, s=9)
+        top = float(np.max(lam.imag[keep])) if keep.any() else 1.0
+        slope = math.sqrt(1 - zeta_min**2) / zeta_min if zeta_min > 0 else np.inf
+        ax.plot([0, -top / slope], [0, top], color="tab:red", ls="--", lw=1.0, label=f"ζ = {zeta_min:g}")
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_xlabel("Re λ [1/s]")
+        ax.set_ylabel("Im λ [rad/s]")
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, frameon=False, loc="lower left")
+    axes[0][0].set_xscale("symlog", linthresh=1e-2)
+    fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[0].tolist(), label="wind speed [m/s]")
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)

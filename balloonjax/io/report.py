@@ -12,7 +12,7 @@ from balloonjax.io import plots, results
 from balloonjax.io.config import SweepConfig
 from balloonjax.io.files import atomic_write_text, ensure_dir
 from balloonjax.solve.simulate import Status
-from balloonjax.studies import labels, risk, seeds, sensitivity
+from balloonjax.studies import labels, risk, seeds, sensitivity, stability
 
 MAX_MAPS = 4  # heatmaps per metric when the third axis has several values
 MAX_HISTORIES = 8
@@ -367,4 +367,150 @@ def write_sensitivity(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]
             title="steady main-node tension elasticities (8 largest)",
         )
     )
+    return paths
+
+
+def _stability_view(ds: xr.Dataset) -> tuple[xr.Dataset, str]:
+    """The points the plots show: the vertical wind nearest 0, every other non-speed axis at its first value."""
+    rest = {d: ds[d].values[0] for d in ds["converged"].dims if d not in ("speed_m_s", "vertical_m_s")}
+    if "vertical_m_s" in ds.dims:
+        rest["vertical_m_s"] = ds["vertical_m_s"].values[np.argmin(np.abs(ds["vertical_m_s"].values))]
+    where = "".join(f", {d} {float(v):g}" for d, v in rest.items())
+    return ds.sel(rest), where
+
+
+def _mode_name(view: xr.Dataset, j: int) -> str:
+    """``3 cable_transverse`` from the mode's label at the first wind (the line starts there)."""
+    code = int(view["label"].isel(mode=j).values.ravel()[0])
+    return f"{j} {stability.SHARES[code] if code >= 0 else '?'}"
+
+
+def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
+    """summary.md of a stability run: what was linearised, the fastest mode against the step, and
+    one line per grid point with a growing mode or one damped below zeta_min."""
+    zmin = float(ds.attrs["zeta_min"])
+    dims = list(ds["converged"].dims)
+    flat = ds.stack(point=dims)
+    view, where = _stability_view(ds)
+    dt = cfg.sweep.sim.dt_s
+    lim = float(ds["rk4_dt_limit_s"].min())
+    est = float(ds["rk4_dt_estimate_s"].min())
+    lines = [
+        f"# Stability: {cfg.source}",
+        "",
+        f"{int(ds['converged'].size)} steady winds, {ds.sizes['mode']} modes each (one per conjugate pair, "
+        "tracked along wind speed by eigenvector overlap; docs/model.md §17).",
+        f"Linearised on the branch each steady state sits on (its pivot, taut segments){'' if not ds.attrs['smooth'] else ', smooth options on'}.",
+        "",
+        "## Step size",
+        "",
+        f"Fastest eigenvalue |λ| = {float(ds['max_rate_rad_s'].max()):.6g} rad/s (the highest axial cable mode): RK4 is "
+        f"stable for dt <= {lim:.4g} s; the pre-flight estimate 2.8 / (2 c / l_u) gives {est:.4g} s "
+        f"({est / lim:.3f} of it). This file's dt_s = {dt:g} s is {dt / lim:.2f} of the eigenvalue limit"
+        + (" — **beyond it: the run would be unstable**." if dt > lim else "."),
+        "",
+        f"## Modes damped below ζ_min = {zmin:g} or growing",
+        "",
+    ]
+    flagged = 0
+    for i in range(flat.sizes["point"]):
+        s = flat.isel(point=i)
+        at = ", ".join(f"{d} {float(s[d]):g}" for d in dims)
+        if not int(s["converged"]):
+            lines.append(
+                f"- {at}: **steady state not converged** (residual {float(s['residual']):.2e}), not linearised"
+            )
+            flagged += 1
+            continue
+        z = s["damping_ratio"].values
+        bad = (z < zmin) & (s["neutral"].values == 0) & np.isfinite(z)
+        if int(s["neutral"].sum()):
+            lines.append(
+                f"- {at}: {int(s['neutral'].sum())} modes **neutral** (no wind, so no aerodynamic damping: "
+                "|V|V drag has zero slope at V = 0)"
+            )
+        for j in np.nonzero(bad)[0]:
+            m = s.isel(mode=j)
+            code = int(m["label"])
+            kind = stability.SHARES[code] if code >= 0 else "?"
+            what = "**growing**" if z[j] < 0 else "lightly damped"
+            note = " (zig-zag cable mode: a discretisation property, not a physical risk)" if int(m["zigzag"]) else ""
+            lines.append(f"- {at}: mode {j} ({kind}) {what}: ζ = {z[j]:.4g}, {float(m['frequency_hz']):.4g} Hz{note}")
+            flagged += 1
+    if not flagged:
+        lines.append("none")
+    lines += [
+        "",
+        f"## Least-damped mode against wind{where}",
+        "",
+        "| speed [m/s] | mode | ζ | f [Hz] |",
+        "|---|---|---|---|",
+    ]
+    for k, u in enumerate(view["speed_m_s"].values):
+        j = int(view["least_damped_mode"].values.ravel()[k])
+        z = float(view["least_damped_zeta"].values.ravel()[k])
+        f = float(view["frequency_hz"].isel(mode=j).values.ravel()[k])
+        lines.append(f"| {u:g} | {_mode_name(view, j)} | {z:.4g} | {f:.4g} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_stability(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
+    """modes.nc, modes.csv, summary.md, frequency and damping against wind, the root locus and a
+    tornado of the low modes' damping derivatives per tornado speed."""
+    out = ensure_dir(out)
+    view, where = _stability_view(ds)
+    n_low = min(cfg.stability.modes, ds.sizes["mode"])
+    speed = view["speed_m_s"].values
+    paths = [
+        results.write_netcdf(ds, out / "modes.nc"),
+        atomic_write_text(out / "modes.csv", results.stability_csv(ds)),
+        atomic_write_text(out / "summary.md", stability_markdown(cfg, ds)),
+    ]
+    if cfg.text:
+        paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
+    low = [
+        (
+            _mode_name(view, j),
+            view["frequency_hz"].isel(mode=j).values.ravel(),
+            view["damping_ratio"].isel(mode=j).values.ravel(),
+        )
+        for j in range(n_low)
+    ]
+    zmin = float(ds.attrs["zeta_min"])
+    paths.append(
+        plots.modes_vs_wind(
+            speed,
+            low,
+            out / "modes_vs_wind.png",
+            zeta_min=zmin,
+            title=f"{cfg.source}: the {n_low} slowest modes{where}",
+        )
+    )
+    lam = (view["eigenvalue_real"] + 1j * view["eigenvalue_imag"]).transpose("speed_m_s", "mode").values
+    paths.append(
+        plots.root_locus(
+            speed,
+            lam.reshape(len(speed), -1),
+            out / "root_locus.png",
+            zeta_min=zmin,
+            title=f"{cfg.source}: eigenvalues{where}",
+        )
+    )
+    if "damping_ratio_gradient" in ds:
+        names = [str(n) for n in ds["parameter"].values]
+        scale = ds["parameter_value"].values
+        for u in cfg.stability.tornado_speeds_m_s:
+            g = view["damping_ratio_gradient"].sel(speed_m_s=u)
+            panels = {
+                _mode_name(view, j): dict(zip(names, (g.isel(mode=j).values.ravel() * scale).tolist(), strict=True))
+                for j in range(n_low)
+            }
+            paths.append(
+                plots.tornado(
+                    panels,
+                    out / f"tornado_damping_{u:g}ms.png",
+                    xlabel="c dζ/dc (change of ζ per relative change of c)",
+                    title=f"the slowest modes' damping ratios: derivatives, wind {u:g} m/s{where}",
+                )
+            )
     return paths

@@ -16,6 +16,7 @@ import xarray as xr
 from balloonjax.io.files import atomic_write_text
 from balloonjax.solve.simulate import SUMMARY_FIELDS, Status
 from balloonjax.studies import risk, sensitivity
+from balloonjax.studies.stability import SHARES
 
 # (history key, CSV column with unit, scale)
 HISTORY_COLUMNS = (
@@ -128,5 +129,34 @@ def sensitivity_csv(ds: xr.Dataset, outputs) -> str:
                 + [f"{s[f'grad_{o}'].values[j]:.8g}" for o in outputs]
                 + [f"{s[sensitivity.elasticity_name(o)].values[j]:.8g}" for o in outputs]
                 + [int(s["gradient_finite"])]
+            )
+    return _csv(header, rows)
+
+
+MODE_COLUMNS = ("frequency_hz", "period_s", "damping_ratio", "eigenvalue_real", "eigenvalue_imag")
+MODE_FLAGS = ("neutral", "zigzag", "growing")
+
+
+def stability_csv(ds: xr.Dataset) -> str:
+    """One row per grid point and mode: coordinates, mode, label, frequency, period, damping,
+    eigenvalue, energy shares, flags (docs/model.md §17)."""
+    dims = list(ds["converged"].dims)
+    flat = ds.stack(point=dims)
+    header = dims + ["mode", "label", *MODE_COLUMNS] + [f"share_{s}" for s in SHARES] + [*MODE_FLAGS, "converged"]
+    rows = []
+    for i in range(flat.sizes["point"]):
+        s = flat.isel(point=i)
+        for j in range(ds.sizes["mode"]):
+            m = s.isel(mode=j)
+            if not np.isfinite(float(m["eigenvalue_real"])) and int(s["converged"]):
+                continue  # a line with fewer modes (NaN padding)
+            code = int(m["label"])
+            rows.append(
+                [f"{float(s[d]):g}" for d in dims]
+                + [j, SHARES[code] if code >= 0 else ""]
+                + [f"{float(m[c]):.8g}" for c in MODE_COLUMNS]
+                + [f"{float(m[f'share_{k}']):.4f}" for k in SHARES]
+                + [int(m[f]) for f in MODE_FLAGS]
+                + [int(s["converged"])]
             )
     return _csv(header, rows)

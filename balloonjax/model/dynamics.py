@@ -122,8 +122,9 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
         fx, fy = fx + m_air * awbx, fy + m_air * awby
     cx, cy = mp.first_moment_kg_m[0], mp.first_moment_kg_m[1]
     max_, may = mp.added_kg[0], mp.added_kg[1]
-    r0 = fx + mp.m_t_kg * om * v + om * om * cx + may * om * rely + max_ * (om * wby + awbx)
-    r1 = fy - mp.m_t_kg * om * u + om * om * cy - max_ * om * relx + may * (-om * wbx + awby)
+    gyro = om if p.options.added_mass_gyroscopic else 0.0  # eq 30's m_ay w v_r, -m_ax w u_r (§17)
+    r0 = fx + mp.m_t_kg * om * v + om * om * cx + may * gyro * rely + max_ * (om * wby + awbx)
+    r1 = fy - mp.m_t_kg * om * u + om * om * cy - max_ * gyro * relx + may * (-om * wbx + awby)
     r2 = moment - cx * om * u - cy * om * v
     acc = kernels.matvec3(mp.mass_matrix_inv, *kernels.materialize(r0, r1, r2))
     return acc, (wx, wy)
@@ -243,3 +244,18 @@ def mechanical_energy_j(m: Model, y: State) -> Array:
     px, py = node_positions(p, y).T
     _, _, _, strain, _ = cable.segment_geometry(px, py, 0.0 * px, 0.0 * py, cable.unstretched_segment_m(c))
     return ke_b + ke_c + pe + cable.elastic_energy_j(c, strain)
+
+
+def added_mass_energy_j(m: Model, y: State, t=0.0) -> Array:
+    """Kinetic energy of the entrained air, 1/2 (m_ax u_r^2 + m_ay v_r^2 + I_az omega^2) [J] (docs/model.md §17).
+
+    Without wind, aerodynamics and dissipation, mechanical_energy_j + this is conserved by the form
+    without the gyroscopic terms; eq 30's form changes it at the rate (m_ay - m_ax) u_r v_r omega
+    (the power of those terms, which the omitted Munk moment would cancel).
+    """
+    p = m.params
+    rot = balloon.rotation(y.pitch_rad)
+    wbx, wby = rot.to_body(*wind.components(p.wind, t, y.pos_m[1]))
+    relx, rely = y.vel_body_m_s[0] - wbx, y.vel_body_m_s[1] - wby
+    a = m.mass.added_kg
+    return 0.5 * (a[0] * relx**2 + a[1] * rely**2 + a[2] * y.rate_rad_s**2)

@@ -288,13 +288,24 @@ class WindParams:
             raise ParameterError(f"{n}.turbulence_dt_s = {dt!r}: must be a number > 0 [s]")
 
 
-@pytree(meta=("rotation_switching", "smooth_switch", "added_mass", "froude_krylov", "smooth_tension"))
+@pytree(
+    meta=(
+        "rotation_switching",
+        "smooth_switch",
+        "added_mass",
+        "added_mass_gyroscopic",
+        "froude_krylov",
+        "smooth_tension",
+    )
+)
 class Options:
     """Static model switches (they set the traced program, not differentiable values).
 
     rotation_switching: pivot P/P1/P2 by beta (paper Sec. 2); off = knot always at R_T.
     smooth_switch: sigmoid blend of the pivots over ``switch_width_rad`` (for gradients, docs/model.md §7).
-    added_mass: include eqs 18-20. froude_krylov: add rho_A V_b dW/dt (off, paper omits it).
+    added_mass: include eqs 18-20. added_mass_gyroscopic: keep eq 30's gyroscopic added-mass force
+    terms (m_ay omega v_r, -m_ax omega u_r); off = the energy-consistent form without them (docs/model.md §17).
+    froude_krylov: add rho_A V_b dW/dt (off, paper omits it).
     smooth_tension: softplus tension law for gradients near slack (docs/model.md §8).
     """
 
@@ -302,6 +313,7 @@ class Options:
     rotation_switching: bool = True
     smooth_switch: bool = False
     added_mass: bool = True
+    added_mass_gyroscopic: bool = True
     froude_krylov: bool = False
     smooth_tension: bool = False
 

@@ -17,6 +17,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -73,6 +74,8 @@ def path_of(name: str) -> str:
 
 def get_values(p: Params, names: Sequence[str]) -> jnp.ndarray:
     """Current values of the named parameters, (len(names),)."""
+    if not names:
+        return jnp.zeros((0,))
     return jnp.stack([jnp.asarray(get_path(p, path_of(n))) for n in names]).astype(jnp.float64)
 
 
@@ -101,15 +104,20 @@ def steady_outputs(p: Params) -> tuple[jnp.ndarray, jnp.ndarray]:
     return _outputs(p, y), resid
 
 
-def steady_jacobian(p: Params, names: Sequence[str]) -> dict[str, jnp.ndarray]:
-    """Implicit-function gradients d outputs / d params at the steady state (traceable, vmappable).
+class SteadyTangent(NamedTuple):
+    """The steady state z* (equilibrium.pack) and its tangent dz*/dc (2n+1, P) w.r.t. the named
+    parameters at c0; ok: the solve converged (else z is the windless state, a safe point)."""
 
-    The equilibrium z*(c) solves R(z, c) = 0 (equilibrium.force_residual), so
-    dz/dc = -(dR/dz)^-1 dR/dc and d out/dc = d out/dz dz/dc + d out/dc|_z: one dense solve, no
-    unrolled Newton. A scenario whose solve failed is evaluated at a safe point and flagged
-    (finite = False, gradients NaN), so it cannot contaminate the rest of a vmapped batch.
-    Returns outputs (4,), jacobian (4, P), elasticity (4, P) = (c / y) dy/dc, residual, finite.
-    """
+    z: jnp.ndarray
+    dz: jnp.ndarray
+    c0: jnp.ndarray
+    ok: jnp.ndarray
+    residual: jnp.ndarray
+
+
+def steady_tangent(p: Params, names: Sequence[str]) -> SteadyTangent:
+    """Newton's steady state and, by the implicit function theorem, dz/dc = -(dR/dz)^-1 dR/dc
+    (equilibrium.force_residual R): one dense solve, no unrolled Newton. Traceable."""
     c0 = get_values(p, names)
     y, resid = equilibrium.steady_state(jax.lax.stop_gradient(p))
     z = equilibrium.pack(y)
@@ -122,10 +130,25 @@ def steady_jacobian(p: Params, names: Sequence[str]) -> dict[str, jnp.ndarray]:
         q = with_values(p, names, c)
         return equilibrium.force_residual(dynamics.prepare(q), equilibrium.unpack(zz, n_free), t)
 
+    dz = -jnp.linalg.solve(jax.jacfwd(residual, 0)(z, c0), jax.jacfwd(residual, 1)(z, c0))
+    return SteadyTangent(z=z, dz=dz, c0=c0, ok=ok, residual=resid)
+
+
+def steady_jacobian(p: Params, names: Sequence[str]) -> dict[str, jnp.ndarray]:
+    """Implicit-function gradients d outputs / d params at the steady state (traceable, vmappable).
+
+    With dz/dc from :func:`steady_tangent`, d out/dc = d out/dz dz/dc + d out/dc|_z. A scenario whose
+    solve failed is evaluated at a safe point and flagged (finite = False, gradients NaN), so it
+    cannot contaminate the rest of a vmapped batch.
+    Returns outputs (4,), jacobian (4, P), elasticity (4, P) = (c / y) dy/dc, residual, finite.
+    """
+    eq = steady_tangent(p, names)
+    z, dz, c0, ok, resid = eq.z, eq.dz, eq.c0, eq.ok, eq.residual
+    n_free = p.cable.n_segments - 1
+
     def outputs(zz, c):
         return _outputs(with_values(p, names, c), equilibrium.unpack(zz, n_free))
 
-    dz = -jnp.linalg.solve(jax.jacfwd(residual, 0)(z, c0), jax.jacfwd(residual, 1)(z, c0))
     out = outputs(z, c0)
     jac = jax.jacfwd(outputs, 0)(z, c0) @ dz + jax.jacfwd(outputs, 1)(z, c0)
     nan = jnp.nan
