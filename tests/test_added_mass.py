@@ -27,6 +27,7 @@ def _lossless(p, gyroscopic):
     )
 
 
+@jax.jit
 def _energy_rate_and_gyro_power(p, y):
     """d/dt (mechanical + added-mass energy) along the RHS, and (m_ay - m_ax) u v omega [W]."""
     m = dynamics.prepare(p)

@@ -385,6 +385,15 @@ def _mode_name(view: xr.Dataset, j: int) -> str:
     return f"{j} {stability.SHARES[code] if code >= 0 else '?'}"
 
 
+def _mode_line(s: xr.Dataset, j: int) -> str:
+    """``3 cable_transverse (ζ = 0.004, 9.7 Hz)`` of mode j at one grid point."""
+    m = s.isel(mode=j)
+    code = int(m["label"])
+    zig = ", under-resolved cable mode: a discretisation property" if int(m["under_resolved"]) else ""
+    kind = stability.SHARES[code] if code >= 0 else "?"
+    return f"{j} {kind} (ζ = {float(m['damping_ratio']):.3g}, {float(m['frequency_hz']):.4g} Hz{zig})"
+
+
 def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
     """summary.md of a stability run: what was linearised, the fastest mode against the step, and
     one line per grid point with a growing mode or one damped below zeta_min."""
@@ -424,19 +433,22 @@ def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
             continue
         z = s["damping_ratio"].values
         bad = (z < zmin) & (s["neutral"].values == 0) & np.isfinite(z)
+        parts = []
         if int(s["neutral"].sum()):
-            lines.append(
-                f"- {at}: {int(s['neutral'].sum())} modes **neutral** (no wind, so no aerodynamic damping: "
-                "|V|V drag has zero slope at V = 0)"
+            parts.append(
+                f"{int(s['neutral'].sum())} modes neutral (no wind, so no aerodynamic damping: |V|V drag has "
+                "zero slope at V = 0)"
             )
-        for j in np.nonzero(bad)[0]:
-            m = s.isel(mode=j)
-            code = int(m["label"])
-            kind = stability.SHARES[code] if code >= 0 else "?"
-            what = "**growing**" if z[j] < 0 else "lightly damped"
-            note = " (zig-zag cable mode: a discretisation property, not a physical risk)" if int(m["zigzag"]) else ""
-            lines.append(f"- {at}: mode {j} ({kind}) {what}: ζ = {z[j]:.4g}, {float(m['frequency_hz']):.4g} Hz{note}")
-            flagged += 1
+
+        growing = [_mode_line(s, j) for j in np.nonzero(bad & (z < 0))[0]]
+        light = [_mode_line(s, j) for j in np.nonzero(bad & (z >= 0))[0]]
+        if growing:
+            parts.append("**growing**: mode " + "; ".join(growing))
+        if light:
+            parts.append(f"below ζ_min: mode{'s' if len(light) > 1 else ''} " + "; ".join(light))
+        if parts:
+            lines.append(f"- {at}: " + ". ".join(parts))
+            flagged += bool(growing or light)
     if not flagged:
         lines.append("none")
     lines += [

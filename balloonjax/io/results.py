@@ -134,7 +134,7 @@ def sensitivity_csv(ds: xr.Dataset, outputs) -> str:
 
 
 MODE_COLUMNS = ("frequency_hz", "period_s", "damping_ratio", "eigenvalue_real", "eigenvalue_imag")
-MODE_FLAGS = ("neutral", "zigzag", "growing")
+MODE_FLAGS = ("neutral", "under_resolved", "growing")
 
 
 def stability_csv(ds: xr.Dataset) -> str:

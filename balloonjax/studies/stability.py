@@ -35,7 +35,7 @@ from balloonjax.studies.sweep import SweepSpec
 
 SHARES = ("balloon_translation", "balloon_pitch", "cable_transverse", "cable_axial")  # mode labels, in code order
 ZETA_NEUTRAL = 1e-4  # |zeta| below this at zero wind: neutral (no aero damping at V = 0, §17), not "damped"
-ZIGZAG_FRACTION = 0.9  # a cable mode whose transverse shape changes sign at this share of node pairs
+UNDER_RESOLVED_FLIPS = 2 / 3  # sign changes per node pair of a cable mode of wavelength <= 3 segments
 RK4_RADIUS = 2.0 * math.sqrt(2.0)  # RK4's stability boundary on the imaginary axis
 
 
@@ -136,8 +136,8 @@ def mode_coordinates(lin: dict, layout: dict, vectors: np.ndarray) -> np.ndarray
 
 
 def shares(lin: dict, layout: dict, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Energy share of each SHARES entry per mode (modes, 4) and the zig-zag flag (modes,): a cable
-    mode whose transverse displacement alternates in sign between neighbouring nodes (§17)."""
+    """Energy share of each SHARES entry per mode (modes, 4) and the under-resolved flag (modes,): a
+    cable mode of wavelength <= 3 segments, up to the zig-zag (UNDER_RESOLVED_NOTE, §17)."""
     eta = mode_coordinates(lin, layout, vectors)
     n_free = layout["node_pos_m"].shape[1]
     nodes = eta[3:].reshape(2, n_free, -1)
@@ -158,10 +158,10 @@ def shares(lin: dict, layout: dict, vectors: np.ndarray) -> tuple[np.ndarray, np
         ref = normal[np.argmax(np.abs(normal), axis=0), np.arange(normal.shape[1])]
         real = np.real(normal * np.conj(ref)[None, :])  # in phase with the largest displacement
         flips = np.mean(real[1:] * real[:-1] < 0, axis=0)
-        zigzag = (flips >= ZIGZAG_FRACTION) & (share[:, 2] >= 0.5)
+        under_resolved = (flips >= UNDER_RESOLVED_FLIPS) & (share[:, 2] >= 0.5)
     else:
-        zigzag = np.zeros(vectors.shape[1], dtype=bool)
-    return share, zigzag
+        under_resolved = np.zeros(vectors.shape[1], dtype=bool)
+    return share, under_resolved
 
 
 def overlap(lam_a, eta_a, lam_b, eta_b) -> np.ndarray:
@@ -227,12 +227,12 @@ def modes_of(lin: dict, layout: dict) -> dict[str, np.ndarray]:
     lam, v = np.linalg.eig(a)
     vinv = np.linalg.inv(v)
     dlam = np.einsum("ij,jkp,ki->ip", vinv, lin["jacobian_gradient"], v)  # (V^-1 dA V)_ii
-    share, zigzag = shares(lin, layout, v)
+    share, under_resolved = shares(lin, layout, v)
     return {
         "lam": lam,
         "eta": mode_coordinates(lin, layout, v),
         "share": share,
-        "zigzag": zigzag,
+        "under_resolved": under_resolved,
         "dlam": dlam,
     }
 
@@ -324,11 +324,11 @@ def stability_dataset(
     params = [sweep.scenario_params(sub, r) for r in rows]
     windless = np.array([float(q.wind.speed_m_s) == 0.0 and float(q.wind.vertical_m_s) == 0.0 for q in params])
     neutral = windless[:, None] & (np.abs(zz) < ZETA_NEUTRAL) & have
-    zigzag = gather("zigzag").astype(bool) & have
+    under_resolved = gather("under_resolved").astype(bool) & have
     imag = np.abs(np.imag(lam))
     converged = np.array([bool(lin["converged"]) for lin in lins])
     growing = (np.real(lam) > 1e-9 * np.maximum(np.abs(lam), 1.0)) & ~neutral
-    judged = np.where(have & ~neutral & ~zigzag, zz, np.inf)
+    judged = np.where(have & ~neutral & ~under_resolved, zz, np.inf)
     least = np.argmin(judged, axis=1)
     least_zeta = np.where(np.isfinite(judged.min(axis=1)), judged.min(axis=1), np.nan)
     dt_eigen = np.array([rk4_dt_limit_s(m["lam"]) for m in modes])
@@ -356,7 +356,11 @@ def stability_dataset(
             {"units": "1", "description": "-Re lambda / |lambda|; 0 where neutral (windless, see 'neutral')"},
         ),
         "neutral": (md, grid_of(neutral.astype(np.int8), (n_modes,)), {"description": NEUTRAL_NOTE}),
-        "zigzag": (md, grid_of(zigzag.astype(np.int8), (n_modes,)), {"description": ZIGZAG_NOTE}),
+        "under_resolved": (
+            md,
+            grid_of(under_resolved.astype(np.int8), (n_modes,)),
+            {"description": UNDER_RESOLVED_NOTE},
+        ),
         "growing": (md, grid_of(growing.astype(np.int8), (n_modes,)), {"description": "1 if Re lambda > 0"}),
         "label": (
             md,
@@ -366,7 +370,7 @@ def stability_dataset(
         "least_damped_zeta": (
             dims,
             grid_of(least_zeta * nan_if_bad[:, 0]),
-            {"units": "1", "description": "smallest damping ratio of the modes neither neutral nor zig-zag"},
+            {"units": "1", "description": "smallest damping ratio of the modes neither neutral nor under-resolved"},
         ),
         "least_damped_mode": (dims, grid_of(least.astype(np.int16)), {"description": "its mode index"}),
         "max_rate_rad_s": (
@@ -429,7 +433,8 @@ NEUTRAL_NOTE = (
     "1 where the wind is zero and |zeta| < ZETA_NEUTRAL: |V|V drag has zero slope at V = 0, so the linear "
     "model has no aerodynamic damping; what remains is the cable's structural damping or round-off"
 )
-ZIGZAG_NOTE = (
-    "1 for a cable mode whose transverse shape alternates between neighbouring nodes: its segment-mid "
-    "velocities nearly cancel, so it has almost no aero damping: a property of the lumped discretisation"
+UNDER_RESOLVED_NOTE = (
+    "1 for a cable mode of wavelength <= 3 segments (its transverse shape changes sign at >= 2/3 of the "
+    "neighbouring node pairs, up to the zig-zag): segment-mid velocities cancel, aero damping falls as "
+    "cos^2 of half the phase step: a property of the lumped discretisation, not a physical risk"
 )

@@ -1,0 +1,255 @@
+"""Linear stability (docs/model.md §17): the Jacobian against finite differences, the windless swing
+against an independent simulator's release period, eigenvalues against RK4 time histories of small
+perturbations, eigenvalue derivatives against finite differences of eigenvalues, tracking through
+a crossing, the RK4 step limit, unconverged steady states reported."""
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import balloonjax as bj
+from balloonjax.model import aero, cable, dynamics, wind
+from balloonjax.model.params import net_lift_n, replace_paths
+from balloonjax.solve import integrate
+from balloonjax.studies import stability
+
+REF = json.loads((Path(__file__).parent / "data" / "reference" / "scaled_periods.json").read_text())
+
+
+def _host(lin):
+    return {k: np.asarray(v) for k, v in lin.items()}
+
+
+@pytest.fixture(scope="module")
+def linearise():
+    return jax.jit(stability.linearise, static_argnums=1)
+
+
+def _modes(lin, p):
+    """(eigenvalues, right vectors, left vectors with w_k^H v_k = 1, shares) of one linearisation."""
+    lam, v = np.linalg.eig(lin["jacobian"])
+    w = np.linalg.inv(v).conj().T
+    share, _ = stability.shares(lin, stability.state_layout(p), v)
+    return lam, v, w, share
+
+
+def _slowest_oscillation(lam):
+    osc = lam[np.imag(lam) > 1e-9]
+    return osc[np.argmin(np.abs(osc))]
+
+
+@pytest.mark.parametrize("case", ["10m30", pytest.param("5m30", marks=pytest.mark.slow)])
+def test_windless_swing_period_matches_the_release_simulation(linearise, case):
+    # tests/data/reference/scaled_periods.json: an independent simulator's 30 deg release (large
+    # amplitude) of the scaled system; its strongest pitch line is the slowest mode's period
+    ref = REF[case]
+    p = bj.scaled_system(ref["cable_length_m"], ref["segments"])
+    lam, _, _, _ = _modes(_host(linearise(p, ())), p)
+    period = 2 * np.pi / np.imag(_slowest_oscillation(lam))
+    assert period == pytest.approx(ref["pitch_period_fft_s"], rel=0.03)
+    # the buoyant-pendulum estimate (docs/model.md §13): 2 pi sqrt(M_eff l_eff / F_net), M_eff the rigid
+    # mass plus the hull's added mass along x, l_eff the cable plus the knot's depth below O; +-20 %
+    b = p.balloon
+    m_eff = b.mass_kg + b.rho_gas_kg_m3 * b.volume_m3 + float(aero.added_mass(b)[0])
+    l_eff = ref["cable_length_m"] + abs(b.r_t_m[1])
+    estimate = 2 * np.pi * np.sqrt(m_eff * l_eff / float(net_lift_n(b)))
+    assert period == pytest.approx(estimate, rel=0.2)
+
+
+def test_stability_command_writes_modes_and_flags_windless_modes_neutral(tmp_path, capsys):
+    # the command end to end on the scaled system at 0 and 2 m/s. |V|V drag has zero slope at V = 0:
+    # windless, the swing modes are undamped in the linear model (only the cable's structural damping
+    # is left), so the output says "neutral", not "damped"
+    from balloonjax import cli
+    from balloonjax.io import results
+
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        '[system]\npreset = "scaled"\nsegments = 5\n[wind]\nspeed_m_s = [0.0, 2.0]\n[risk]\nmin_clearance_m = 1.0\n'
+        '[stability]\nparams = ["cd_scale", "rate_factor"]\ntornado_speeds_m_s = [2.0]\nmodes = 3\n'
+    )
+    out = tmp_path / "o"
+    assert cli.main(["stability", str(toml), "--out", str(out), "--no-progress"]) == 0
+    for name in (
+        "modes.nc",
+        "modes.csv",
+        "summary.md",
+        "modes_vs_wind.png",
+        "root_locus.png",
+        "tornado_damping_2ms.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    ds = results.open_results(out / "modes.nc").squeeze()
+    calm, windy = ds.sel(speed_m_s=0.0), ds.sel(speed_m_s=2.0)
+    neutral = calm["neutral"].values == 1
+    assert np.all(neutral[:2]) and int(windy["neutral"].sum()) == 0  # pendulum and pitch: neutral at rest
+    assert np.all(calm["damping_ratio"].values[neutral] == 0.0)
+    assert np.all(windy["damping_ratio"].values[:2] > 0.04)  # ... and aero-damped in 2 m/s of wind
+    summary = (out / "summary.md").read_text()
+    assert "neutral" in summary and "growing" in summary  # the scaled system's 11.6 Hz mode (§17)
+    rows = (out / "modes.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * ds.sizes["mode"] and rows[0].startswith("speed_m_s,vertical_m_s,mode,label")
+    assert "with a growing mode" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_jacobian_matches_central_differences_on_the_low_modes(linearise):
+    # central differences along each low mode's (real) shape, Richardson-extrapolated from h and h/2:
+    # plain differences cannot reach 1e-6 here (truncation ~h^2 meets the round-off of 1 km positions,
+    # ~1e-13 m / h, near 1e-6), the extrapolated ones reach ~3e-7
+    from balloonjax.solve import equilibrium
+
+    p = replace_paths(bj.full_system(10), {"wind.speed_m_s": 10.0})
+    lin = _host(linearise(p, ()))
+    lam, v, _, _ = _modes(lin, p)
+    y, _ = equilibrium.steady_state(p)
+    x0, _, f = stability._flat(p, y)
+    fx = jax.jit(lambda x: f(x, p))
+
+    def central(d, h):
+        return (np.asarray(fx(x0 + h * d)) - np.asarray(fx(x0 - h * d))) / (2 * h)
+
+    for k in np.argsort(np.abs(lam))[:8]:  # the low modes: pendulum, pitch, the first cable modes
+        d = np.real(v[:, k]) + np.imag(v[:, k])
+        d /= np.linalg.norm(d)
+        h = 0.1
+        fd = (4 * central(d, h / 2) - central(d, h)) / 3
+        exact = lin["jacobian"] @ d
+        assert np.linalg.norm(fd - exact) <= 1e-6 * np.linalg.norm(exact)
+
+
+def _fit(times, q):
+    """Least-squares (Re lambda, Im lambda) of q(t) = c exp(lambda t): log|q| and unwrapped phase lines."""
+    growth = np.polyfit(times, np.log(np.abs(q)), 1)[0]
+    omega = np.polyfit(times, np.unwrap(np.angle(q)), 1)[0]
+    return growth, omega
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which", ["balloon_translation", "balloon_pitch"])
+def test_small_perturbations_follow_the_eigenvalues(linearise, which):
+    # full system, 10 m/s: start at x* + eps Re(v) along the pendulum (largest translation share) or the
+    # pitch eigenvector; the RK4 engine's history projected on the left eigenvector w is
+    # (eps / 2) exp(lambda t), whose decay and frequency the fit must give within 2 %
+    p = replace_paths(bj.full_system(10), {"wind.speed_m_s": 10.0})
+    lin = _host(linearise(p, ()))
+    lam, v, w, share = _modes(lin, p)
+    slow = [k for k in np.argsort(np.abs(lam)) if np.imag(lam[k]) > 0][:4]
+    k = max(slow, key=lambda j: share[j, stability.SHARES.index(which)])
+    from balloonjax.solve import equilibrium
+
+    y, _ = equilibrium.steady_state(p)
+    x0, unravel, _ = stability._flat(p, y)
+    scale = 0.05 / np.max(np.abs(np.real(v[stability.state_layout(p)["pos_m"], k])))  # 5 cm of hull motion
+    start = x0 + scale * np.real(v[:, k])
+    period = 2 * np.pi / np.imag(lam[k])
+    dt, every = 5e-3, 20
+    n_out = int(np.ceil(2.0 * period / (dt * every)))
+    m = dynamics.prepare(p)
+    t0 = wind.steady_time_s(p.wind)
+
+    @jax.jit
+    def history(x):
+        def block(y, i):
+            def step(yy, j):
+                return integrate.rk4_step(dynamics.rhs_with_aux, t0 + (i * every + j) * dt, yy, m, dt)[0], None
+
+            y, _ = jax.lax.scan(step, y, jnp.arange(every, dtype=jnp.float64))
+            return y, jax.flatten_util.ravel_pytree(y)[0]
+
+        return jax.lax.scan(block, unravel(x), jnp.arange(n_out, dtype=jnp.float64))[1]
+
+    xs = np.asarray(history(jnp.asarray(start)))
+    times = (np.arange(n_out) + 1) * dt * every
+    q = (xs - np.asarray(x0)[None, :]) @ w[:, k].conj()
+    growth, omega = _fit(times, q)
+    assert growth == pytest.approx(np.real(lam[k]), rel=0.02)
+    assert omega == pytest.approx(np.imag(lam[k]), rel=0.02)
+
+
+@pytest.mark.slow
+def test_eigenvalue_derivatives_match_finite_differences(linearise):
+    names = ("cd_scale", "rate_factor", "cable_normal_cd")
+    p = replace_paths(bj.scaled_system(10.0, 5), {"wind.speed_m_s": 3.0})
+    lin = _host(linearise(p, names))
+    lam, v, _, _ = _modes(lin, p)
+    dlam = np.einsum("ij,jkp,ki->ip", np.linalg.inv(v), lin["jacobian_gradient"], v)
+    low = [k for k in np.argsort(np.abs(lam)) if np.imag(lam[k]) > 0][:5]
+    from balloonjax.studies import sensitivity
+
+    c0 = np.asarray(sensitivity.get_values(p, names))
+    for j, name in enumerate(names):
+        h = 1e-5 * max(abs(c0[j]), 1.0)
+        shifted = []
+        for sign in (1, -1):
+            c = c0.copy()
+            c[j] += sign * h
+            q = sensitivity.with_values(p, names, jnp.asarray(c))
+            shifted.append(np.linalg.eigvals(np.asarray(linearise(q, ())["jacobian"])))
+        for k in low:
+            plus = shifted[0][np.argmin(np.abs(shifted[0] - lam[k]))]
+            minus = shifted[1][np.argmin(np.abs(shifted[1] - lam[k]))]
+            fd = (plus - minus) / (2 * h)
+            assert abs(fd - dlam[k, j]) <= 1e-5 * np.abs(lam[k]) + 1e-4 * abs(dlam[k, j]), (name, k, fd, dlam[k, j])
+        zeta_fd = (stability.zeta(np.array([plus])) - stability.zeta(np.array([minus])))[0] / (2 * h)
+        zeta_exact = stability.zeta_gradient(lam[low[-1:]], dlam[low[-1:], j : j + 1])[0, 0]
+        assert zeta_fd == pytest.approx(zeta_exact, rel=1e-3, abs=1e-9)
+
+
+def test_tracking_follows_modes_through_a_crossing():
+    # two undamped oscillators whose frequencies cross at s = 0.5: sorting by frequency would swap
+    # them there; overlap tracking keeps each one's shape
+    def system(s):
+        w1, w2 = 1.0 + s, 2.0 - s
+        a = np.zeros((4, 4))
+        a[0, 2] = a[1, 3] = 1.0
+        a[2, 0], a[3, 1] = -(w1**2), -(w2**2)
+        lam, v = np.linalg.eig(a)
+        return lam, v[:2] * np.abs(lam)[None, :]  # position rows, as mode_coordinates would give
+
+    ss = np.linspace(0.0, 1.0, 11)
+    pairs = [system(s) for s in ss]
+    orders = stability.track([lam for lam, _ in pairs], [eta for _, eta in pairs])
+    lam0, eta0 = pairs[0]
+    for (lam, eta), order in zip(pairs, orders, strict=True):
+        for branch, col in enumerate(order):
+            # the branch keeps its oscillator (the coordinate it moves) and its half-plane
+            assert np.argmax(np.abs(eta[:, col])) == np.argmax(np.abs(eta0[:, branch]))
+            assert np.sign(np.imag(lam[col])) == np.sign(np.imag(lam0[branch]))
+    # at the end oscillator 1 runs at 2 rad/s and oscillator 2 at 1 rad/s: the branches crossed
+    lam_end = pairs[-1][0][orders[-1]]
+    assert np.allclose(np.sort(np.abs(np.imag(lam_end))), [1, 1, 2, 2])
+
+
+@pytest.mark.slow
+def test_rk4_step_limit_from_the_eigenvalues(linearise):
+    # RK4's stability region: 2 sqrt(2) on the imaginary axis, 2.785 on the negative real axis
+    assert stability.rk4_dt_limit_s(np.array([100j, -100j])) == pytest.approx(2 * np.sqrt(2) / 100, rel=1e-12)
+    assert stability.rk4_dt_limit_s(np.array([-100.0 + 0j])) == pytest.approx(2.7853 / 100, rel=1e-3)
+    assert stability.rk4_dt_limit_s(np.array([1.0 + 0j])) == np.inf  # a growing mode: no step makes it decay
+    # the fastest mode is the highest axial cable mode; the pre-flight estimate 2c/l_u is within 10 %
+    # of it and on the safe side
+    for p in (bj.full_system(20), bj.scaled_system(10.0, 5)):
+        lin = _host(linearise(p, ()))
+        lam, v, _, share = _modes(lin, p)
+        k = np.argmax(np.abs(lam))
+        assert share[k, stability.SHARES.index("cable_axial")] > 0.9
+        exact = stability.rk4_dt_limit_s(lam)
+        estimate = cable.max_stable_dt_s(p.cable)
+        assert 0.9 * exact < estimate <= exact
+
+
+def test_a_steady_state_that_fails_is_reported_not_linearised():
+    # a hull with its lift reversed (cl_scale = -2) trims at 10 m/s but has no steady state at 30 m/s
+    from balloonjax.io import config
+
+    src = {"system": {"preset": "full", "segments": 6, "aero": {"cl_scale": -2.0}}, "wind": {"speed_m_s": [10.0, 30.0]}}
+    ds = stability.stability_dataset(config.parse(src, "<t>").sweep, stability.StabilityConfig(params=())).squeeze()
+    good, bad = ds.sel(speed_m_s=10.0), ds.sel(speed_m_s=30.0)
+    assert int(good["converged"]) == 1 and np.all(np.isfinite(good["damping_ratio"].values))
+    assert int(bad["converged"]) == 0 and float(bad["residual"]) > 1e-6
+    assert np.all(np.isnan(bad["damping_ratio"].values)) and np.isnan(float(bad["least_damped_zeta"]))
