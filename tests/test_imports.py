@@ -3,7 +3,8 @@ inside a function (except the CLI's deferred command imports), and every module 
 
 Layers, bottom to top (docs/architecture in the README): errors / tree / constants / kernels ->
 params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
-simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {files, plots} ->
+simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability} ->
+{files, plots} ->
 {config, store, results} -> report -> api -> cli. An import must go to a strictly lower rank, so a
 cycle is impossible.
 """
@@ -36,6 +37,7 @@ RANK = {
     "studies.sweep": 9,
     "studies.risk": 10,
     "studies.seeds": 11,
+    "studies.stability": 11,
     "studies.sensitivity": 10,
     "studies.validation": 10,
     "io.files": 12,

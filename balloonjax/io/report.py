@@ -389,7 +389,7 @@ def _mode_line(s: xr.Dataset, j: int) -> str:
     """``3 cable_transverse (ζ = 0.004, 9.7 Hz)`` of mode j at one grid point."""
     m = s.isel(mode=j)
     code = int(m["label"])
-    zig = ", under-resolved cable mode: a discretisation property" if int(m["under_resolved"]) else ""
+    zig = ", under-resolved" if int(m["under_resolved"]) else ""
     kind = stability.SHARES[code] if code >= 0 else "?"
     return f"{j} {kind} (ζ = {float(m['damping_ratio']):.3g}, {float(m['frequency_hz']):.4g} Hz{zig})"
 
@@ -440,15 +440,24 @@ def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
                 "zero slope at V = 0)"
             )
 
+        coarse = s["under_resolved"].values == 1
         growing = [_mode_line(s, j) for j in np.nonzero(bad & (z < 0))[0]]
-        light = [_mode_line(s, j) for j in np.nonzero(bad & (z >= 0))[0]]
+        light = np.nonzero(bad & (z >= 0) & ~coarse)[0]
         if growing:
             parts.append("**growing**: mode " + "; ".join(growing))
-        if light:
-            parts.append(f"below ζ_min: mode{'s' if len(light) > 1 else ''} " + "; ".join(light))
+        if light.size:
+            least = light[np.argmin(z[light])]
+            parts.append(
+                f"{light.size} mode{'s' if light.size > 1 else ''} below ζ_min, the least {_mode_line(s, least)}"
+            )
+        if np.any(bad & coarse):
+            parts.append(
+                f"{int(np.sum(bad & coarse))} under-resolved cable modes below it (a discretisation property, §17)"
+            )
+        flagged_here = bool(growing) or bool(light.size)
         if parts:
             lines.append(f"- {at}: " + ". ".join(parts))
-            flagged += bool(growing or light)
+            flagged += flagged_here
     if not flagged:
         lines.append("none")
     lines += [
