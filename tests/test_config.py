@@ -147,6 +147,11 @@ CASES = [
     (("axes", "wind.start_s"), [5.0, 500.0], ["axes.'wind.start_s'[1]", "steady_window_s"]),
     (("system", "cable"), {"mass_per_length_kg_m": 20.0}, ["system", "cannot hold", "cable"]),
     (("run", "chunk_size"), -3, ["run.chunk_size", ">= 1"]),
+    (("stability",), {"zeta_min": -0.1}, ["stability.zeta_min", ">= 0"]),
+    (("stability",), {"params": ["rate_factr"]}, ["stability.params[0]", "did you mean 'rate_factor'"]),
+    (("stability",), {"modes": 0}, ["stability.modes", ">= 1"]),
+    (("stability",), {"tornado_speeds_m_s": [7.0]}, ["stability.tornado_speeds_m_s[0]", "one of wind.speed_m_s"]),
+    (("stability",), {"zeta": 0.1}, ["stability.zeta", "did you mean 'zeta_min'"]),
     (("wnd",), {}, ["wnd", "did you mean 'wind'"]),
 ]
 
@@ -341,6 +346,18 @@ def test_min_tension_is_checked_against_every_design_variant():
     with pytest.raises(config.ConfigError) as e:
         config.parse(d, "bad.toml")
     assert "risk.min_tension_n" in str(e.value) and "cable.mass_per_length_kg_m = 0.25" in str(e.value)
+
+
+def test_stability_needs_a_steady_wind_and_a_speed_axis():
+    base = {"system": {"preset": "full"}, "wind": {"speed_m_s": [5.0, 10.0]}, "stability": {}}
+    gusty = {**base, "wind": {"speed_m_s": [5.0], "kind": ["ramp", "1-cosine"], "gust": {"speed_m_s": 3.0}}}
+    with pytest.raises(config.ConfigError, match=r"wind.kind = \['1-cosine'\]: stability linearises about a steady"):
+        config.parse(gusty, "g.toml")
+    no_speed = {"system": {"preset": "full"}, "axes": {"wind.vertical_m_s": [0.0, 2.0]}, "stability": {}}
+    with pytest.raises(config.ConfigError, match="stability = .*needs a wind speed axis"):
+        config.parse(no_speed, "v.toml")
+    cfg = config.parse(base, "ok.toml")
+    assert cfg.stability.zeta_min == 0.02 and cfg.stability.tornado_speeds_m_s == (10.0,)
 
 
 def test_seed_statistics_need_two_seeds():
