@@ -351,7 +351,7 @@ def test_min_tension_is_checked_against_every_design_variant():
 def test_stability_needs_a_steady_wind_and_a_speed_axis():
     base = {"system": {"preset": "full"}, "wind": {"speed_m_s": [5.0, 10.0]}, "stability": {}}
     gusty = {**base, "wind": {"speed_m_s": [5.0], "kind": ["ramp", "1-cosine"], "gust": {"speed_m_s": 3.0}}}
-    with pytest.raises(config.ConfigError, match=r"wind.kind = \['1-cosine'\]: stability linearises about a steady"):
+    with pytest.raises(config.ConfigError, match=r'wind.kind = \["1-cosine"\]: stability linearises about a steady'):
         config.parse(gusty, "g.toml")
     no_speed = {"system": {"preset": "full"}, "axes": {"wind.vertical_m_s": [0.0, 2.0]}, "stability": {}}
     with pytest.raises(config.ConfigError, match="stability = .*needs a wind speed axis"):
