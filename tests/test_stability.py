@@ -253,3 +253,27 @@ def test_a_steady_state_that_fails_is_reported_not_linearised():
     assert int(good["converged"]) == 1 and np.all(np.isfinite(good["damping_ratio"].values))
     assert int(bad["converged"]) == 0 and float(bad["residual"]) > 1e-6
     assert np.all(np.isnan(bad["damping_ratio"].values)) and np.isnan(float(bad["least_damped_zeta"]))
+
+
+@pytest.mark.slow
+def test_the_downdraft_growing_mode_grows_in_a_time_simulation(linearise):
+    # full system, 7 m/s with a 5 m/s downdraft: the linear model has a growing 0.25 Hz bounce mode
+    # (docs/validation.md). The nonlinear RK4 run from the windless start (ramp 10 s) must show the
+    # main-node tension oscillating at that frequency with an envelope growing at Re lambda (15 %)
+    from balloonjax.solve import simulate as sm
+
+    p = replace_paths(bj.full_system(20), {"wind.speed_m_s": 7.0, "wind.vertical_m_s": -5.0})
+    lam, _, _, share = _modes(_host(linearise(p, ())), p)
+    k = int(np.argmax(np.real(lam)))
+    assert np.real(lam[k]) > 0 and share[k, stability.SHARES.index("balloon_translation")] > 0.5
+    f0 = abs(np.imag(lam[k])) / (2 * np.pi)
+    hist = sm.scenario("full", wind_m_s=7.0, vertical_m_s=-5.0, duration_s=420.0, output_dt_s=0.1)
+    t, tension = hist["time_s"], hist["main_tension_n"]
+    mids, amps = [], []
+    for lo in range(140, 380, 20):  # after the ramp's transient has decayed, before saturation
+        m = (t >= lo) & (t < lo + 40)
+        x = tension[m] - tension[m].mean()
+        amps.append(2 * np.abs(np.mean(x * np.exp(-2j * np.pi * f0 * t[m]))))
+        mids.append(lo + 20)
+    rate = np.polyfit(mids, np.log(amps), 1)[0]
+    assert rate == pytest.approx(np.real(lam[k]), rel=0.15)
