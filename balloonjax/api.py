@@ -51,7 +51,8 @@ def run_sweep(
     on_compiled: Callable[[float], None] | None = None,
     programs=None,
 ) -> xr.Dataset:
-    """Run (or, with ``out_dir``, resume) a sweep and return its Dataset with risk classes.
+    """Run (or, with ``out_dir``, resume) a sweep and return its Dataset with risk classes (and, when
+    the file has a [stability] table, each steady wind's least-damped damping ratio).
 
     With ``out_dir`` finished chunks are stored in ``out_dir/chunks`` and a rerun computes only the
     rest. ``on_chunk`` / ``should_stop`` / ``on_compiled`` / ``programs`` (a
@@ -77,7 +78,11 @@ def run_sweep(
     finally:
         if store is not None:
             store.close()
-    return risk.classify(sweep.to_dataset(spec, flat, file_attrs(cfg)), cfg.risk)
+    ds = risk.classify(sweep.to_dataset(spec, flat, file_attrs(cfg)), cfg.risk)
+    if cfg.stability is not None:  # the least-damped mode of each scenario's steady wind, as one more column
+        modes = stability.stability_dataset(spec, dataclasses.replace(cfg.stability, params=()))
+        ds["least_damped_zeta"] = modes["least_damped_zeta"].broadcast_like(ds["risk_class"])
+    return ds
 
 
 def run_sensitivity(

@@ -277,3 +277,23 @@ def test_the_downdraft_growing_mode_grows_in_a_time_simulation(linearise):
         mids.append(lo + 20)
     rate = np.polyfit(mids, np.log(amps), 1)[0]
     assert rate == pytest.approx(np.real(lam[k]), rel=0.15)
+
+
+@pytest.mark.slow
+def test_a_sweep_with_a_stability_table_carries_the_least_damped_zeta():
+    from balloonjax import api
+    from balloonjax.io import results
+
+    src = {
+        "system": {"preset": "full", "segments": 4},
+        "integration": {"dt_s": 0.01, "duration_s": 20.0, "output_dt_s": 0.5},
+        "wind": {"speed_m_s": [5.0, 15.0], "ramp_s": [5.0, 8.0], "start_s": 2.0},
+        "stability": {},
+    }
+    ds = api.run_sweep(src)
+    modes = api.run_stability(src)
+    for r in ds["ramp_s"].values:  # the steady wind ignores the ramp: one value per speed, on every ramp
+        np.testing.assert_array_equal(ds["least_damped_zeta"].sel(ramp_s=r).values, modes["least_damped_zeta"].values)
+    assert np.all(np.isfinite(ds["least_damped_zeta"].values)) and np.all(ds["least_damped_zeta"].values > 0)
+    header = results.risk_table_csv(ds).splitlines()[1].split(",")
+    assert header[-1] == "least_damped_zeta"

@@ -113,6 +113,9 @@ def flags(names) -> dict[str, str]:
     return {"flag_values": " ".join(str(i) for i in range(len(names))), "flag_meanings": " ".join(names)}
 
 
+OPTIONAL_COLUMNS = ("least_damped_zeta",)  # in the table when the sweep computed it (a [stability] table)
+
+
 def table_rows(ds: xr.Dataset) -> tuple[list[str], list[list]]:
     """Flat risk table: one row per scenario (grid coordinates, class, driver, margins, metrics)."""
     dims = list(ds["risk_class"].dims)
@@ -136,6 +139,7 @@ def table_rows(ds: xr.Dataset) -> tuple[list[str], list[list]]:
             "max_snap_tension_n",
             "ground_contact",
         ]
+        + [c for c in OPTIONAL_COLUMNS if c in ds]
     )
     rows = []
     for i in range(flat.sizes["scenario"]):
