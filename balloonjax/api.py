@@ -1,7 +1,8 @@
 """Python entry points that mirror the commands: a sweep file in, a labelled Dataset out.
 
 ``run_sweep`` is what ``balloonjax sweep`` runs (without writing the report); ``run_sensitivity``
-what ``balloonjax sensitivity`` runs; ``run_stability`` what ``balloonjax stability`` runs. Call
+what ``balloonjax sensitivity`` runs; ``run_stability`` and ``run_calibration`` what ``balloonjax
+stability`` and ``balloonjax calibrate`` run. Call
 ``balloonjax.solve.devices.use_cpu_cores()`` first to use every core, as the CLI does.
 """
 
@@ -17,7 +18,7 @@ from balloonjax.io import config
 from balloonjax.io.config import ConfigError, SweepConfig
 from balloonjax.io.store import ChunkStore
 from balloonjax.solve.devices import batch_devices
-from balloonjax.studies import risk, sensitivity, stability, sweep
+from balloonjax.studies import calibration, risk, sensitivity, stability, sweep
 
 
 def load(source: SweepConfig | str | Path | dict) -> SweepConfig:
@@ -121,3 +122,14 @@ def with_stability(cfg: SweepConfig) -> SweepConfig:
     if cfg.stability is not None:
         return cfg
     return dataclasses.replace(cfg, stability=config.default_stability(cfg))
+
+
+def run_calibration(
+    source: SweepConfig | str | Path | dict, *, on_start: Callable[[int, float], None] | None = None
+) -> calibration.FitResult:
+    """Fit the file's [calibration] free parameters to its targets (Levenberg-Marquardt from each
+    start; ``on_start(k, cost)`` after start k)."""
+    cfg = load(source)
+    if cfg.calibration is None:
+        raise ConfigError(f"{cfg.source}: [calibration] table missing ([[calibration.free]], [[calibration.target]])")
+    return calibration.fit(cfg.sweep.params, cfg.calibration, on_start=on_start)

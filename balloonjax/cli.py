@@ -1,4 +1,5 @@
-"""Command line: ``balloonjax simulate | sweep | sensitivity | stability | validate``: every argparse and every command.
+"""Command line: ``balloonjax simulate | sweep | sensitivity | stability | calibrate | validate``: every
+argparse and every command.
 
 Errors are one line (``--debug``: traceback). Progress bars and Ctrl-C handling live here, not in the library.
 """
@@ -139,6 +140,11 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("config", type=Path, help="sweep file (sweeps/stability_*.toml; its [stability] table, if any)")
     b.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("calibrate", help="fit free parameters to observed steady numbers (least squares)")
+    c.add_argument("config", type=Path, help="file with [[calibration.free]] and [[calibration.target]] tables")
+    c.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     v = sub.add_parser("validate", help="the paper's wind-field claims checked on the four paper sweeps")
     v.add_argument("runs", type=Path, help="directory holding paper_{amplitude,ramp,updraft,downdraft}/results.nc")
@@ -370,12 +376,41 @@ def _cmd_stability(args) -> int:
     ds = api.run_stability(cfg, on_compiled=bar.compiled, on_points=lambda k: bar(k, False))
     bar.close()
     report.write_stability(cfg, ds, out)
-    growing = int((ds["growing"].sum("mode") > 0).sum())
+    growing = int(ds["any_growing"].sum())
     low = int(((ds["least_damped_zeta"] < ds.attrs["zeta_min"]) & (ds["least_damped_zeta"] >= 0)).sum())
     failed = int((ds["converged"] == 0).sum())
     print(
         f"done: {n} winds, {growing} with a growing mode, {low} more damped below zeta_min = "
         f"{ds.attrs['zeta_min']:g}, {failed} not converged -> {out / 'summary.md'}"
+    )
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    from balloonjax import api
+    from balloonjax.io import files, report
+
+    cfg = api.load(args.config)
+    if cfg.calibration is None:
+        raise CliError(f"{cfg.source}: no [calibration] table ([[calibration.free]], [[calibration.target]])")
+    out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
+    c = cfg.calibration
+    print(
+        f"{cfg.source}: {len(c.free)} free parameters, {len(c.targets)} targets, {c.starts} starts -> {out}", flush=True
+    )
+    bar = _Progress(not args.no_progress, c.starts, 1, unit="start", desc="Levenberg-Marquardt")
+    result = api.run_calibration(cfg, on_start=lambda k, cost: bar(1, False))
+    bar.close()
+    report.write_calibration(cfg, result, out)
+    print(
+        f"done: cost {result.cost_before:.4g} -> {result.cost_after:.4g}"
+        + (
+            f"; at a bound: {', '.join(n for n, b in zip(result.names, result.at_bound, strict=True) if b)}"
+            if result.at_bound.any()
+            else ""
+        )
+        + (f"; {len(result.unidentified)} parameter combination(s) not identified" if result.unidentified else "")
+        + f" -> {out / 'summary.md'}"
     )
     return 0
 
@@ -400,6 +435,7 @@ COMMANDS = {
     "sweep": _cmd_sweep,
     "sensitivity": _cmd_sensitivity,
     "stability": _cmd_stability,
+    "calibrate": _cmd_calibrate,
     "validate": _cmd_validate,
 }
 

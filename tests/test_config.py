@@ -375,3 +375,52 @@ def test_log_shear_from_the_file_and_no_exponent_with_it():
     d["wind"]["shear_exponent"] = 0.14
     with pytest.raises(config.ConfigError, match="wind.shear_exponent"):
         config.parse(d, "bad.toml")
+
+
+def _calibration_file(**changes):
+    free = {"path": "balloon.ref_area_m2", "bounds": [50.0, 600.0]}
+    target = {"quantity": "steady_offset_m", "wind": [10.0, 0.0], "value": 80.0, "sd": 1.0}
+    free.update(changes.get("free", {}))
+    target.update(changes.get("target", {}))
+    return {
+        "system": {"preset": "full"},
+        "wind": {"speed_m_s": [10.0]},
+        "calibration": {"free": [free], "target": [target]},
+    }
+
+
+@pytest.mark.parametrize(
+    "changes, expect",
+    [
+        ({"free": {"path": "balloon.ref_aera_m2"}}, ["calibration.free[0].path", "did you mean 'ref_area_m2'"]),
+        ({"free": {"path": "wind.speed_m_s"}}, ["calibration.free[0].path", "balloon, cable, aero"]),
+        ({"free": {"bounds": [600.0, 50.0]}}, ["calibration.free[0].bounds", "lower < upper"]),
+        ({"free": {"prior": [181.0, 0.0]}}, ["calibration.free[0].prior[1]", "> 0"]),
+        ({"free": {"bound": [1, 2]}}, ["calibration.free[0].bound", "did you mean 'bounds'"]),
+        (
+            {"target": {"quantity": "steady_ofset_m"}},
+            ["calibration.target[0].quantity", "did you mean 'steady_offset_m'"],
+        ),
+        ({"target": {"wind": [10.0]}}, ["calibration.target[0].wind", "[speed_m_s, vertical_m_s]"]),
+        ({"target": {"wind": [80.0, 0.0]}}, ["calibration.target[0].wind[0]", "<= 50 m/s"]),
+        ({"target": {"sd": 0.0}}, ["calibration.target[0].sd", "> 0"]),
+    ],
+)
+def test_calibration_tables_are_checked_in_one_line(changes, expect):
+    with pytest.raises(config.ConfigError) as e:
+        config.parse(_calibration_file(**changes), "cal.toml")
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("cal.toml: ")
+    for s in expect:
+        assert s in msg, (s, msg)
+    ok = config.parse(_calibration_file(), "cal.toml").calibration
+    assert ok.free[0].path == "balloon.ref_area_m2" and ok.targets[0].wind == (10.0, 0.0) and ok.starts == 4
+
+
+def test_a_smooth_study_leaves_the_sweep_model_alone():
+    # [sensitivity] / [stability] smooth = true smooths only their own solves: a sweep of the same file
+    # runs the plain model (slack and the pivot switch stay sharp)
+    for table in ("sensitivity", "stability"):
+        d = {"system": {"preset": "full"}, "wind": {"speed_m_s": [5.0, 10.0]}, table: {"smooth": True}}
+        p = config.parse(d, "s.toml").sweep.params
+        assert not p.options.smooth_tension and not p.options.smooth_switch

@@ -38,6 +38,7 @@ RANK = {
     "studies.risk": 10,
     "studies.seeds": 11,
     "studies.stability": 11,
+    "studies.calibration": 11,
     "studies.sensitivity": 10,
     "studies.validation": 10,
     "io.files": 12,

@@ -89,11 +89,15 @@ def test_stability_command_writes_modes_and_flags_windless_modes_neutral(tmp_pat
     assert np.all(neutral[:2]) and int(windy["neutral"].sum()) == 0  # pendulum and pitch: neutral at rest
     assert np.all(calm["damping_ratio"].values[neutral] == 0.0)
     assert np.all(windy["damping_ratio"].values[:2] > 0.04)  # ... and aero-damped in 2 m/s of wind
+    # the scaled system's weakly growing 11.6 Hz mode (§17) at 2 m/s, not at rest
+    assert int(windy["any_growing"]) == 1 and int(calm["any_growing"]) == 0
+    grows = np.nonzero(windy["growing"].values)[0]
+    assert grows.size == 1 and 11.0 < float(windy["frequency_hz"][grows[0]]) < 12.5
     summary = (out / "summary.md").read_text()
-    assert "neutral" in summary and "growing" in summary  # the scaled system's 11.6 Hz mode (§17)
+    assert "modes neutral" in summary and "**growing**: mode" in summary
     rows = (out / "modes.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * ds.sizes["mode"] and rows[0].startswith("speed_m_s,vertical_m_s,mode,label")
-    assert "with a growing mode" in capsys.readouterr().out
+    assert "1 with a growing mode" in capsys.readouterr().out
 
 
 @pytest.mark.slow
@@ -176,8 +180,8 @@ def test_eigenvalue_derivatives_match_finite_differences(linearise):
     names = ("cd_scale", "rate_factor", "cable_normal_cd")
     p = replace_paths(bj.scaled_system(10.0, 5), {"wind.speed_m_s": 3.0})
     lin = _host(linearise(p, names))
-    lam, v, _, _ = _modes(lin, p)
-    dlam = np.einsum("ij,jkp,ki->ip", np.linalg.inv(v), lin["jacobian_gradient"], v)
+    m = stability.modes_of(lin, stability.state_layout(p))  # what the dataset gathers its derivatives from
+    lam, dlam = m["lam"], m["dlam"]
     low = [k for k in np.argsort(np.abs(lam)) if np.imag(lam[k]) > 0][:5]
     from balloonjax.studies import sensitivity
 
@@ -253,6 +257,8 @@ def test_a_steady_state_that_fails_is_reported_not_linearised():
     assert int(good["converged"]) == 1 and np.all(np.isfinite(good["damping_ratio"].values))
     assert int(bad["converged"]) == 0 and float(bad["residual"]) > 1e-6
     assert np.all(np.isnan(bad["damping_ratio"].values)) and np.isnan(float(bad["least_damped_zeta"]))
+    assert np.all(np.isnan(bad["frequency_hz"].values)) and np.isnan(float(bad["rk4_dt_limit_s"]))
+    assert int(bad["any_growing"]) == 0 and int(bad["growing"].sum()) == 0 and int(bad["least_damped_mode"]) == -1
 
 
 @pytest.mark.slow
@@ -297,3 +303,35 @@ def test_a_sweep_with_a_stability_table_carries_the_least_damped_zeta():
     assert np.all(np.isfinite(ds["least_damped_zeta"].values)) and np.all(ds["least_damped_zeta"].values > 0)
     header = results.risk_table_csv(ds).splitlines()[1].split(",")
     assert header[-1] == "least_damped_zeta"
+
+
+@pytest.mark.slow
+def test_the_shortest_cable_modes_are_flagged_under_resolved(linearise):
+    # full system, n = 10, 10 m/s: the transverse cable modes' aero damping falls with their wavenumber
+    # (segment-mid velocities, §17); the top ones (wavelength <= 3 segments, up to the zig-zag) are
+    # flagged, the long bows are not, and the flagged are the least damped transverse modes
+    p = replace_paths(bj.full_system(10), {"wind.speed_m_s": 10.0})
+    lin = _host(linearise(p, ()))
+    m = stability.modes_of(lin, stability.state_layout(p))
+    lam, share, flagged = m["lam"], m["share"], m["under_resolved"]
+    cable_modes = [k for k in np.argsort(np.abs(lam)) if np.imag(lam[k]) > 0 and share[k, 2] > 0.9]
+    z = stability.zeta(lam[cable_modes])
+    f = flagged[cable_modes]
+    assert f[-1] and not np.any(f[:3])  # the zig-zag is flagged, the first bows are not
+    assert np.all(np.diff(f.astype(int)) >= 0)  # one block at the top of the spectrum
+    assert np.max(z[f]) < np.min(z[~f][:3])  # and damped less than the long bows
+
+
+@pytest.mark.slow
+def test_the_scaled_growing_mode_does_not_need_the_gyroscopic_terms(linearise):
+    # the evidence of docs/model.md §17: the scaled system's growing mode at 3 m/s (10 m cable) grows
+    # faster without eq 30's gyroscopic added-mass terms (the energy-consistent form), and vanishes
+    # without the added mass
+    def least(**options):
+        p = replace_paths(bj.scaled_system(10.0, 5), {"wind.speed_m_s": 3.0})
+        p = p.replace(options=bj.Options(**options))
+        lam = np.linalg.eigvals(_host(linearise(p, ()))["jacobian"])
+        return float(np.min(stability.zeta(lam)))
+
+    kirchhoff, consistent, none = least(), least(added_mass_gyroscopic=False), least(added_mass=False)
+    assert kirchhoff < 0 and consistent < kirchhoff and none > 0

@@ -25,6 +25,7 @@ from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
 from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
+from balloonjax.studies.calibration import QUANTITIES, CalibrationConfig, Free, Target
 from balloonjax.studies.risk import RiskLimits
 from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig, path_of
 from balloonjax.studies.stability import StabilityConfig
@@ -47,6 +48,7 @@ class SweepConfig:
     history_scenarios: tuple[tuple[float, ...], ...] = ()
     sensitivity: SensitivityConfig | None = None
     stability: StabilityConfig | None = None
+    calibration: CalibrationConfig | None = None
 
 
 # ---- schema ---------------------------------------------------------------------------------
@@ -75,6 +77,7 @@ _SECTIONS = {
     "run": {"chunk_size", "memory_budget_mb"},
     "sensitivity": {"params", "tornado_speeds_m_s", "smooth"},
     "stability": {f.name for f in dataclasses.fields(StabilityConfig)},
+    "calibration": {"free", "target", "starts", "seed", "max_steps"},
 }
 _REQUIRED = {"system": {"preset"}}
 
@@ -587,8 +590,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     budget = _number(src, "run.memory_budget_mb", rn.get("memory_budget_mb", 2048.0), minimum=1.0)
     sens = _sensitivity(src, data["sensitivity"], axes) if "sensitivity" in data else None
     stab = _stability(src, data["stability"], axes, p) if "stability" in data else None
-    if (sens is not None and sens.smooth) or (stab is not None and stab.smooth):
-        p = p.replace(options=dataclasses.replace(p.options, smooth_switch=True, smooth_tension=True))
+    calib = _calibration(src, data["calibration"], p) if "calibration" in data else None
     spec = SweepSpec(
         system=system,
         params=p,
@@ -607,6 +609,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         history_scenarios=tuple(hs),
         sensitivity=sens,
         stability=stab,
+        calibration=calib,
     )
 
 
@@ -645,6 +648,95 @@ def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfi
         params=_param_names(src, "sensitivity", t.get("params", list(SENS_PARAMS)), axes),
         tornado_speeds_m_s=_tornado(src, "sensitivity", t, speeds),
         smooth=_bool(src, "sensitivity.smooth", t.get("smooth", False)),
+    )
+
+
+CALIBRATION_SECTIONS = ("balloon", "cable", "aero")  # what a free parameter may be (the targets set the wind)
+_FREE_KEYS = {"path", "bounds", "prior"}
+_TARGET_KEYS = {"name", "quantity", "wind", "over", "value", "sd"}
+
+
+def _wind_pair(src: _Src, key: str, v: Any) -> tuple[float, float]:
+    if not (isinstance(v, list) and len(v) == 2):
+        src.fail(key, v, "must be [speed_m_s, vertical_m_s]")
+    speed = _number(src, f"{key}[0]", v[0], minimum=0.0)
+    vertical = _number(src, f"{key}[1]", v[1])
+    for k, x in ((0, speed), (1, vertical)):
+        if abs(x) > P.MAX_WIND_M_S:
+            src.fail(f"{key}[{k}]", x, f"must be in magnitude <= {P.MAX_WIND_M_S:g} m/s, the model's range")
+    return (speed, vertical)
+
+
+def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
+    """[calibration] with [[calibration.free]] (path, bounds, prior) and [[calibration.target]]
+    (name, quantity, wind, over, value, sd) tables (docs/model.md §18)."""
+    free_t, target_t = t.get("free", []), t.get("target", [])
+    if not isinstance(free_t, list) or not free_t or not all(isinstance(f, dict) for f in free_t):
+        src.fail("calibration.free", free_t, "must be one or more [[calibration.free]] tables (path, bounds)")
+    if not isinstance(target_t, list) or not target_t or not all(isinstance(x, dict) for x in target_t):
+        src.fail("calibration.target", target_t, "must be one or more [[calibration.target]] tables")
+    free, seen = [], set()
+    for i, f in enumerate(free_t):
+        key = f"calibration.free[{i}]"
+        _check_keys(src, f, _FREE_KEYS, key + ".")
+        path = f.get("path")
+        if not isinstance(path, str):
+            src.fail(f"{key}.path", path, "must be a parameter path such as 'balloon.ref_area_m2'")
+        try:
+            P.check_path(p, path)
+        except P.ParameterError as e:
+            src.fail(f"{key}.path", path, str(e).split(": ", 1)[1])
+        if path.split(".")[0] not in CALIBRATION_SECTIONS:
+            src.fail(f"{key}.path", path, f"must be in {', '.join(CALIBRATION_SECTIONS)} (the targets set the wind)")
+        if path in seen:
+            src.fail(f"{key}.path", path, "is already free")
+        seen.add(path)
+        b = f.get("bounds")
+        if not (isinstance(b, list) and len(b) == 2):
+            src.fail(f"{key}.bounds", b, "must be [lower, upper]")
+        lo, hi = _number(src, f"{key}.bounds[0]", b[0]), _number(src, f"{key}.bounds[1]", b[1])
+        if not lo < hi:
+            src.fail(f"{key}.bounds", b, "must be [lower, upper] with lower < upper")
+        prior = f.get("prior")
+        if prior is not None:
+            if not (isinstance(prior, list) and len(prior) == 2):
+                src.fail(f"{key}.prior", prior, "must be [mean, sd]")
+            prior = (
+                _number(src, f"{key}.prior[0]", prior[0]),
+                _number(src, f"{key}.prior[1]", prior[1], minimum=0.0, strict=True),
+            )
+        free.append(Free(path=path, lower=lo, upper=hi, prior=prior))
+    targets = []
+    for i, x in enumerate(target_t):
+        key = f"calibration.target[{i}]"
+        _check_keys(src, x, _TARGET_KEYS, key + ".")
+        q = x.get("quantity")
+        if q not in QUANTITIES:
+            close = difflib.get_close_matches(str(q), QUANTITIES, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            src.fail(f"{key}.quantity", q, f"unknown quantity (allowed: {', '.join(QUANTITIES)}){hint}")
+        for need in ("wind", "value", "sd"):
+            if need not in x:
+                src.fail(f"{key}.{need}", None, "missing")
+        name = x.get("name", f"target {i}")
+        if not isinstance(name, str):
+            src.fail(f"{key}.name", name, "must be a string")
+        targets.append(
+            Target(
+                name=name,
+                quantity=q,
+                wind=_wind_pair(src, f"{key}.wind", x["wind"]),
+                over=_wind_pair(src, f"{key}.over", x["over"]) if "over" in x else None,
+                value=_number(src, f"{key}.value", x["value"]),
+                sd=_number(src, f"{key}.sd", x["sd"], minimum=0.0, strict=True),
+            )
+        )
+    return CalibrationConfig(
+        free=tuple(free),
+        targets=tuple(targets),
+        starts=_integer(src, "calibration.starts", t.get("starts", 4), 1),
+        seed=_integer(src, "calibration.seed", t.get("seed", 0), 0),
+        max_steps=_integer(src, "calibration.max_steps", t.get("max_steps", 64), 1),
     )
 
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ from balloonjax.io import plots, results
 from balloonjax.io.config import SweepConfig
 from balloonjax.io.files import atomic_write_text, ensure_dir
 from balloonjax.solve.simulate import Status
-from balloonjax.studies import labels, risk, seeds, sensitivity, stability
+from balloonjax.studies import calibration, labels, risk, seeds, sensitivity, stability
 
 MAX_MAPS = 4  # heatmaps per metric when the third axis has several values
 MAX_HISTORIES = 8
@@ -445,6 +446,8 @@ def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
         light = np.nonzero(bad & (z >= 0) & ~coarse)[0]
         if growing:
             parts.append("**growing**: mode " + "; ".join(growing))
+        elif int(s["any_growing"]):
+            parts.append("**growing**: an eigenvalue outside the tracked modes (a pair split into two real ones)")
         if light.size:
             least = light[np.argmin(z[light])]
             parts.append(
@@ -454,7 +457,7 @@ def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
             parts.append(
                 f"{int(np.sum(bad & coarse))} under-resolved cable modes below it (a discretisation property, §17)"
             )
-        flagged_here = bool(growing) or bool(light.size)
+        flagged_here = bool(growing) or bool(light.size) or bool(int(s["any_growing"]))
         if parts:
             lines.append(f"- {at}: " + ". ".join(parts))
             flagged += flagged_here
@@ -470,8 +473,11 @@ def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
     for k, u in enumerate(view["speed_m_s"].values):
         j = int(view["least_damped_mode"].values.ravel()[k])
         z = float(view["least_damped_zeta"].values.ravel()[k])
-        f = float(view["frequency_hz"].isel(mode=j).values.ravel()[k])
-        lines.append(f"| {u:g} | {_mode_name(view, j)} | {z:.4g} | {f:.4g} |")
+        if not np.isfinite(z):
+            lines.append(f"| {u:g} | not converged | | |")
+            continue
+        f = float(view["frequency_hz"].isel(mode=j).values.ravel()[k]) if j >= 0 else np.nan
+        lines.append(f"| {u:g} | {_mode_name(view, j) if j >= 0 else 'untracked'} | {z:.4g} | {f:.4g} |")
     return "\n".join(lines) + "\n"
 
 
@@ -534,4 +540,142 @@ def write_stability(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
                     title=f"the slowest modes' damping ratios: derivatives, wind {u:g} m/s{where}",
                 )
             )
+    return paths
+
+
+def calibration_json(result: calibration.FitResult) -> str:
+    """The fit as strict JSON: values, standard errors, correlations (null where undefined), flags."""
+
+    def clean(a):
+        a = np.asarray(a, dtype=float)
+        return [None if not np.isfinite(x) else float(x) for x in a.ravel()] if a.ndim else float(a)
+
+    corr = np.asarray(result.correlation, dtype=float)
+    doc = {
+        "parameters": [
+            {
+                "path": n,
+                "nominal": float(result.nominal[i]),
+                "fitted": float(result.values[i]),
+                "std_error": None if not np.isfinite(result.std_error[i]) else float(result.std_error[i]),
+                "at_bound": bool(result.at_bound[i]),
+            }
+            for i, n in enumerate(result.names)
+        ],
+        "correlation": [[None if not np.isfinite(x) else float(x) for x in row] for row in corr],
+        "cost_before": float(result.cost_before),
+        "cost_after": float(result.cost_after),
+        "starts": [
+            {"start": clean(s), "fitted": clean(f), "cost": None if not np.isfinite(c) else float(c)}
+            for s, f, c in zip(result.start_values, result.start_fits, result.start_costs, strict=True)
+        ],
+        "unidentified_combinations": result.unidentified,
+        "steady_states_converged": result.converged,
+    }
+    return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+
+
+def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str:
+    """summary.md of a calibration: the fitted values with standard errors, per-target residuals,
+    what could not be fitted or separated."""
+    c = cfg.calibration
+    lines = [
+        f"# Calibration: {cfg.source}",
+        "",
+        f"{len(c.free)} free parameters, {len(c.targets)} targets, {c.starts} starts (Levenberg-Marquardt; "
+        f"costs {', '.join(f'{x:.4g}' for x in result.start_costs)}). Cost ½Σr² {result.cost_before:.4g} -> "
+        f"{result.cost_after:.4g} (r = (model - value) / sd). A fit, not a validation (docs/model.md §18).",
+        "",
+        "| parameter | nominal | fitted | standard error | note |",
+        "|---|---|---|---|---|",
+    ]
+    for i, n in enumerate(result.names):
+        se = result.std_error[i]
+        note = "**at its bound**" if result.at_bound[i] else ""
+        lines.append(
+            f"| {n} | {result.nominal[i]:.6g} | {result.values[i]:.6g} | {se:.3g} | {note} |"
+            if np.isfinite(se)
+            else f"| {n} | {result.nominal[i]:.6g} | {result.values[i]:.6g} | not identified | {note} |"
+        )
+    lines += ["", "| target | value ± sd | before | after | r after |", "|---|---|---|---|---|"]
+    for k, t in enumerate(c.targets):
+        r = (result.after[k] - t.value) / t.sd
+        lines.append(
+            f"| {t.name} | {t.value:.6g} ± {t.sd:.3g} | {result.before[k]:.6g} | {result.after[k]:.6g} | {r:+.2f} |"
+        )
+    best = np.isfinite(result.start_costs) & (result.start_costs <= result.cost_after * (1 + 1e-6) + 1e-12)
+    spread = np.ptp(result.start_fits[best], axis=0) > 1e-3 * np.maximum(np.abs(result.values), 1e-12)
+    others = int(np.sum(~best))
+    lines += [""]
+    if best.sum() > 1 and spread.any():
+        lines.append(
+            f"{int(best.sum())} starts reached the lowest cost at different values of "
+            f"{', '.join(n for n, x in zip(result.names, spread, strict=True) if x)}: a valley, not a point "
+            "(see below)."
+        )
+    if others:
+        lines.append(f"{others} start(s) ended in a higher local minimum (calibration.json lists every start).")
+    if result.unidentified:
+        lines += ["", "## Not identified", ""]
+        for combo in result.unidentified:
+            lines.append(
+                "- the targets cannot separate the combination "
+                + " ".join(f"{w:+.2f} {n}" for n, w in combo.items())
+                + " (relative changes; a near-zero singular value of the normalised Jacobian)"
+            )
+    if not result.converged:
+        lines += ["", "**A steady state at the fitted values did not converge**: the values are not trustworthy."]
+    return "\n".join(lines) + "\n"
+
+
+def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path) -> list[Path]:
+    """calibration.json, residuals.csv, fitted.toml (a [system] every command accepts), summary.md and
+    residuals.png (normalised residual of each target before and after)."""
+    import tomllib
+
+    out = ensure_dir(out)
+    c = cfg.calibration
+    header = ["target", "quantity", "speed_m_s", "vertical_m_s", "over", "value", "sd", "before", "after"]
+    rows = [
+        [
+            t.name,
+            t.quantity,
+            t.wind[0],
+            t.wind[1],
+            "" if t.over is None else f"{t.over[0]:g}/{t.over[1]:g}",
+            t.value,
+            t.sd,
+        ]
+        + [f"{result.before[k]:.10g}", f"{result.after[k]:.10g}"]
+        for k, t in enumerate(c.targets)
+    ]
+    parsed = tomllib.loads(cfg.text) if cfg.text else {}
+    system = parsed.get("system", {"preset": cfg.sweep.system})
+    fitted = calibration.fitted_system(
+        system, calibration.Problem(cfg.sweep.params, c).params(result.values), result.names
+    )
+    paths = [
+        atomic_write_text(out / "calibration.json", calibration_json(result)),
+        atomic_write_text(out / "residuals.csv", results._csv(header, rows)),
+        atomic_write_text(
+            out / "fitted.toml",
+            "# fitted by balloonjax calibrate: standard errors and correlations in calibration.json\n"
+            + calibration.system_toml(fitted)
+            + calibration.wind_toml(parsed.get("wind", {})),
+        ),
+        atomic_write_text(out / "summary.md", calibration_markdown(cfg, result)),
+    ]
+    sd = np.array([t.sd for t in c.targets])
+    value = np.array([t.value for t in c.targets])
+    paths.append(
+        plots.tornado(
+            {
+                "before": dict(zip([t.name for t in c.targets], ((result.before - value) / sd).tolist(), strict=True)),
+                "after": dict(zip([t.name for t in c.targets], ((result.after - value) / sd).tolist(), strict=True)),
+            },
+            out / "residuals.png",
+            xlabel="(model - value) / sd",
+            title=f"{cfg.source}: targets before and after the fit",
+        )
+    )
     return paths

@@ -67,6 +67,12 @@ class SensitivityConfig:
     smooth: bool
 
 
+def smoothed(p: Params) -> Params:
+    """p with the smooth pivot switch and tension law (docs/model.md §7, §8): for gradients through the
+    non-smooth points. Applied by the studies that ask for it, never to a sweep's own runs."""
+    return p.replace(options=dataclasses.replace(p.options, smooth_switch=True, smooth_tension=True))
+
+
 def path_of(name: str) -> str:
     """Parameter path of a sensitivity name ("cl[3]" -> "aero.cl[3]", "ref_area_m2" -> "balloon.ref_area_m2")."""
     return _SCALAR.get(name, f"aero.{name}")
@@ -212,7 +218,7 @@ def sensitivity_dataset(
     The grid runs in PROGRESS_STEPS equal batches of one compiled program (the last padded):
     ``on_compiled(seconds)`` after compiling, ``on_points(n)`` after each batch of n grid points."""
     axes = tuple(a for a in spec.axes if a.path not in STEADY_IRRELEVANT)
-    sub = dataclasses.replace(spec, axes=axes)
+    sub = dataclasses.replace(spec, axes=axes, params=smoothed(spec.params) if sens.smooth else spec.params)
     rows = sweep.grid(sub)
     names = list(sens.params)
     check_names(names)

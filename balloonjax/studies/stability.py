@@ -26,6 +26,7 @@ import xarray as xr
 from jax.flatten_util import ravel_pytree
 from scipy.optimize import linear_sum_assignment
 
+from balloonjax.errors import ParameterError
 from balloonjax.model import cable, dynamics, wind
 from balloonjax.model.params import Params
 from balloonjax.model.tree import Array
@@ -48,6 +49,12 @@ class StabilityConfig:
     modes: int = 6  # low modes plotted and in the tornado plot
     tornado_speeds_m_s: tuple[float, ...] = ()
     smooth: bool = False
+
+    def __post_init__(self):
+        if not (isinstance(self.zeta_min, (int, float)) and math.isfinite(self.zeta_min) and self.zeta_min >= 0):
+            raise ParameterError(f"StabilityConfig.zeta_min = {self.zeta_min!r}: must be a number >= 0")
+        if isinstance(self.modes, bool) or not isinstance(self.modes, int) or self.modes < 1:
+            raise ParameterError(f"StabilityConfig.modes = {self.modes!r}: must be an integer >= 1")
 
 
 def _flat(p: Params, y: dynamics.State):
@@ -200,7 +207,8 @@ def rk4_dt_limit_s(lam: np.ndarray) -> float:
     z = s * direction[None, :]
     amp = np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
     outside = amp > 1.0 + 1e-12
-    radius = np.where(outside.any(axis=0), s[np.argmax(outside, axis=0), 0], 3.0)
+    first_out = np.argmax(outside, axis=0)  # the last |z| inside is the sample before (1e-3 resolution)
+    radius = np.where(outside.any(axis=0), s[np.maximum(first_out - 1, 0), 0], 3.0)
     # on (near) the imaginary axis |R| - 1 ~ -|z|^6/72 is lost in round-off: RK4's exact 2 sqrt(2)
     radius = np.where(np.abs(np.real(direction)) < 1e-6, RK4_RADIUS, radius)
     return float(np.min(radius / np.abs(lam)))
@@ -245,15 +253,22 @@ def steady_axes(spec: SweepSpec) -> SweepSpec:
     return dataclasses.replace(spec, axes=tuple(a for a in spec.axes if a.path not in sensitivity.STEADY_IRRELEVANT))
 
 
-def _linearise_grid(sub: SweepSpec, names, on_compiled, on_points) -> list[dict]:
-    """linearise() over every grid point, in PROGRESS_STEPS batches of one compiled program."""
+BYTES_PER_ENTRY = 8  # float64 Jacobian entries: a batch of linearisations is sized from the memory budget
+
+
+def _modes_grid(sub: SweepSpec, names, layout, on_compiled, on_points) -> tuple[list[dict], list[dict]]:
+    """linearise() over every grid point in batches of one compiled program (PROGRESS_STEPS batches, fewer
+    points per batch when their Jacobians (N x N x (P + 1)) would pass the memory budget); each batch's
+    modes are taken on the host at once and its Jacobians dropped. Returns (modes, scalars) per point."""
     rows = sweep.grid(sub)
+    n = state_size(sub.params)
+    per_point = n * n * (len(names) + 1) * BYTES_PER_ENTRY
+    size = max(1, min(math.ceil(len(rows) / PROGRESS_STEPS), int(sub.memory_budget_mb * 2**20 // per_point)))
 
     def one(*values):
         return linearise(sweep.scenario_params(sub, values), names)
 
-    size = math.ceil(len(rows) / PROGRESS_STEPS)
-    program, out = None, []
+    program, modes, scalars = None, [], []
     for lo in range(0, len(rows), size):
         block = rows[lo : lo + size]
         pad = np.concatenate([block, np.repeat(block[-1:], size - len(block), axis=0)])
@@ -264,10 +279,45 @@ def _linearise_grid(sub: SweepSpec, names, on_compiled, on_points) -> list[dict]
             if on_compiled is not None:
                 on_compiled(time.perf_counter() - t0)
         res = {k: np.asarray(v) for k, v in program(*columns).items()}
-        out.extend({k: v[i] for k, v in res.items()} for i in range(len(block)))
+        for i in range(len(block)):
+            lin = {k: v[i] for k, v in res.items()}
+            modes.append(modes_of(lin, layout))
+            scalars.append({k: float(lin[k]) for k in ("residual", "converged", "pivot", "min_tension_n")})
         if on_points is not None:
             on_points(len(block))
-    return out
+    return modes, scalars
+
+
+def state_size(p: Params) -> int:
+    """Length N of the flat state: 6 + 4 (n - 1)."""
+    return 6 + 4 * (p.cable.n_segments - 1)
+
+
+def _tracked_columns(lines: np.ndarray, modes: list[dict], ok: np.ndarray, n_state: int) -> np.ndarray:
+    """Column of each point's eigen-decomposition for each reported mode (points, N), -1 where none.
+
+    Along each line (speed ascending) the converged points are tracked from the first converged one;
+    the modes are that point's eigenvalues with Im >= 0 (one per conjugate pair, and the real ones),
+    in order of |lambda|. Unconverged points get no columns."""
+    picks = np.full((len(modes), n_state), -1)
+    for line in lines:
+        line = line[ok[line]]
+        if line.size == 0:
+            continue
+        orders = track([modes[i]["lam"] for i in line], [modes[i]["eta"] for i in line])
+        lam0 = modes[line[0]]["lam"]
+        upper = np.nonzero(np.imag(lam0) >= 0)[0]
+        upper = upper[np.argsort(np.abs(lam0[upper]), kind="stable")]
+        rank = {int(c): r for r, c in enumerate(upper)}
+        for i, order in zip(line, orders, strict=True):
+            for branch, col in enumerate(order):
+                if branch in rank:
+                    picks[i, rank[branch]] = col
+    return picks
+
+
+def _growing(lam: np.ndarray) -> np.ndarray:
+    return np.real(lam) > 1e-9 * np.maximum(np.abs(lam), 1.0)
 
 
 def stability_dataset(
@@ -280,99 +330,122 @@ def stability_dataset(
 ) -> xr.Dataset:
     """Modes over the sweep's grid (every axis but the ramp timing), tracked along wind speed.
 
-    Dimensions: the axes, then ``mode`` (one per conjugate pair at the first wind of each line, in
-    order of |lambda| there; a line with fewer modes is NaN-padded).
+    Dimensions: the axes, then ``mode`` (one per conjugate pair at the first converged wind of each
+    line, in order of |lambda| there; a line with fewer modes, and an unconverged point, is NaN).
+    The point variables (any_growing, least_damped_*, the step limit) use every eigenvalue of the
+    point, tracked or not.
     """
     sub = steady_axes(spec)
     if sub.axis("wind.speed_m_s") is None:
-        raise ValueError('stability needs a wind speed axis ([wind] speed_m_s or [axes] "wind.speed_m_s")')
+        raise ParameterError('stability needs a wind speed axis ([wind] speed_m_s or [axes] "wind.speed_m_s")')
+    speeds = sub.axis("wind.speed_m_s").values
+    for u in cfg.tornado_speeds_m_s:
+        if u not in speeds:
+            raise ParameterError(f"tornado_speeds_m_s: {u!r} is not one of wind.speed_m_s {list(speeds)}")
     names = list(cfg.params)
     sensitivity.check_names(names)
-    layout = state_layout(spec.params)
-    lins = _linearise_grid(sub, names, on_compiled, on_points)
+    if cfg.smooth:  # the smooth options for this study only (a sweep of the same file keeps the plain model)
+        sub = dataclasses.replace(sub, params=sensitivity.smoothed(sub.params))
+    layout = state_layout(sub.params)
+    modes, scalars = _modes_grid(sub, names, layout, on_compiled, on_points)
     rows = sweep.grid(sub)
     shape = sub.shape
     k_speed = [a.path for a in sub.axes].index("wind.speed_m_s")
-    modes = [modes_of(lin, layout) for lin in lins]
-    # lines along the speed axis: flat point indices, speed varying fastest
-    index = np.moveaxis(np.arange(len(rows)).reshape(shape), k_speed, -1).reshape(-1, shape[k_speed])
+    # lines along the speed axis (flat point indices), in ascending speed whatever the file's order
+    lines = np.moveaxis(np.arange(len(rows)).reshape(shape), k_speed, -1).reshape(-1, shape[k_speed])
+    lines = lines[:, np.argsort(speeds, kind="stable")]
+    converged = np.array([bool(sc["converged"]) for sc in scalars])
     n_state = len(modes[0]["lam"])
-    picks = np.full((len(rows), n_state), -1)  # column of each point's eigen-decomposition per mode
-    for line in index:
-        orders = track([modes[i]["lam"] for i in line], [modes[i]["eta"] for i in line])
-        lam0 = modes[line[0]]["lam"]
-        upper = np.nonzero(np.imag(lam0) >= 0)[0]  # one of each conjugate pair, the real ones
-        upper = upper[np.argsort(np.abs(lam0[upper]), kind="stable")]
-        rank = {int(c): r for r, c in enumerate(upper)}
-        for i, order in zip(line, orders, strict=True):
-            for branch, col in enumerate(order):
-                if branch in rank:
-                    picks[i, rank[branch]] = col
-    n_modes = int(np.max(np.sum(picks >= 0, axis=1)))
+    picks = _tracked_columns(lines, modes, converged, n_state)
+    n_modes = max(1, int(np.max(np.sum(picks >= 0, axis=1))))
     picks = picks[:, :n_modes]
     have = picks >= 0
 
-    def gather(key, extra=()):
+    def gather(key, extra=(), fill=np.nan):
         arr = np.stack([modes[i][key][np.maximum(picks[i], 0)] for i in range(len(rows))])
-        return np.where(have.reshape(have.shape + (1,) * len(extra)), arr, np.nan)
+        return np.where(have.reshape(have.shape + (1,) * len(extra)), arr, fill)
 
-    lam = np.where(have, np.stack([modes[i]["lam"][np.maximum(picks[i], 0)] for i in range(len(rows))]), np.nan)
+    lam = gather("lam", fill=complex(np.nan, np.nan))
     share = gather("share", (4,))
-    dlam = gather("dlam", (len(names),))
-    zz = zeta(lam)
-    dzeta = zeta_gradient(lam, dlam)
+    dlam = gather("dlam", (len(names),), fill=complex(np.nan, np.nan))
+    zz = np.where(have, zeta(lam), np.nan)
+    dzeta = np.where(have[..., None], zeta_gradient(lam, dlam), np.nan)
     params = [sweep.scenario_params(sub, r) for r in rows]
     windless = np.array([float(q.wind.speed_m_s) == 0.0 and float(q.wind.vertical_m_s) == 0.0 for q in params])
     neutral = windless[:, None] & (np.abs(zz) < ZETA_NEUTRAL) & have
-    under_resolved = gather("under_resolved").astype(bool) & have
+    coarse = gather("under_resolved", fill=False).astype(bool) & have
     imag = np.abs(np.imag(lam))
-    converged = np.array([bool(lin["converged"]) for lin in lins])
-    growing = (np.real(lam) > 1e-9 * np.maximum(np.abs(lam), 1.0)) & ~neutral
-    judged = np.where(have & ~neutral & ~under_resolved, zz, np.inf)
-    least = np.argmin(judged, axis=1)
-    least_zeta = np.where(np.isfinite(judged.min(axis=1)), judged.min(axis=1), np.nan)
-    dt_eigen = np.array([rk4_dt_limit_s(m["lam"]) for m in modes])
+    growing = _growing(lam) & ~neutral & have
+    # point variables from all N eigenvalues (a branch not tracked, e.g. a pair split into two real ones)
+    least_zeta, least_mode, any_growing = np.full(len(rows), np.nan), np.full(len(rows), -1), np.zeros(len(rows))
+    for i, m in enumerate(modes):
+        if not converged[i]:
+            continue
+        z_all = zeta(m["lam"])
+        judged = ~(windless[i] & (np.abs(z_all) < ZETA_NEUTRAL)) & ~(m["under_resolved"] & (z_all >= 0))
+        any_growing[i] = np.any(_growing(m["lam"]) & judged)
+        if np.any(judged):
+            col = int(np.flatnonzero(judged)[np.argmin(z_all[judged])])
+            least_zeta[i] = z_all[col]
+            conj = int(np.argmin(np.abs(m["lam"] - np.conj(m["lam"][col]))))  # its conjugate partner's column
+            hit = np.nonzero((picks[i] == col) | (picks[i] == conj))[0]
+            least_mode[i] = int(hit[0]) if hit.size else -1
+    dt_eigen = np.array([rk4_dt_limit_s(m["lam"]) if ok else np.nan for m, ok in zip(modes, converged, strict=True)])
     dt_estimate = np.array([cable.max_stable_dt_s(q.cable) for q in params])
-    fastest = np.array([np.max(np.abs(m["lam"])) for m in modes])
+    fastest = np.array([np.max(np.abs(m["lam"])) if ok else np.nan for m, ok in zip(modes, converged, strict=True)])
 
     def grid_of(values, tail=()):
         return values.reshape(shape + tuple(tail))
 
+    def flag(values):
+        return grid_of(values.astype(np.int8), (n_modes,))
+
     dims = sub.dims
     md = dims + ("mode",)
-    nan_if_bad = np.where(converged[:, None], 1.0, np.nan)  # a steady state that failed is not linearised
     data = {
-        "eigenvalue_real": (md, grid_of(np.real(lam) * nan_if_bad, (n_modes,)), {"units": "1/s"}),
-        "eigenvalue_imag": (md, grid_of(np.imag(lam) * nan_if_bad, (n_modes,)), {"units": "rad/s"}),
-        "frequency_hz": (md, grid_of(imag / (2 * np.pi) * nan_if_bad, (n_modes,)), {"units": "Hz"}),
+        "eigenvalue_real": (md, grid_of(np.real(lam), (n_modes,)), {"units": "1/s"}),
+        "eigenvalue_imag": (md, grid_of(np.imag(lam), (n_modes,)), {"units": "rad/s"}),
+        "frequency_hz": (md, grid_of(imag / (2 * np.pi), (n_modes,)), {"units": "Hz"}),
         "period_s": (
             md,
-            grid_of(np.where(imag > 0, 2 * np.pi / np.where(imag > 0, imag, 1.0), np.inf) * nan_if_bad, (n_modes,)),
+            grid_of(
+                np.where(imag > 0, 2 * np.pi / np.where(imag > 0, imag, 1.0), np.where(have, np.inf, np.nan)),
+                (n_modes,),
+            ),
             {"units": "s", "description": "damped period 2 pi / |Im lambda| (inf: a real eigenvalue)"},
         ),
         "damping_ratio": (
             md,
-            grid_of(np.where(neutral, 0.0, zz) * nan_if_bad, (n_modes,)),
+            grid_of(np.where(neutral, 0.0, zz), (n_modes,)),
             {"units": "1", "description": "-Re lambda / |lambda|; 0 where neutral (windless, see 'neutral')"},
         ),
-        "neutral": (md, grid_of(neutral.astype(np.int8), (n_modes,)), {"description": NEUTRAL_NOTE}),
-        "under_resolved": (
-            md,
-            grid_of(under_resolved.astype(np.int8), (n_modes,)),
-            {"description": UNDER_RESOLVED_NOTE},
-        ),
-        "growing": (md, grid_of(growing.astype(np.int8), (n_modes,)), {"description": "1 if Re lambda > 0"}),
+        "neutral": (md, flag(neutral), {"description": NEUTRAL_NOTE}),
+        "under_resolved": (md, flag(coarse), {"description": UNDER_RESOLVED_NOTE}),
+        "growing": (md, flag(growing), {"description": "1 if Re lambda > 0"}),
         "label": (
             md,
             grid_of(np.where(have, np.argmax(np.nan_to_num(share, nan=-1.0), axis=-1), -1).astype(np.int8), (n_modes,)),
             {"description": "largest energy share: " + ", ".join(f"{i} {s}" for i, s in enumerate(SHARES))},
         ),
+        "any_growing": (
+            dims,
+            grid_of(any_growing.astype(np.int8)),
+            {"description": "1 if any eigenvalue of the point grows (tracked or not; neutral ones aside)"},
+        ),
         "least_damped_zeta": (
             dims,
-            grid_of(least_zeta * nan_if_bad[:, 0]),
-            {"units": "1", "description": "smallest damping ratio of the modes neither neutral nor under-resolved"},
+            grid_of(least_zeta),
+            {
+                "units": "1",
+                "description": "smallest damping ratio of all eigenvalues, neutral ones and decaying under-resolved "
+                "cable modes aside",
+            },
         ),
-        "least_damped_mode": (dims, grid_of(least.astype(np.int16)), {"description": "its mode index"}),
+        "least_damped_mode": (
+            dims,
+            grid_of(least_mode.astype(np.int16)),
+            {"description": "its mode index (-1: not among the tracked modes, or none)"},
+        ),
         "max_rate_rad_s": (
             dims,
             grid_of(fastest),
@@ -391,20 +464,20 @@ def stability_dataset(
             grid_of(dt_estimate),
             {"units": "s", "description": "the pre-flight check's 2.8 / (2 c / l_u) (docs/model.md §12)"},
         ),
-        "residual": (dims, grid_of(np.array([float(lin["residual"]) for lin in lins])), {"units": "1"}),
+        "residual": (dims, grid_of(np.array([sc["residual"] for sc in scalars])), {"units": "1"}),
         "converged": (
             dims,
             grid_of(converged.astype(np.int8)),
             {"description": "1 if the steady state converged with every segment taut (else not linearised)"},
         ),
-        "pivot": (dims, grid_of(np.array([float(lin["pivot"]) for lin in lins])), {"description": "0 P, 1 P1, 2 P2"}),
+        "pivot": (dims, grid_of(np.array([sc["pivot"] for sc in scalars])), {"description": "0 P, 1 P1, 2 P2"}),
     }
-    for k, s in enumerate(SHARES):
-        data[f"share_{s}"] = (md, grid_of(share[..., k], (n_modes,)), {"units": "1"})
+    for k, sh in enumerate(SHARES):
+        data[f"share_{sh}"] = (md, grid_of(share[..., k], (n_modes,)), {"units": "1"})
     if names:
         data["damping_ratio_gradient"] = (
             md + ("parameter",),
-            grid_of(dzeta * nan_if_bad[:, :, None], (n_modes, len(names))),
+            grid_of(dzeta, (n_modes, len(names))),
             {"units": "per parameter unit", "method": "eigenvalue derivative through the equilibrium"},
         )
         data["eigenvalue_gradient_real"] = (

@@ -1,0 +1,341 @@
+"""Calibration: fit free parameters to observed steady quantities by bounded least squares.
+
+Each target is a steady-state quantity of one steady wind (or its ratio to the same quantity in a
+second wind) with a value and a standard deviation. Free parameters are field paths with bounds,
+fitted in the unconstrained coordinate theta (p = lo + (hi - lo) sigmoid(theta)), optionally with
+Gaussian priors (one more residual each). The solver is optimistix's Levenberg-Marquardt; the
+Jacobian goes through the steady-state Newton solve by the implicit function theorem (optimistix's
+adjoint), so no iteration is unrolled. Several starts (the nominal values and a Latin hypercube in
+the box) guard against local minima. Standard errors and correlations come from (J^T J)^-1 of the
+normalised residuals at the optimum, in the physical parameters; near-singular directions of J^T J
+are reported as combinations the targets cannot separate (docs/model.md §18).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from balloonjax.model.params import Params, _parse_path, get_path, replace_paths
+from balloonjax.solve import equilibrium
+from balloonjax.studies import sensitivity
+
+# steady quantities a target may name: index into the per-scenario vector of _steady_quantities
+QUANTITIES = (
+    "steady_main_tension_n",
+    "steady_anchor_tension_n",
+    "steady_offset_m",
+    "steady_height_m",
+    "steady_pitch_deg",
+)
+IDENTIFIABLE_RCOND = 1e-6  # singular value of the normalised Jacobian below this x the largest: not separable
+AT_BOUND = 1e-3  # a fitted value within this fraction of its range from a bound is "at the bound"
+
+
+@dataclasses.dataclass(frozen=True)
+class Free:
+    """A fitted parameter: its field path, bounds and an optional Gaussian prior (mean, sd)."""
+
+    path: str
+    lower: float
+    upper: float
+    prior: tuple[float, float] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """An observed steady quantity at (speed_m_s, vertical_m_s), or its ratio to the same quantity at
+    ``over`` = (speed, vertical); value and standard deviation in the quantity's units (1 for a ratio)."""
+
+    name: str
+    quantity: str
+    wind: tuple[float, float]
+    value: float
+    sd: float
+    over: tuple[float, float] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class CalibrationConfig:
+    """[calibration]: free parameters, targets, number of starts (nominal + Latin hypercube), seed."""
+
+    free: tuple[Free, ...]
+    targets: tuple[Target, ...]
+    starts: int = 4
+    seed: int = 0
+    max_steps: int = 64
+
+
+def winds(cfg: CalibrationConfig) -> list[tuple[float, float]]:
+    """The distinct steady winds the targets need, in first-use order."""
+    out: list[tuple[float, float]] = []
+    for t in cfg.targets:
+        for w in (t.wind, t.over):
+            if w is not None and w not in out:
+                out.append(w)
+    return out
+
+
+def _steady_quantities(p: Params) -> jnp.ndarray:
+    """QUANTITIES at the steady state of p's wind (5,), and the solve's relative residual."""
+    y, resid = equilibrium.steady_state(p)
+    out = sensitivity._outputs(p, y)  # main, anchor tension, offset, height
+    return jnp.concatenate([out, jnp.rad2deg(y.pitch_rad)[None]]), resid
+
+
+class Problem:
+    """The residual function of one calibration file (host-built index arrays, traceable maps)."""
+
+    def __init__(self, base: Params, cfg: CalibrationConfig):
+        self.base, self.cfg = base, cfg
+        self.winds = winds(cfg)
+        self.lower = np.array([f.lower for f in cfg.free])
+        self.upper = np.array([f.upper for f in cfg.free])
+        self.nominal = np.array([float(get_path(base, f.path)) for f in cfg.free])
+
+        def index(wind, t):  # position of (wind, quantity) in the flat (winds x QUANTITIES) vector
+            return self.winds.index(wind) * len(QUANTITIES) + QUANTITIES.index(t.quantity)
+
+        self._num = np.array([index(t.wind, t) for t in cfg.targets])
+        self._den = np.array([-1 if t.over is None else index(t.over, t) for t in cfg.targets])
+        self.value = np.array([t.value for t in cfg.targets])
+        self.sd = np.array([t.sd for t in cfg.targets])
+        priors = [(i, f.prior) for i, f in enumerate(cfg.free) if f.prior is not None]
+        self._prior_index = np.array([i for i, _ in priors], dtype=int)
+        self._prior_mean = np.array([m for _, (m, _) in priors])
+        self._prior_sd = np.array([s for _, (_, s) in priors])
+
+    # -- coordinates
+    def to_box(self, theta):
+        return self.lower + (self.upper - self.lower) * jax.nn.sigmoid(theta)
+
+    def from_box(self, values) -> np.ndarray:
+        u = (np.asarray(values) - self.lower) / (self.upper - self.lower)
+        u = np.clip(u, 1e-9, 1 - 1e-9)
+        return np.log(u) - np.log1p(-u)
+
+    # -- model
+    def params(self, values) -> Params:
+        return replace_paths(self.base, {f.path: values[i] for i, f in enumerate(self.cfg.free)})
+
+    def predictions(self, values):
+        """Each target's model value (T,) and each wind's steady-solve residual (W,)."""
+        p = self.params(values)
+        w = jnp.asarray(self.winds, dtype=jnp.float64)
+
+        def one(speed, vertical):
+            return _steady_quantities(replace_paths(p, {"wind.speed_m_s": speed, "wind.vertical_m_s": vertical}))
+
+        q, resid = jax.vmap(one)(w[:, 0], w[:, 1])
+        flat = q.ravel()
+        num = flat[self._num]
+        den = jnp.where(self._den >= 0, flat[np.maximum(self._den, 0)], 1.0)
+        return num / den, resid
+
+    def residuals(self, values, observed=None):
+        """Normalised residuals: (model - observed) / sd per target (observed: the targets' values unless
+        given), then (p - mean) / sd per prior."""
+        pred, _ = self.predictions(values)
+        r = (pred - (self.value if observed is None else observed)) / self.sd
+        if self._prior_index.size:
+            r = jnp.concatenate([r, (values[self._prior_index] - self._prior_mean) / self._prior_sd])
+        return r
+
+    def prior_residuals(self, values) -> np.ndarray:
+        """(p - mean) / sd of the priors (host numpy)."""
+        return (np.asarray(values)[self._prior_index] - self._prior_mean) / self._prior_sd
+
+    def theta_residuals(self, theta, observed=None):
+        return self.residuals(self.to_box(theta), observed)
+
+    def evaluate(self, values):
+        """(predictions, steady residuals, normalised residuals, d r / d p) at ``values`` (one compiled
+        program for every call; the fit itself does not need it)."""
+        if not hasattr(self, "_evaluate"):
+
+            def both(v):
+                pred, resid = self.predictions(v)
+                return pred, resid, self.residuals(v), jax.jacfwd(self.residuals)(v)
+
+            self._evaluate = jax.jit(both)
+        return tuple(np.asarray(a) for a in self._evaluate(jnp.asarray(values, dtype=jnp.float64)))
+
+    def solve(self, start, observed=None) -> dict[str, np.ndarray]:
+        """Levenberg-Marquardt from ``start`` (values inside the bounds), for the targets' values or
+        ``observed``: fitted ``values``, ``cost``, the predictions at the start (``start_pred``) and at
+        the fit (``pred``), the fit's steady residuals and ``jacobian`` d r / d p. One compiled program
+        for every start and every observed vector."""
+        if not hasattr(self, "_solve"):
+            import optimistix as optx
+
+            solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
+
+            def run(theta0, obs):
+                sol = optx.least_squares(
+                    self.theta_residuals, solver, theta0, args=obs, max_steps=self.cfg.max_steps, throw=False
+                )
+                values = self.to_box(sol.value)
+                r = self.residuals(values, obs)
+                pred, resid = self.predictions(values)
+                return {
+                    "values": values,
+                    "cost": 0.5 * jnp.sum(r * r),
+                    "start_pred": self.predictions(self.to_box(theta0))[0],
+                    "pred": pred,
+                    "steady_residual": resid,
+                    "jacobian": jax.jacfwd(self.residuals)(values, obs),
+                }
+
+            self._solve = jax.jit(run)
+        obs = jnp.asarray(self.value if observed is None else observed, dtype=jnp.float64)
+        out = self._solve(jnp.asarray(self.from_box(start)), obs)
+        return {k: np.asarray(v) for k, v in out.items()}
+
+
+def latin_hypercube(lower: np.ndarray, upper: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """n points (n, d) in the box, one per stratum of every coordinate (seeded numpy)."""
+    rng = np.random.default_rng(seed)
+    d = lower.size
+    u = (np.stack([rng.permutation(n) for _ in range(d)], axis=1) + rng.random((n, d))) / n
+    return lower + (upper - lower) * u
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """The fit: values, standard errors, correlation, per-target model values before (at the first
+    start: the nominal values, clipped into the bounds) and after, the starts' costs, flags.
+    cost = 1/2 sum of squared normalised residuals (targets and priors)."""
+
+    names: tuple[str, ...]
+    nominal: np.ndarray
+    values: np.ndarray
+    std_error: np.ndarray
+    correlation: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+    cost_before: float
+    cost_after: float
+    start_values: np.ndarray  # (starts, P)
+    start_fits: np.ndarray  # (starts, P)
+    start_costs: np.ndarray  # (starts,)
+    at_bound: np.ndarray  # (P,) bool
+    unidentified: list[dict[str, float]]  # parameter combinations with a near-zero singular value
+    converged: bool  # every steady solve of the final evaluation converged
+    jacobian: np.ndarray  # (R, P) d normalised residual / d parameter at the optimum
+
+
+def fit(base: Params, cfg: CalibrationConfig, *, on_start: Callable[[int, float], None] | None = None) -> FitResult:
+    """Levenberg-Marquardt from each start (the nominal values clipped into the box, then a Latin
+    hypercube); the lowest cost wins. ``on_start(k, cost)`` after each start."""
+    prob = Problem(base, cfg)
+    inside = np.clip(prob.nominal, prob.lower, prob.upper)
+    starts = [inside]
+    if cfg.starts > 1:
+        starts += list(latin_hypercube(prob.lower, prob.upper, cfg.starts - 1, cfg.seed))
+    runs = []
+    for k, s in enumerate(starts):
+        runs.append(prob.solve(s))
+        if on_start is not None:
+            on_start(k, float(runs[-1]["cost"]))
+    costs = np.array([float(r["cost"]) if np.isfinite(r["cost"]) else np.inf for r in runs])
+    best = int(np.argmin(costs))
+    run = runs[best]
+    values, j = run["values"], run["jacobian"]
+    sd = prob.sd
+    r_before = np.concatenate([(runs[0]["start_pred"] - prob.value) / sd, prob.prior_residuals(starts[0])])
+    span = prob.upper - prob.lower
+    scale = np.maximum(np.abs(values), 1e-3 * span)  # relative changes (a value at 0: a thousandth of its range)
+    cov, unidentified = _covariance(j, [f.path for f in cfg.free], scale)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    at_bound = (values - prob.lower < AT_BOUND * span) | (prob.upper - values < AT_BOUND * span)
+    return FitResult(
+        names=tuple(f.path for f in cfg.free),
+        nominal=prob.nominal,
+        values=values,
+        std_error=se,
+        correlation=corr,
+        before=runs[0]["start_pred"],
+        after=run["pred"],
+        cost_before=0.5 * float(np.sum(r_before**2)),
+        cost_after=float(costs[best]),
+        start_values=np.array(starts),
+        start_fits=np.array([r["values"] for r in runs]),
+        start_costs=costs,
+        at_bound=at_bound,
+        unidentified=unidentified,
+        converged=bool(np.all(run["steady_residual"] <= equilibrium.RESIDUAL_OK)),
+        jacobian=j,
+    )
+
+
+def _covariance(j: np.ndarray, names: list[str], scale: np.ndarray) -> tuple[np.ndarray, list[dict[str, float]]]:
+    """(J^T J)^-1 of the normalised Jacobian (R, P) by SVD, in parameters scaled by ``scale`` (their
+    values: the columns then compare relative changes, so metres and multipliers weigh alike). A
+    direction whose singular value is below IDENTIFIABLE_RCOND x the largest carries no information:
+    it is reported as {path: weight} of its unit vector in relative changes, and every parameter it
+    involves gets an infinite variance (NaN covariances)."""
+    js = j * scale[None, :]
+    _, s, vt = np.linalg.svd(js, full_matrices=False)
+    keep = s > IDENTIFIABLE_RCOND * (s[0] if s.size else 1.0)
+    if vt.shape[0] < len(names):  # fewer residuals than parameters: the missing directions are unidentified
+        _, _, vfull = np.linalg.svd(js, full_matrices=True)
+        vt = vfull
+        s = np.concatenate([s, np.zeros(len(names) - s.size)])
+        keep = np.concatenate([keep, np.zeros(len(names) - keep.size, dtype=bool)])
+    inv = np.where(keep, 1.0 / np.where(keep, s, 1.0) ** 2, 0.0)
+    cov = scale[:, None] * ((vt.T * inv) @ vt) * scale[None, :]
+    weak = [{n: float(w) for n, w in zip(names, vt[k], strict=True) if abs(w) > 0.05} for k in np.nonzero(~keep)[0]]
+    if np.any(~keep):
+        involved = np.any(np.abs(vt[~keep]) > 0.05, axis=0)
+        eye = np.eye(len(names), dtype=bool)
+        cov[involved, :] = np.where(eye[involved], np.inf, np.nan)
+        cov[:, involved] = np.where(eye[:, involved], np.inf, np.nan)
+    return cov, weak
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def fitted_system(system: dict, fitted: Params, names: tuple[str, ...]) -> dict:
+    """The file's [system] table with the fitted fields written into its [system.<section>] tables; an
+    indexed path (balloon.r_t_m[1]) writes its whole vector."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in system.items()}
+    for name in names:
+        section, field, _ = _parse_path(name)
+        v = np.asarray(getattr(getattr(fitted, section), field), dtype=float)
+        out.setdefault(section, {})[field] = float(v) if v.ndim == 0 else [float(x) for x in v]
+    return out
+
+
+def system_toml(system: dict) -> str:
+    """[system] and its sub-tables as TOML text (the values a sweep file's [system] holds)."""
+    lines = ["[system]"] + [f"{k} = {_toml_value(v)}" for k, v in system.items() if not isinstance(v, dict)]
+    for k, v in system.items():
+        if isinstance(v, dict):
+            lines += ["", f"[system.{k}]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
+    return "\n".join(lines) + "\n"
+
+
+def wind_toml(wind: dict) -> str:
+    """The file's plain [wind] keys (its grid), so that fitted.toml is a whole sweep file."""
+    plain = {k: v for k, v in wind.items() if not isinstance(v, dict)}
+    return "" if not plain else "\n[wind]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in plain.items())
+
+
+def chi2_per_dof(result: FitResult, n_targets: int) -> float:
+    dof = max(n_targets - len(result.names), 1)
+    return 2.0 * result.cost_after / dof if math.isfinite(result.cost_after) else math.inf
