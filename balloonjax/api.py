@@ -132,4 +132,7 @@ def run_calibration(
     cfg = load(source)
     if cfg.calibration is None:
         raise ConfigError(f"{cfg.source}: [calibration] table missing ([[calibration.free]], [[calibration.target]])")
-    return calibration.fit(cfg.sweep.params, cfg.calibration, on_start=on_start)
+    sim = cfg.sweep.sim
+    return calibration.fit(
+        cfg.sweep.params, cfg.calibration, dt_s=sim.dt_s, output_dt_s=sim.output_dt_s, on_start=on_start
+    )

@@ -134,3 +134,35 @@ def test_calibrate_command_writes_a_fit_every_command_accepts(tmp_path, capsys):
     rows = (out / "residuals.csv").read_text().splitlines()
     assert rows[0].startswith("target,quantity") and len(rows) == 2
     assert "cost" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_a_peak_target_jacobian_matches_central_differences():
+    # a peak of a ramp run (RK4 through lax.scan, forward mode) as a ratio between two runs, beside a
+    # steady target: the Jacobian d r / d p against Richardson central differences of the residuals
+    import jax
+
+    base = preset("full", 4)
+    free = (cal.Free("balloon.ref_area_m2", 50.0, 600.0), cal.Free("aero.cd_scale", 0.3, 3.0))
+    targets = (
+        cal.Target("peak ratio", "peak_main_tension_n", (0.0, 5.0), 1.8, 0.05, over=(5.0, 0.0), duration_s=40.0),
+        cal.Target("steady offset", "steady_offset_m", (10.0, 0.0), 60.0, 2.0),
+    )
+    prob = cal.Problem(base, cal.CalibrationConfig(free=free, targets=targets), dt_s=0.01, output_dt_s=0.5)
+    at = np.array([250.0, 1.1])
+    pred, _, _, jac = prob.evaluate(at)
+    assert 1.0 < pred[0] < 3.0  # an updraft's transient peak above the horizontal wind's
+    r = jax.jit(prob.residuals)
+    for k in range(at.size):
+        h = 1e-3 * at[k]
+        e = np.zeros_like(at)
+        e[k] = h
+
+        def central(step, e=e, h=h):
+            return (np.asarray(r(at + step * e)) - np.asarray(r(at - step * e))) / (2 * step * h)
+
+        fd = (4 * central(0.5) - central(1.0)) / 3
+        # the peak is a max over RK4 steps: a parameter step of 1e-3 can move it to the next step, which
+        # costs the difference quotient ~1e-5 (relative); the steady row is smooth
+        np.testing.assert_allclose(jac[0, k], fd[0], rtol=1e-4)
+        np.testing.assert_allclose(jac[1, k], fd[1], rtol=1e-6)

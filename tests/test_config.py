@@ -404,6 +404,12 @@ def _calibration_file(**changes):
         ({"target": {"wind": [10.0]}}, ["calibration.target[0].wind", "[speed_m_s, vertical_m_s]"]),
         ({"target": {"wind": [80.0, 0.0]}}, ["calibration.target[0].wind[0]", "<= 50 m/s"]),
         ({"target": {"sd": 0.0}}, ["calibration.target[0].sd", "> 0"]),
+        ({"target": {"quantity": "peak_main_tension_n"}}, ["calibration.target[0].duration_s", "missing"]),
+        (
+            {"target": {"quantity": "peak_main_tension_n", "duration_s": 15.0}},
+            ["calibration.target[0].duration_s", "longer than start_s + ramp_s"],
+        ),
+        ({"target": {"duration_s": 100.0}}, ["calibration.target[0].duration_s", "is for a peak target"]),
     ],
 )
 def test_calibration_tables_are_checked_in_one_line(changes, expect):

@@ -25,7 +25,7 @@ from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
 from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
-from balloonjax.studies.calibration import QUANTITIES, CalibrationConfig, Free, Target
+from balloonjax.studies.calibration import PEAKS, QUANTITIES, CalibrationConfig, Free, Target
 from balloonjax.studies.risk import RiskLimits
 from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig, path_of
 from balloonjax.studies.stability import StabilityConfig
@@ -653,7 +653,8 @@ def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfi
 
 CALIBRATION_SECTIONS = ("balloon", "cable", "aero")  # what a free parameter may be (the targets set the wind)
 _FREE_KEYS = {"path", "bounds", "prior"}
-_TARGET_KEYS = {"name", "quantity", "wind", "over", "value", "sd"}
+_TARGET_KEYS = {"name", "quantity", "wind", "over", "value", "sd", "start_s", "ramp_s", "duration_s"}
+_RUN_KEYS = ("start_s", "ramp_s", "duration_s")  # a peak target's run (the steady ones have none)
 
 
 def _wind_pair(src: _Src, key: str, v: Any) -> tuple[float, float]:
@@ -711,10 +712,24 @@ def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
         key = f"calibration.target[{i}]"
         _check_keys(src, x, _TARGET_KEYS, key + ".")
         q = x.get("quantity")
-        if q not in QUANTITIES:
-            close = difflib.get_close_matches(str(q), QUANTITIES, n=1)
+        allowed = (*QUANTITIES, *PEAKS)
+        if q not in allowed:
+            close = difflib.get_close_matches(str(q), allowed, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            src.fail(f"{key}.quantity", q, f"unknown quantity (allowed: {', '.join(QUANTITIES)}){hint}")
+            src.fail(f"{key}.quantity", q, f"unknown quantity (allowed: {', '.join(allowed)}){hint}")
+        run = {}
+        if q in PEAKS:
+            if "duration_s" not in x:
+                src.fail(f"{key}.duration_s", None, f"missing: a {q} target is of a run of this length [s]")
+            run["start_s"] = _number(src, f"{key}.start_s", x.get("start_s", 10.0), minimum=0.0)
+            run["ramp_s"] = _number(src, f"{key}.ramp_s", x.get("ramp_s", 10.0), minimum=0.0, strict=True)
+            run["duration_s"] = _number(src, f"{key}.duration_s", x["duration_s"], minimum=0.0, strict=True)
+            if run["duration_s"] <= run["start_s"] + run["ramp_s"]:
+                src.fail(f"{key}.duration_s", run["duration_s"], "must be longer than start_s + ramp_s")
+        else:
+            for k in _RUN_KEYS:
+                if k in x:
+                    src.fail(f"{key}.{k}", x[k], f"is for a peak target ({', '.join(PEAKS)}); {q} is steady")
         for need in ("wind", "value", "sd"):
             if need not in x:
                 src.fail(f"{key}.{need}", None, "missing")
@@ -729,6 +744,7 @@ def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
                 over=_wind_pair(src, f"{key}.over", x["over"]) if "over" in x else None,
                 value=_number(src, f"{key}.value", x["value"]),
                 sd=_number(src, f"{key}.sd", x["sd"], minimum=0.0, strict=True),
+                **run,
             )
         )
     return CalibrationConfig(

@@ -1,7 +1,8 @@
-"""Calibration: fit free parameters to observed steady quantities by bounded least squares.
+"""Calibration: fit free parameters to observed quantities by bounded least squares.
 
-Each target is a steady-state quantity of one steady wind (or its ratio to the same quantity in a
-second wind) with a value and a standard deviation. Free parameters are field paths with bounds,
+Each target is a steady-state quantity of one steady wind, or a peak of a ramp run from the windless
+start (RK4 in lax.scan, differentiated in forward mode), or the ratio of either to the same quantity
+in a second wind, with a value and a standard deviation. Free parameters are field paths with bounds,
 fitted in the unconstrained coordinate theta (p = lo + (hi - lo) sigmoid(theta)), optionally with
 Gaussian priors (one more residual each). The solver is optimistix's Levenberg-Marquardt; the
 Jacobian goes through the steady-state Newton solve by the implicit function theorem (optimistix's
@@ -33,6 +34,13 @@ QUANTITIES = (
     "steady_height_m",
     "steady_pitch_deg",
 )
+# peak quantities of a time simulation (a ramp from the windless start): name -> Summary field
+PEAKS = {
+    "peak_main_tension_n": "max_main_tension_n",
+    "peak_anchor_tension_n": "max_anchor_tension_n",
+    "peak_offset_m": "max_offset_m",
+    "min_knot_height_m": "min_knot_height_m",
+}
 IDENTIFIABLE_RCOND = 1e-6  # singular value of the normalised Jacobian below this x the largest: not separable
 AT_BOUND = 1e-3  # a fitted value within this fraction of its range from a bound is "at the bound"
 
@@ -58,6 +66,20 @@ class Target:
     value: float
     sd: float
     over: tuple[float, float] | None = None
+    # a peak quantity (PEAKS) is of a run of duration_s from the windless start, the wind ramped in over
+    # ramp_s from start_s (the same for ``over``'s run)
+    start_s: float = 10.0
+    ramp_s: float = 10.0
+    duration_s: float = 0.0
+
+    @property
+    def dynamic(self) -> bool:
+        return self.quantity in PEAKS
+
+    def runs(self) -> list[tuple[float, ...]]:
+        """The (speed, vertical[, start, ramp, duration]) keys of the solves this target needs."""
+        tail = (self.start_s, self.ramp_s, self.duration_s) if self.dynamic else ()
+        return [w + tail for w in (self.wind, self.over) if w is not None]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,13 +94,13 @@ class CalibrationConfig:
 
 
 def winds(cfg: CalibrationConfig) -> list[tuple[float, float]]:
-    """The distinct steady winds the targets need, in first-use order."""
-    out: list[tuple[float, float]] = []
-    for t in cfg.targets:
-        for w in (t.wind, t.over):
-            if w is not None and w not in out:
-                out.append(w)
-    return out
+    """The distinct steady winds the steady targets need, in first-use order."""
+    return list(dict.fromkeys(k for t in cfg.targets if not t.dynamic for k in t.runs()))
+
+
+def dynamic_runs(cfg: CalibrationConfig) -> list[tuple[float, ...]]:
+    """The distinct (speed, vertical, start, ramp, duration) runs the peak targets need."""
+    return list(dict.fromkeys(k for t in cfg.targets if t.dynamic for k in t.runs()))
 
 
 def _steady_quantities(p: Params) -> jnp.ndarray:
@@ -91,18 +113,25 @@ def _steady_quantities(p: Params) -> jnp.ndarray:
 class Problem:
     """The residual function of one calibration file (host-built index arrays, traceable maps)."""
 
-    def __init__(self, base: Params, cfg: CalibrationConfig):
+    def __init__(self, base: Params, cfg: CalibrationConfig, dt_s: float = 5e-3, output_dt_s: float = 0.5):
         self.base, self.cfg = base, cfg
+        self.dt_s, self.output_dt_s = dt_s, output_dt_s
         self.winds = winds(cfg)
+        self.runs = dynamic_runs(cfg)
         self.lower = np.array([f.lower for f in cfg.free])
         self.upper = np.array([f.upper for f in cfg.free])
         self.nominal = np.array([float(get_path(base, f.path)) for f in cfg.free])
 
-        def index(wind, t):  # position of (wind, quantity) in the flat (winds x QUANTITIES) vector
-            return self.winds.index(wind) * len(QUANTITIES) + QUANTITIES.index(t.quantity)
+        steady_block = len(self.winds) * len(QUANTITIES)
 
-        self._num = np.array([index(t.wind, t) for t in cfg.targets])
-        self._den = np.array([-1 if t.over is None else index(t.over, t) for t in cfg.targets])
+        def index(key, t):  # position in the flat vector (winds x QUANTITIES, then runs x PEAKS)
+            if t.dynamic:
+                return steady_block + self.runs.index(key) * len(PEAKS) + list(PEAKS).index(t.quantity)
+            return self.winds.index(key) * len(QUANTITIES) + QUANTITIES.index(t.quantity)
+
+        keys = [t.runs() for t in cfg.targets]
+        self._num = np.array([index(k[0], t) for k, t in zip(keys, cfg.targets, strict=True)], dtype=int)
+        self._den = np.array([index(k[1], t) if len(k) > 1 else -1 for k, t in zip(keys, cfg.targets, strict=True)])
         self.value = np.array([t.value for t in cfg.targets])
         self.sd = np.array([t.sd for t in cfg.targets])
         priors = [(i, f.prior) for i, f in enumerate(cfg.free) if f.prior is not None]
@@ -124,18 +153,44 @@ class Problem:
         return replace_paths(self.base, {f.path: values[i] for i, f in enumerate(self.cfg.free)})
 
     def predictions(self, values):
-        """Each target's model value (T,) and each wind's steady-solve residual (W,)."""
+        """Each target's model value (T,) and each steady wind's solve residual (W,) (the runs of the peak
+        targets: a non-finite peak shows as a non-finite prediction)."""
         p = self.params(values)
-        w = jnp.asarray(self.winds, dtype=jnp.float64)
+        parts, resid = [], jnp.zeros((0,))
+        if self.winds:
+            w = jnp.asarray(self.winds, dtype=jnp.float64)
 
-        def one(speed, vertical):
-            return _steady_quantities(replace_paths(p, {"wind.speed_m_s": speed, "wind.vertical_m_s": vertical}))
+            def one(speed, vertical):
+                return _steady_quantities(replace_paths(p, {"wind.speed_m_s": speed, "wind.vertical_m_s": vertical}))
 
-        q, resid = jax.vmap(one)(w[:, 0], w[:, 1])
-        flat = q.ravel()
+            q, resid = jax.vmap(one)(w[:, 0], w[:, 1])
+            parts.append(q.ravel())
+        if self.runs:
+            parts.append(self._peaks(p).ravel())
+        flat = jnp.concatenate(parts)
         num = flat[self._num]
         den = jnp.where(self._den >= 0, flat[np.maximum(self._den, 0)], 1.0)
         return num / den, resid
+
+    def _peaks(self, p: Params):
+        """PEAKS of each dynamic run (runs, 4): RK4 from the windless start, runs of one duration vmapped."""
+        from balloonjax.solve import simulate as sm
+
+        out = [None] * len(self.runs)
+        for duration in dict.fromkeys(r[4] for r in self.runs):
+            group = [i for i, r in enumerate(self.runs) if r[4] == duration]
+            cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=duration, output_dt_s=self.output_dt_s)
+            keys = jnp.asarray([self.runs[i][:4] for i in group], dtype=jnp.float64)
+
+            def run(k, cfg=cfg):
+                changes = {"wind.speed_m_s": k[0], "wind.vertical_m_s": k[1], "wind.start_s": k[2], "wind.ramp_s": k[3]}
+                summary = sm.simulate(replace_paths(p, changes), cfg)[1]
+                return jnp.stack([getattr(summary, f) for f in PEAKS.values()])
+
+            peaks = jax.vmap(run)(keys)
+            for j, i in enumerate(group):
+                out[i] = peaks[j]
+        return jnp.stack(out)
 
     def residuals(self, values, observed=None):
         """Normalised residuals: (model - observed) / sd per target (observed: the targets' values unless
@@ -229,10 +284,18 @@ class FitResult:
     jacobian: np.ndarray  # (R, P) d normalised residual / d parameter at the optimum
 
 
-def fit(base: Params, cfg: CalibrationConfig, *, on_start: Callable[[int, float], None] | None = None) -> FitResult:
+def fit(
+    base: Params,
+    cfg: CalibrationConfig,
+    *,
+    dt_s: float = 5e-3,
+    output_dt_s: float = 0.5,
+    on_start: Callable[[int, float], None] | None = None,
+) -> FitResult:
     """Levenberg-Marquardt from each start (the nominal values clipped into the box, then a Latin
-    hypercube); the lowest cost wins. ``on_start(k, cost)`` after each start."""
-    prob = Problem(base, cfg)
+    hypercube); the lowest cost wins. dt_s, output_dt_s: the RK4 step and stride of the peak
+    targets' runs. ``on_start(k, cost)`` after each start."""
+    prob = Problem(base, cfg, dt_s, output_dt_s)
     inside = np.clip(prob.nominal, prob.lower, prob.upper)
     starts = [inside]
     if cfg.starts > 1:
