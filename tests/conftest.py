@@ -31,3 +31,33 @@ def full20():
 @pytest.fixture(scope="session")
 def full10():
     return bj.full_system(10)
+
+
+def lossless(p, options=None):
+    """Cable damping, aerodynamics and wind off (docs/model.md §2 energy invariant); ``options`` (default:
+    added mass off too) are the model switches."""
+    import dataclasses
+
+    zero_aero = bj.AeroParams(
+        cl_scale=0.0, cd_scale=0.0, cm_scale=0.0, rate_factor=0.0, cable_normal_cd=0.0, cable_friction_cd=0.0
+    )
+    return p.replace(
+        aero=zero_aero,
+        cable=dataclasses.replace(p.cable, damping_ratio=0.0),
+        options=bj.Options(added_mass=False) if options is None else options,
+        wind=bj.WindParams(),
+    )
+
+
+def richardson_column(f, at, k, rel=1e-3):
+    """d f / d at[k] by central differences at steps h and h/2 (h = rel |at[k]|), Richardson-extrapolated."""
+    import numpy as np
+
+    h = rel * abs(at[k])
+    e = np.zeros_like(at)
+    e[k] = h
+
+    def central(step):
+        return (np.asarray(f(at + step * e)) - np.asarray(f(at - step * e))) / (2 * step * h)
+
+    return (4 * central(0.5) - central(1.0)) / 3

@@ -1,12 +1,11 @@
 """The added-mass terms' energy balance (docs/model.md §17): eq 30's gyroscopic force terms do work
 (m_ay - m_ax) u_r v_r omega, which the form without them does not."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import lossless
 
 import balloonjax as bj
 from balloonjax.model import dynamics
@@ -16,15 +15,7 @@ from balloonjax.solve import equilibrium
 
 def _lossless(p, gyroscopic):
     """Aero, wind and cable damping off; added mass on, with or without the gyroscopic terms."""
-    zero_aero = bj.AeroParams(
-        cl_scale=0.0, cd_scale=0.0, cm_scale=0.0, rate_factor=0.0, cable_normal_cd=0.0, cable_friction_cd=0.0
-    )
-    return p.replace(
-        aero=zero_aero,
-        cable=dataclasses.replace(p.cable, damping_ratio=0.0),
-        options=bj.Options(added_mass_gyroscopic=gyroscopic),
-        wind=bj.WindParams(),
-    )
+    return lossless(p, bj.Options(added_mass_gyroscopic=gyroscopic))
 
 
 @jax.jit

@@ -4,6 +4,7 @@ bounds, an unreachable target set, the command's files."""
 
 import numpy as np
 import pytest
+from conftest import richardson_column
 
 from balloonjax.model.params import get_path, preset
 from balloonjax.studies import calibration as cal
@@ -57,14 +58,7 @@ def test_the_fit_jacobian_matches_central_differences(synthetic):
     jac = prob.evaluate(at)[3]
     r = jax.jit(prob.residuals)
     for k in range(at.size):
-        h = 1e-3 * at[k]
-        e = np.zeros_like(at)
-        e[k] = h
-
-        def central(step, e=e, h=h):
-            return (np.asarray(r(at + step * e)) - np.asarray(r(at - step * e))) / (2 * step * h)
-
-        fd = (4 * central(0.5) - central(1.0)) / 3  # Richardson
+        fd = richardson_column(r, at, k)
         np.testing.assert_allclose(jac[:, k], fd, rtol=1e-6, atol=1e-8 * np.max(np.abs(fd)))
 
 
@@ -154,14 +148,7 @@ def test_a_peak_target_jacobian_matches_central_differences():
     assert 1.0 < pred[0] < 3.0  # an updraft's transient peak above the horizontal wind's
     r = jax.jit(prob.residuals)
     for k in range(at.size):
-        h = 1e-3 * at[k]
-        e = np.zeros_like(at)
-        e[k] = h
-
-        def central(step, e=e, h=h):
-            return (np.asarray(r(at + step * e)) - np.asarray(r(at - step * e))) / (2 * step * h)
-
-        fd = (4 * central(0.5) - central(1.0)) / 3
+        fd = richardson_column(r, at, k)
         # the peak is a max over RK4 steps: a parameter step of 1e-3 can move it to the next step, which
         # costs the difference quotient ~1e-5 (relative); the steady row is smooth
         np.testing.assert_allclose(jac[0, k], fd[0], rtol=1e-4)

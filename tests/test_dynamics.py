@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import lossless
 
 import balloonjax as bj
 from balloonjax.model import balloon, cable, dynamics, wind
@@ -26,15 +27,7 @@ def test_equilibrium_stays_put_without_wind(full20):
 
 def _conservative(p):
     """Cable damping, aerodynamics, added mass and wind off (docs/model.md §2 energy invariant)."""
-    zero_aero = bj.AeroParams(
-        cl_scale=0.0, cd_scale=0.0, cm_scale=0.0, rate_factor=0.0, cable_normal_cd=0.0, cable_friction_cd=0.0
-    )
-    return p.replace(
-        aero=zero_aero,
-        cable=dataclasses.replace(p.cable, damping_ratio=0.0),
-        options=bj.Options(added_mass=False),
-        wind=bj.WindParams(),
-    )
+    return lossless(p)
 
 
 @jax.jit

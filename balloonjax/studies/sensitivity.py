@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -227,19 +226,7 @@ def sensitivity_dataset(
         return steady_jacobian(sweep.scenario_params(sub, values), names)
 
     size = math.ceil(len(rows) / PROGRESS_STEPS)
-    program, parts = None, []
-    for lo in range(0, len(rows), size):
-        block = rows[lo : lo + size]
-        pad = np.concatenate([block, np.repeat(block[-1:], size - len(block), axis=0)])
-        columns = [jnp.asarray(pad[:, k]) for k in range(len(axes))]
-        if program is None:
-            t0 = time.perf_counter()
-            program = jax.jit(jax.vmap(one)).lower(*columns).compile()
-            if on_compiled is not None:
-                on_compiled(time.perf_counter() - t0)
-        parts.append({k: np.asarray(v)[: len(block)] for k, v in program(*columns).items()})
-        if on_points is not None:
-            on_points(len(block))
+    parts = list(sweep.grid_batches(rows, size, one, on_compiled=on_compiled, on_points=on_points))
     out = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
     shape, dims = sub.shape, sub.dims
     data = {}

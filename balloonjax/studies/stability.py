@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable, Sequence
 
 import jax
@@ -268,23 +267,12 @@ def _modes_grid(sub: SweepSpec, names, layout, on_compiled, on_points) -> tuple[
     def one(*values):
         return linearise(sweep.scenario_params(sub, values), names)
 
-    program, modes, scalars = None, [], []
-    for lo in range(0, len(rows), size):
-        block = rows[lo : lo + size]
-        pad = np.concatenate([block, np.repeat(block[-1:], size - len(block), axis=0)])
-        columns = [jnp.asarray(pad[:, k]) for k in range(len(sub.axes))]
-        if program is None:
-            t0 = time.perf_counter()
-            program = jax.jit(jax.vmap(one)).lower(*columns).compile()
-            if on_compiled is not None:
-                on_compiled(time.perf_counter() - t0)
-        res = {k: np.asarray(v) for k, v in program(*columns).items()}
-        for i in range(len(block)):
+    modes, scalars = [], []
+    for res in sweep.grid_batches(rows, size, one, on_compiled=on_compiled, on_points=on_points):
+        for i in range(len(next(iter(res.values())))):
             lin = {k: v[i] for k, v in res.items()}
             modes.append(modes_of(lin, layout))
             scalars.append({k: float(lin[k]) for k in ("residual", "converged", "pivot", "min_tension_n")})
-        if on_points is not None:
-            on_points(len(block))
     return modes, scalars
 
 

@@ -408,3 +408,30 @@ def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None 
         **(attrs or {}),
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def grid_batches(
+    rows: np.ndarray,
+    size: int,
+    one: Callable,
+    *,
+    on_compiled: Callable[[float], None] | None = None,
+    on_points: Callable[[int], None] | None = None,
+):
+    """Yield ``one`` vmapped over ``rows`` (points x axes) in batches of ``size`` points, as host numpy
+    dicts trimmed to the batch (the last batch is padded with its last row, so one compiled program
+    serves all): the steady studies' loop. ``on_compiled(seconds)`` after compiling, ``on_points(n)``
+    after each batch."""
+    program = None
+    for lo in range(0, len(rows), size):
+        block = rows[lo : lo + size]
+        pad = np.concatenate([block, np.repeat(block[-1:], size - len(block), axis=0)])
+        columns = [jnp.asarray(pad[:, k]) for k in range(rows.shape[1])]
+        if program is None:
+            t0 = time.perf_counter()
+            program = jax.jit(jax.vmap(one)).lower(*columns).compile()
+            if on_compiled is not None:
+                on_compiled(time.perf_counter() - t0)
+        yield {k: np.asarray(v)[: len(block)] for k, v in program(*columns).items()}
+        if on_points is not None:
+            on_points(len(block))
