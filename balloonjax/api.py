@@ -92,11 +92,12 @@ def run_sensitivity(
     on_compiled: Callable[[float], None] | None = None,
     on_points: Callable[[int], None] | None = None,
 ) -> xr.Dataset:
-    """Gradients of the steady outputs over the file's grid (its [sensitivity] table); the callbacks:
+    """Gradients of the steady outputs over the file's grid (its [sensitivity] table, else the defaults:
+    every parameter, the tornado at the highest speed); the callbacks:
     see :func:`balloonjax.studies.sensitivity.sensitivity_dataset`."""
     cfg = load(source)
-    if cfg.sensitivity is None:
-        raise ConfigError(f"{cfg.source}: [sensitivity] table missing (params, tornado_speeds_m_s, smooth)")
+    if cfg.sensitivity is None:  # the defaults: every parameter, the tornado at the highest speed
+        cfg = dataclasses.replace(cfg, sensitivity=config.default_sensitivity(cfg))
     return sensitivity.sensitivity_dataset(
         cfg.sweep, cfg.sensitivity, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
     )

@@ -97,6 +97,13 @@ def _parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="one wind scenario: time history CSV + Figure-10 style PNG")
     s.add_argument("--system", choices=["full", "scaled"], default="full", help="Table 4 (full) or Table 3 (scaled)")
+    s.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        help="take the system (preset, segments, overrides) and dt from this sweep file's [system] and "
+        "[integration], e.g. a calibration's fitted.toml (instead of --system / --segments)",
+    )
     s.add_argument("--wind", type=_finite("--wind", 0.0), default=10.0, help="horizontal wind amplitude [m/s]")
     s.add_argument(
         "--updraft",
@@ -160,23 +167,33 @@ def _cmd_simulate(args) -> int:
     from balloonjax.solve import simulate as sm
 
     out = files.ensure_dir(args.out)
+    system, params, dt = args.system, None, args.dt
+    if args.params is not None:
+        from balloonjax import api
+
+        if args.segments is not None:
+            raise CliError("--segments: give the segments in the --params file's [system] instead")
+        cfg = api.load(args.params)
+        system, params = cfg.sweep.system, cfg.sweep.params
+        dt = dt if dt is not None else cfg.sweep.sim.dt_s
     bar = _TimeBar(not args.no_progress, args.duration)
     hist = sm.scenario(
-        args.system,
+        system,
         wind_m_s=args.wind,
         vertical_m_s=args.updraft,
         start_s=args.start,
         ramp_s=args.ramp,
         duration_s=args.duration,
         n_segments=args.segments,
-        dt_s=args.dt,
+        dt_s=dt,
         output_dt_s=args.output_dt,
+        params=params,
         on_compiled=bar.compiled,
         on_progress=bar.advance,
     )
     bar.close()
     results.write_history_csv(out / "history.csv", hist)
-    label = f"{args.system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
+    label = f"{args.params or system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
     plots.time_histories([(label, hist)], out / "history.png", title=label)
     files.atomic_write_text(out / "summary.json", results.summary_json(hist))
     status = sm.Status(int(hist["status"])).label
@@ -344,16 +361,18 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_sensitivity(args) -> int:
+    import dataclasses
+
     from balloonjax import api
-    from balloonjax.io import files, report
+    from balloonjax.io import config, files, report
     from balloonjax.studies import sensitivity
 
     cfg = api.load(args.config)
+    if cfg.sensitivity is None:
+        cfg = dataclasses.replace(cfg, sensitivity=config.default_sensitivity(cfg))
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
-    n = 0
-    if cfg.sensitivity is not None:
-        n = int(np.prod([len(a.values) for a in cfg.sweep.axes if a.path not in sensitivity.STEADY_IRRELEVANT]))
-        print(f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {n} steady winds -> {out}", flush=True)
+    n = int(np.prod([len(a.values) for a in cfg.sweep.axes if a.path not in sensitivity.STEADY_IRRELEVANT]))
+    print(f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {n} steady winds -> {out}", flush=True)
     bar = _Progress(not args.no_progress, n, 1, unit="wind", desc="steady winds")
     ds = api.run_sensitivity(cfg, on_compiled=bar.compiled, on_points=lambda k: bar(k, False))
     bar.close()

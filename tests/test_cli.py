@@ -311,3 +311,22 @@ def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys):
     assert "are safe (P90 over 5 seeds):" in summary  # the envelope and maps judge conditions, not seeds
     assert (out / "map_risk.png").exists() and not any("seed" in p.name for p in out.glob("map_*.png"))
     assert (out / "exceedance.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_simulate_takes_the_system_of_a_params_file(tmp_path, capsys):
+    # a calibration's fitted.toml (or any sweep file) gives simulate its system: the overrides apply
+    toml = tmp_path / "fitted.toml"
+    toml.write_text(TINY + "[system.balloon]\nref_area_m2 = 400.0\n[wind]\nspeed_m_s = [8.0]\n")
+    outs = {}
+    for name, extra in (("fitted", ["--params", str(toml)]), ("default", ["--system", "full", "--segments", "4"])):
+        out = tmp_path / name
+        argv = ["simulate", *extra, "--wind", "8", "--duration", "15", "--start", "2", "--ramp", "3", "--out", str(out)]
+        assert cli.main([*argv, "--dt", "0.01", "--no-progress"]) == 0
+        outs[name] = json.loads((out / "summary.json").read_text())
+    # a larger reference area (400 m^2 against 181 m^2): a larger downwind offset in the same wind
+    assert outs["fitted"]["max_offset_m"] > 1.1 * outs["default"]["max_offset_m"] > 0
+    assert (
+        cli.main(["simulate", "--params", str(toml), "--segments", "6", "--out", str(tmp_path / "x")]) == cli.EXIT_USAGE
+    )
+    assert "--segments: give the segments in the --params file" in capsys.readouterr().err

@@ -247,6 +247,7 @@ def test_rk4_step_limit_from_the_eigenvalues(linearise):
         assert 0.9 * exact < estimate <= exact
 
 
+@pytest.mark.slow
 def test_a_steady_state_that_fails_is_reported_not_linearised():
     # a hull with its lift reversed (cl_scale = -2) trims at 10 m/s but has no steady state at 30 m/s
     from balloonjax.io import config

@@ -756,6 +756,11 @@ def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
     )
 
 
+def default_sensitivity(cfg: SweepConfig) -> SensitivityConfig:
+    """An empty [sensitivity] table's settings for a file that has none (its grid checked as for one)."""
+    return _sensitivity(_Src(cfg.source), {}, cfg.sweep.axes)
+
+
 def default_stability(cfg: SweepConfig) -> StabilityConfig:
     """An empty [stability] table's settings for a file that has none (its grid checked as for one)."""
     return _stability(_Src(cfg.source), {}, cfg.sweep.axes, cfg.sweep.params)

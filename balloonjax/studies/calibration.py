@@ -24,6 +24,7 @@ import numpy as np
 
 from balloonjax.model.params import Params, _parse_path, get_path, replace_paths
 from balloonjax.solve import equilibrium
+from balloonjax.solve import simulate as sm
 from balloonjax.studies import sensitivity
 
 # steady quantities a target may name: index into the per-scenario vector of _steady_quantities
@@ -174,8 +175,6 @@ class Problem:
 
     def _peaks(self, p: Params):
         """PEAKS of each dynamic run (runs, 4): RK4 from the windless start, runs of one duration vmapped."""
-        from balloonjax.solve import simulate as sm
-
         out = [None] * len(self.runs)
         for duration in dict.fromkeys(r[4] for r in self.runs):
             group = [i for i, r in enumerate(self.runs) if r[4] == duration]
