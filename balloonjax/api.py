@@ -95,9 +95,7 @@ def run_sensitivity(
     """Gradients of the steady outputs over the file's grid (its [sensitivity] table, else the defaults:
     every parameter, the tornado at the highest speed); the callbacks:
     see :func:`balloonjax.studies.sensitivity.sensitivity_dataset`."""
-    cfg = load(source)
-    if cfg.sensitivity is None:  # the defaults: every parameter, the tornado at the highest speed
-        cfg = dataclasses.replace(cfg, sensitivity=config.default_sensitivity(cfg))
+    cfg = with_sensitivity(load(source))
     return sensitivity.sensitivity_dataset(
         cfg.sweep, cfg.sensitivity, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
     )
@@ -116,6 +114,14 @@ def run_stability(
     return stability.stability_dataset(
         cfg.sweep, cfg.stability, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
     )
+
+
+def with_sensitivity(cfg: SweepConfig) -> SweepConfig:
+    """The config, with the default [sensitivity] table when it has none (every parameter, the tornado
+    at the highest speed; checked as the file's would be)."""
+    if cfg.sensitivity is not None:
+        return cfg
+    return dataclasses.replace(cfg, sensitivity=config.default_sensitivity(cfg))
 
 
 def with_stability(cfg: SweepConfig) -> SweepConfig:

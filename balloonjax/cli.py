@@ -361,15 +361,11 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_sensitivity(args) -> int:
-    import dataclasses
-
     from balloonjax import api
-    from balloonjax.io import config, files, report
+    from balloonjax.io import files, report
     from balloonjax.studies import sensitivity
 
-    cfg = api.load(args.config)
-    if cfg.sensitivity is None:
-        cfg = dataclasses.replace(cfg, sensitivity=config.default_sensitivity(cfg))
+    cfg = api.with_sensitivity(api.load(args.config))
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     n = int(np.prod([len(a.values) for a in cfg.sweep.axes if a.path not in sensitivity.STEADY_IRRELEVANT]))
     print(f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {n} steady winds -> {out}", flush=True)

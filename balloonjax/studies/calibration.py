@@ -15,7 +15,6 @@ are reported as combinations the targets cannot separate (docs/model.md §18).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 
 import jax
@@ -396,8 +395,3 @@ def wind_toml(wind: dict) -> str:
     """The file's plain [wind] keys (its grid), so that fitted.toml is a whole sweep file."""
     plain = {k: v for k, v in wind.items() if not isinstance(v, dict)}
     return "" if not plain else "\n[wind]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in plain.items())
-
-
-def chi2_per_dof(result: FitResult, n_targets: int) -> float:
-    dof = max(n_targets - len(result.names), 1)
-    return 2.0 * result.cost_after / dof if math.isfinite(result.cost_after) else math.inf

@@ -144,7 +144,11 @@ def mode_coordinates(lin: dict, layout: dict, vectors: np.ndarray) -> np.ndarray
 def shares(lin: dict, layout: dict, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Energy share of each SHARES entry per mode (modes, 4) and the under-resolved flag (modes,): a
     cable mode of wavelength <= 3 segments, up to the zig-zag (UNDER_RESOLVED_NOTE, §17)."""
-    eta = mode_coordinates(lin, layout, vectors)
+    return _shares_of(mode_coordinates(lin, layout, vectors), lin, layout)
+
+
+def _shares_of(eta: np.ndarray, lin: dict, layout: dict) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`shares` from the mode coordinates ``eta`` (:func:`mode_coordinates`)."""
     n_free = layout["node_pos_m"].shape[1]
     nodes = eta[3:].reshape(2, n_free, -1)
     t = lin["tangent"][:, :, None]
@@ -166,7 +170,7 @@ def shares(lin: dict, layout: dict, vectors: np.ndarray) -> tuple[np.ndarray, np
         flips = np.mean(real[1:] * real[:-1] < 0, axis=0)
         under_resolved = (flips >= UNDER_RESOLVED_FLIPS) & (share[:, 2] >= 0.5)
     else:
-        under_resolved = np.zeros(vectors.shape[1], dtype=bool)
+        under_resolved = np.zeros(eta.shape[1], dtype=bool)
     return share, under_resolved
 
 
@@ -234,10 +238,11 @@ def modes_of(lin: dict, layout: dict) -> dict[str, np.ndarray]:
     lam, v = np.linalg.eig(a)
     vinv = np.linalg.inv(v)
     dlam = np.einsum("ij,jkp,ki->ip", vinv, lin["jacobian_gradient"], v)  # (V^-1 dA V)_ii
-    share, under_resolved = shares(lin, layout, v)
+    eta = mode_coordinates(lin, layout, v)
+    share, under_resolved = _shares_of(eta, lin, layout)
     return {
         "lam": lam,
-        "eta": mode_coordinates(lin, layout, v),
+        "eta": eta,
         "share": share,
         "under_resolved": under_resolved,
         "dlam": dlam,
@@ -260,7 +265,7 @@ def _modes_grid(sub: SweepSpec, names, layout, on_compiled, on_points) -> tuple[
     points per batch when their Jacobians (N x N x (P + 1)) would pass the memory budget); each batch's
     modes are taken on the host at once and its Jacobians dropped. Returns (modes, scalars) per point."""
     rows = sweep.grid(sub)
-    n = state_size(sub.params)
+    n = sum(v.size for v in layout.values())  # the flat state's length
     per_point = n * n * (len(names) + 1) * BYTES_PER_ENTRY
     size = max(1, min(math.ceil(len(rows) / PROGRESS_STEPS), int(sub.memory_budget_mb * 2**20 // per_point)))
 
@@ -274,11 +279,6 @@ def _modes_grid(sub: SweepSpec, names, layout, on_compiled, on_points) -> tuple[
             modes.append(modes_of(lin, layout))
             scalars.append({k: float(lin[k]) for k in ("residual", "converged", "pivot", "min_tension_n")})
     return modes, scalars
-
-
-def state_size(p: Params) -> int:
-    """Length N of the flat state: 6 + 4 (n - 1)."""
-    return 6 + 4 * (p.cable.n_segments - 1)
 
 
 def _tracked_columns(lines: np.ndarray, modes: list[dict], ok: np.ndarray, n_state: int) -> np.ndarray:
