@@ -9,14 +9,15 @@ stability`` and ``balloonjax calibrate`` run. Call
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Callable
 from pathlib import Path
 
 import xarray as xr
 
-from balloonjax.io import config
+from balloonjax.io import cluster, config
 from balloonjax.io.config import ConfigError, SweepConfig
-from balloonjax.io.store import ChunkStore
+from balloonjax.io.store import ChunkStore, ZarrStore
 from balloonjax.solve.devices import batch_devices
 from balloonjax.studies import calibration, risk, sensitivity, stability, sweep
 
@@ -51,6 +52,9 @@ def run_sweep(
     should_stop: Callable[[], bool] | None = None,
     on_compiled: Callable[[float], None] | None = None,
     programs=None,
+    client=None,
+    on_task: Callable[[dict], None] | None = None,
+    cache_dir: Path | None = None,
 ) -> xr.Dataset:
     """Run (or, with ``out_dir``, resume) a sweep and return its Dataset with risk classes (and, when
     the file has a [stability] table, each steady wind's least-damped damping ratio).
@@ -58,12 +62,34 @@ def run_sweep(
     With ``out_dir`` finished chunks are stored in ``out_dir/chunks`` and a rerun computes only the
     rest. ``on_chunk`` / ``should_stop`` / ``on_compiled`` / ``programs`` (a
     :class:`balloonjax.io.programs.ProgramCache`): see :func:`balloonjax.studies.sweep.compute`.
+    ``client`` (a Dask ``Client``, :func:`balloonjax.io.cluster.connect`) runs the chunks as tasks on
+    its cluster into the Zarr store ``out_dir/results.zarr`` (``chunk`` default: sized from the
+    workers' memory; ``on_task``: each task's timings; ``cache_dir``: the workers' compilation cache,
+    as :func:`balloonjax.solve.devices.use_compilation_cache`); the Dataset's histories then stay lazy.
     """
     cfg = load(source)
     spec = cfg.sweep
-    size = chunk if chunk is not None else sweep.chunk_size(spec, len(batch_devices(devices)))
+    if client is not None:
+        if out_dir is None:
+            raise ConfigError("a sweep on a Dask cluster needs out_dir: its workers write into out_dir/results.zarr")
+        size = chunk if chunk is not None else cluster.chunk_size(spec, cluster.workers_of(client))
+    else:
+        size = chunk if chunk is not None else sweep.chunk_size(spec, len(batch_devices(devices)))
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise ConfigError(f"chunk = {size!r}: must be an integer >= 1 (scenarios per compiled call)")
+    if client is not None:
+        with ZarrStore(out_dir, spec, size, overwrite) as store:
+            cluster.compute(
+                spec,
+                client,
+                store,
+                cache_dir=str(cache_dir) if cache_dir is not None else None,
+                on_chunk=on_chunk,
+                should_stop=should_stop,
+                on_task=on_task,
+            )
+            flat = store.flat()
+        return _judged(cfg, flat)
     store = ChunkStore(out_dir, spec, size, overwrite) if out_dir is not None else None
     try:
         flat = sweep.compute(
@@ -79,6 +105,30 @@ def run_sweep(
     finally:
         if store is not None:
             store.close()
+    return _judged(cfg, flat)
+
+
+def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path) -> xr.Dataset:
+    """The Dataset of a finished sweep in the Zarr store ``out_dir/results.zarr`` (histories lazy)."""
+    cfg = load(source)
+    manifest = Path(out_dir) / "chunks" / "manifest.json"
+    try:
+        size = json.loads(manifest.read_text())["chunk_size"]
+    except (OSError, ValueError, KeyError):
+        raise ConfigError(f"{out_dir}: no sweep store ({manifest} missing or unreadable)") from None
+    with ZarrStore(out_dir, cfg.sweep, size) as store:
+        missing = [i for i in range(store.n_chunks) if not store.done(i)]
+        if missing:
+            raise ConfigError(
+                f"{out_dir}: {len(missing)} of {store.n_chunks} chunks are not finished (first: {missing[0]}); "
+                "run the sweep again to finish them"
+            )
+        return _judged(cfg, store.flat())
+
+
+def _judged(cfg: SweepConfig, flat) -> xr.Dataset:
+    """A sweep's flat chunk arrays as the labelled Dataset with risk classes (and damping, with [stability])."""
+    spec = cfg.sweep
     ds = risk.classify(sweep.to_dataset(spec, flat, file_attrs(cfg)), cfg.risk)
     if cfg.stability is not None:  # the least-damped mode of each scenario's steady wind, as one more column
         modes = stability.stability_dataset(spec, dataclasses.replace(cfg.stability, params=()))

@@ -137,6 +137,23 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="split each chunk over this many devices (default: all; on CPU one device per core)",
     )
+    where = w.add_mutually_exclusive_group()
+    where.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the chunks as tasks on the Dask cluster of this scheduler (tcp://host:8786; docs/cluster.md)",
+    )
+    where.add_argument(
+        "--workers",
+        type=_positive_int("--workers"),
+        default=None,
+        help="run the chunks as tasks on a local Dask cluster of this many worker processes",
+    )
+
+    x = sub.add_parser("export", help="results.nc of a sweep stored in Zarr (a Dask sweep too large for it at the end)")
+    x.add_argument("config", type=Path, help="the sweep file")
+    x.add_argument("--out", type=Path, default=None, help="the sweep's output directory (default: [output].dir)")
 
     z = sub.add_parser("sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds")
     z.add_argument("config", type=Path, help="sensitivity file (sweeps/*.toml with a [sensitivity] table)")
@@ -302,6 +319,31 @@ def _prefetch(module: str):
 
 
 def _cmd_sweep(args) -> int:
+    from balloonjax import api
+    from balloonjax.io import config
+
+    cfg = api.load(args.config)
+    report = _prefetch("balloonjax.io.report")  # matplotlib loads while the sweep computes
+    if cfg.sensitivity is not None:
+        print(
+            f"note: {cfg.source}'s [sensitivity] table is for `balloonjax sensitivity {args.config}`; a sweep does "
+            "not use it",
+            file=sys.stderr,
+        )
+    where = cfg.distributed
+    if args.scheduler is not None or args.workers is not None:
+        where = config.Cluster(scheduler=args.scheduler, workers=args.workers)
+    if where is None:
+        return _sweep_here(args, cfg, report)
+    from balloonjax.io import cluster
+
+    with cluster.connect(where) as client:
+        return _sweep_here(args, cfg, report, client)
+
+
+def _sweep_here(args, cfg, report, client=None) -> int:
+    """The sweep on this process's devices, or (``client``) as tasks on its Dask cluster; the report is
+    read from the Zarr store by this process (the cluster only computes)."""
     import jax
 
     from balloonjax import api
@@ -310,26 +352,26 @@ def _cmd_sweep(args) -> int:
     from balloonjax.solve import devices
     from balloonjax.studies import risk, sweep
 
-    cfg = api.load(args.config)
-    report = _prefetch("balloonjax.io.report")  # matplotlib loads while the sweep computes
     spec = cfg.sweep
-    if cfg.sensitivity is not None:
-        print(
-            f"note: {cfg.source}'s [sensitivity] table is for `balloonjax sensitivity {args.config}`; a sweep does "
-            "not use it",
-            file=sys.stderr,
-        )
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
-    n_dev = len(devices.batch_devices(args.devices))
-    size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec, n_dev)
+    if client is None:
+        n_dev = len(devices.batch_devices(args.devices))
+        size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec, n_dev)
+        where = f"{n_dev} {jax.default_backend()} device(s)"
+    else:
+        from balloonjax.io import cluster
+
+        workers = cluster.workers_of(client)
+        n_dev = sum(w.get("nthreads", 1) for w in workers)
+        size = args.chunk_size if args.chunk_size is not None else cluster.chunk_size(spec, workers)
+        where = f"{len(workers)} Dask worker(s) with {n_dev} thread(s) (dashboard: {cluster.dashboard(client)})"
     n_chunks = math.ceil(spec.n_scenarios / size)
     mem_mb, eta_s = sweep.estimate(spec, size, n_dev)
     compile_s = f"~{_seconds(sweep.COMPILE_FIRST_S)}, ~{_seconds(sweep.COMPILE_CACHED_S)} once cached"
     print(
         f"{cfg.source}: {spec.n_scenarios} scenarios {spec.shape} x {spec.sim.duration_s:g} s at dt "
-        f"{spec.sim.dt_s:g} s, {n_chunks} chunk(s) of {size} (~{mem_mb:.0f} MB each) on {n_dev} "
-        f"{jax.default_backend()} device(s), estimated ~{_seconds(eta_s)} + compilation ({compile_s}) "
-        f"-> {out}",
+        f"{spec.sim.dt_s:g} s, {n_chunks} chunk(s) of {size} (~{mem_mb:.0f} MB each) on {where}, "
+        f"estimated ~{_seconds(eta_s)} + compilation ({compile_s}) -> {out}",
         flush=True,
     )
     t0 = time.perf_counter()
@@ -346,17 +388,36 @@ def _cmd_sweep(args) -> int:
                 should_stop=lambda: flag.stop,
                 on_compiled=bar.compiled,
                 programs=ProgramCache(args.cache_dir / "programs") if args.cache_dir else None,
+                client=client,
+                cache_dir=args.cache_dir,
             )
-    except sweep.SweepInterrupted as e:  # finished chunks are in out/chunks
+    except sweep.SweepInterrupted as e:  # finished chunks are in out/chunks (or out/results.zarr)
         bar.close()
         print(f"balloonjax: interrupted: {e.done} of {e.total} chunks saved in {out}; run the same command to resume")
         return EXIT_INTERRUPTED
     bar.close()
     wall = time.perf_counter() - t0
     ds.attrs["wall_time_s"] = wall
-    report().write_sweep(cfg, ds, out)
+    if client is not None:
+        import dask
+
+        with dask.config.set(scheduler="threads"):  # reading the store here, not through the workers
+            report().write_sweep(cfg, ds, out)
+    else:
+        report().write_sweep(cfg, ds, out)
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
     print(f"done in {wall:.1f} s ({spec.n_scenarios / wall:.2f} scenarios/s): {counts}; see {out / 'summary.md'}")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from balloonjax import api
+    from balloonjax.io import results
+
+    cfg = api.load(args.config)
+    out = args.out if args.out is not None else cfg.out_dir
+    path = results.write_netcdf(api.stored_sweep(cfg, out), out / "results.nc")
+    print(f"wrote {path}")
     return 0
 
 
@@ -448,6 +509,7 @@ def _cmd_validate(args) -> int:
 COMMANDS = {
     "simulate": _cmd_simulate,
     "sweep": _cmd_sweep,
+    "export": _cmd_export,
     "sensitivity": _cmd_sensitivity,
     "stability": _cmd_stability,
     "calibrate": _cmd_calibrate,

@@ -49,6 +49,29 @@ class SweepConfig:
     sensitivity: SensitivityConfig | None = None
     stability: StabilityConfig | None = None
     calibration: CalibrationConfig | None = None
+    distributed: Cluster | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Cluster:
+    """Where a sweep's chunks run as Dask tasks: ``workers`` local processes (a ``LocalCluster``) or the
+    existing cluster whose scheduler is at ``scheduler`` (docs/cluster.md)."""
+
+    scheduler: str | None = None
+    workers: int | None = None
+
+    def __post_init__(self):
+        if (self.scheduler is None) == (self.workers is None):
+            raise ConfigError(
+                f"distributed: scheduler = {self.scheduler!r}, workers = {self.workers!r}: give exactly one "
+                "(a scheduler address such as tcp://host:8786, or a number of local worker processes)"
+            )
+        if self.workers is not None and (
+            isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1
+        ):
+            raise ConfigError(f"distributed.workers = {self.workers!r}: must be an integer >= 1 (local processes)")
+        if self.scheduler is not None and (not isinstance(self.scheduler, str) or not self.scheduler.strip()):
+            raise ConfigError(f"distributed.scheduler = {self.scheduler!r}: must be an address such as tcp://host:8786")
 
 
 # ---- schema ---------------------------------------------------------------------------------
@@ -74,6 +97,7 @@ _SECTIONS = {
     "metrics": {"steady_window_s", "settle_band", "snap_window_s", "snap_factor"},
     "risk": {f.name for f in dataclasses.fields(RiskLimits)},
     "output": {"dir", "history_scenarios"},
+    "distributed": {"scheduler", "workers"},
     "run": {"chunk_size", "memory_budget_mb"},
     "sensitivity": {"params", "tornado_speeds_m_s", "smooth"},
     "stability": {f.name for f in dataclasses.fields(StabilityConfig)},
@@ -591,6 +615,12 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     sens = _sensitivity(src, data["sensitivity"], axes) if "sensitivity" in data else None
     stab = _stability(src, data["stability"], axes, p) if "stability" in data else None
     calib = _calibration(src, data["calibration"], p) if "calibration" in data else None
+    dist = None
+    if "distributed" in data:
+        try:
+            dist = Cluster(**data["distributed"])
+        except ConfigError as e:
+            raise ConfigError(f"{source}: {e}") from None
     spec = SweepSpec(
         system=system,
         params=p,
@@ -610,6 +640,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         sensitivity=sens,
         stability=stab,
         calibration=calib,
+        distributed=dist,
     )
 
 

@@ -254,6 +254,13 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None
             sel = {d: float(bad[d].values[i]) for d in dims}
             st = Status(int(bad["status"].values[i])).label
             lines.append(f"- {_label(ds, sel)}: {st} from t = {bad['first_bad_time_s'].values[i]:.2f} s")
+    if not results.fits_netcdf(ds):
+        lines += [
+            "",
+            f"results.nc is not written ({ds.nbytes / 2**30:.1f} GiB, more than "
+            f"{results.NETCDF_MAX_BYTES / 2**30:g} GiB): every result is in `results.zarr` "
+            f"(`xarray.open_zarr`), or run `balloonjax export {cfg.source}` for the file.",
+        ]
     lines.append("")
     return "\n".join(lines)
 
@@ -264,10 +271,11 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     view = _judged(cfg, ds)
     judged, note, st = view
     paths = [
-        results.write_netcdf(ds, out / "results.nc"),
         atomic_write_text(out / "risk_table.csv", results.risk_table_csv(ds)),
         atomic_write_text(out / "summary.md", summary_markdown(cfg, ds, view)),
     ]
+    if results.fits_netcdf(ds):
+        paths.append(results.write_netcdf(ds, out / "results.nc"))
     if cfg.text:
         paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
     if judged["risk_class"].dims:

@@ -60,6 +60,14 @@ def summary_json(history: Mapping[str, np.ndarray]) -> str:
     return json.dumps(out, indent=2, allow_nan=False) + "\n"
 
 
+NETCDF_MAX_BYTES = 2 * 2**30  # a sweep writes results.nc at its end up to this size (netCDF3: < 4 GiB a variable)
+
+
+def fits_netcdf(ds: xr.Dataset) -> bool:
+    """Whether a sweep writes results.nc at its end (larger ones: the Zarr store, ``balloonjax export``)."""
+    return ds.nbytes <= NETCDF_MAX_BYTES
+
+
 def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
     """NetCDF (scipy engine, netCDF3 64-bit offset) written atomically."""
     tmp = path.with_name(f".{path.name}.tmp")

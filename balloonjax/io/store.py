@@ -8,15 +8,21 @@ truncated copy, a full disk) is recomputed with a warning. Changing risk thresho
 output path does not change the hash, so those reuse the chunks. ``OUT/chunks/lock`` (the owner's
 host and PID) keeps a second sweep out of a directory in use; a lock whose process is gone is taken
 over.
+
+:class:`ZarrStore` keeps the same promises for sweeps whose chunks run on many processes (Dask
+workers, ``io.cluster``): one Zarr v3 store ``OUT/results.zarr`` that each worker writes its chunk's
+rows into, and a completion record per chunk in ``OUT/chunks/done/``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io as _io
 import json
 import math
 import os
+import shutil
 import socket
 import sys
 from collections.abc import Callable
@@ -25,9 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from balloonjax.io.files import OutputError, atomic_write_bytes, atomic_write_text, ensure_dir
-from balloonjax.studies.sweep import SweepSpec
+from balloonjax.studies import labels
+from balloonjax.studies.sweep import METRICS, SweepSpec, flat_shapes, grid
 
-_IDENTITY = ("config_hash", "chunk_size", "n_scenarios", "n_chunks")  # manifest keys naming the sweep
+_IDENTITY = ("format", "config_hash", "chunk_size", "n_scenarios", "n_chunks")  # manifest keys naming the sweep
 
 
 def _warn(message: str) -> None:
@@ -42,22 +49,22 @@ class StoreMismatch(OutputError):
     """The output directory holds chunks of another sweep (or another chunk size)."""
 
 
-class ChunkStore:
-    """Finished chunks of one sweep in ``out_dir/chunks`` (``done``, ``load``, ``save`` by chunk index).
+class _Store:
+    """What both stores share: the directory's lock, the manifest naming the sweep, and the refusal
+    to mix results of another sweep, chunk size or store format (``overwrite`` clears them)."""
 
-    Holds the directory's lock from construction to :meth:`close` (also a context manager).
-    ``warn`` reports a damaged chunk that will be recomputed (default: one line on stderr)."""
+    FORMAT = ""  # the manifest's "format"; manifests written before the Zarr store existed are "npz"
 
-    def __init__(
-        self, out_dir: Path, spec: SweepSpec, size: int, overwrite: bool = False, warn: Callable[[str], None] = _warn
-    ):
-        self.dir = ensure_dir(Path(out_dir) / "chunks")
+    def __init__(self, out_dir: Path, spec: SweepSpec, size: int, overwrite: bool, warn: Callable[[str], None]):
+        self.out_dir = Path(out_dir)
+        self.dir = ensure_dir(self.out_dir / "chunks")
         self.size = size
         self.n_chunks = math.ceil(spec.n_scenarios / size)
         self.warn = warn
         self._lock = self.dir / "lock"
         self._acquire(out_dir)
         identity = {
+            "format": self.FORMAT,
             "config_hash": spec.config_hash(),
             "chunk_size": size,
             "n_scenarios": spec.n_scenarios,
@@ -65,26 +72,38 @@ class ChunkStore:
         }
         self._manifest = self.dir / "manifest.json"
         old = json.loads(self._manifest.read_text()) if self._manifest.exists() else None
+        if old is not None:
+            old.setdefault("format", "npz")
         self.sums: dict[str, str] = {}
+        fresh = old is None
         if old is not None and {k: old.get(k) for k in _IDENTITY} != identity:
             if not overwrite:
                 self.close()
-                what = (
-                    "a different config"
-                    if old.get("config_hash") != identity["config_hash"]
-                    else "a different chunk size"
-                )
+                if old["format"] != identity["format"]:
+                    what = f"a sweep stored as {old['format']} (this one: {self.FORMAT})"
+                elif old.get("config_hash") != identity["config_hash"]:
+                    what = "a different config"
+                else:
+                    what = "a different chunk size"
                 raise StoreMismatch(
                     f"{out_dir}: holds results of {what} (hash {old.get('config_hash')}, "
                     f"chunk size {old.get('chunk_size')}); use --overwrite or another --out"
                 )
-            for f in self.dir.glob("chunk_*.npz"):
-                f.unlink()
+            self._clear()
+            fresh = True
         elif old is not None:
             self.sums = dict(old.get("chunks", {}))
         self._identity = identity
+        self._open(spec, fresh)
         self._write_manifest()
-        self._verified: dict[int, bytes] = {}
+
+    def _clear(self) -> None:
+        """Remove the chunks of another sweep."""
+        for f in self.dir.glob("chunk_*.npz"):
+            f.unlink()
+
+    def _open(self, spec: SweepSpec, fresh: bool) -> None:
+        """Prepare the store's payload (``fresh``: nothing of this sweep is stored yet)."""
 
     # -- lock ---------------------------------------------------------------------------------
     def _acquire(self, out_dir: Path) -> None:
@@ -117,16 +136,30 @@ class ChunkStore:
             self._lock.unlink(missing_ok=True)
             self._owned = False
 
-    def __enter__(self) -> ChunkStore:
+    def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
-    # -- chunks -------------------------------------------------------------------------------
     def _write_manifest(self) -> None:
         manifest = {**self._identity, "chunks": dict(sorted(self.sums.items()))}
         atomic_write_text(self._manifest, json.dumps(manifest, indent=2) + "\n")
+
+
+class ChunkStore(_Store):
+    """Finished chunks of one sweep in ``out_dir/chunks`` (``done``, ``load``, ``save`` by chunk index).
+
+    Holds the directory's lock from construction to :meth:`close` (also a context manager).
+    ``warn`` reports a damaged chunk that will be recomputed (default: one line on stderr)."""
+
+    FORMAT = "npz"
+
+    def __init__(
+        self, out_dir: Path, spec: SweepSpec, size: int, overwrite: bool = False, warn: Callable[[str], None] = _warn
+    ):
+        super().__init__(out_dir, spec, size, overwrite, warn)
+        self._verified: dict[int, bytes] = {}
 
     def path(self, i: int) -> Path:
         return self.dir / f"chunk_{i:05d}.npz"
@@ -160,6 +193,183 @@ class ChunkStore:
         data = self._verified.pop(i, None)
         with np.load(_io.BytesIO(data) if data is not None else self.path(i)) as z:
             return {k: z[k] for k in z.files}
+
+
+EXTRA_HINT = "pip install -e '.[distributed]'"  # the extra that brings Dask and Zarr
+
+
+def _zarr_name(key: str) -> str:
+    """Store variable of a chunk array: a metric by its name, ``history_<field>``, ``final_node_xy_m``."""
+    if key == "nodes":
+        return "final_node_xy_m"
+    return key[2:] if key.startswith("m_") else f"history_{key[2:]}"
+
+
+def _digest(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(arrays[k], dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+@dataclasses.dataclass(frozen=True)
+class ZarrChunks:
+    """The worker's side of a :class:`ZarrStore` (small and picklable): writes a chunk's rows into the
+    store's arrays, then its completion record ``done/chunk_XXXXX.json`` (atomically, with the SHA-256
+    of what it wrote). A chunk counts as finished only with that record, so a worker killed while
+    writing leaves a chunk that is simply computed again; one rerun after its record skips it."""
+
+    path: str  # the Zarr v3 store (a directory)
+    done_dir: str
+    size: int  # scenarios per chunk: chunk i holds rows [i * size, (i + 1) * size)
+    keys: tuple[str, ...]  # the chunk arrays (sweep.flat_shapes)
+
+    def record_path(self, i: int) -> Path:
+        return Path(self.done_dir) / f"chunk_{i:05d}.json"
+
+    def record(self, i: int) -> dict | None:
+        """Chunk ``i``'s completion record, or None when it is not finished."""
+        try:
+            rec = json.loads(self.record_path(i).read_text())
+        except (OSError, ValueError):
+            return None
+        return rec if isinstance(rec, dict) and isinstance(rec.get("sha256"), str) else None
+
+    def write(self, i: int, arrays: dict[str, np.ndarray]) -> dict:
+        import zarr
+
+        group = zarr.open_group(self.path, mode="r+")
+        lo = i * self.size
+        hi = lo + len(next(iter(arrays.values())))
+        for k in self.keys:
+            group[_zarr_name(k)][lo:hi] = arrays[k]
+        rec = {"sha256": _digest(arrays), "rows": [lo, hi], "host": socket.gethostname(), "pid": os.getpid()}
+        atomic_write_text(self.record_path(i), json.dumps(rec) + "\n")
+        return rec
+
+    def read(self, i: int, n_scenarios: int) -> dict[str, np.ndarray]:
+        import zarr
+
+        group = zarr.open_group(self.path, mode="r")
+        lo, hi = i * self.size, min((i + 1) * self.size, n_scenarios)
+        return {k: np.asarray(group[_zarr_name(k)][lo:hi]) for k in self.keys}
+
+
+class ZarrStore(_Store):
+    """Finished chunks of one sweep in one Zarr v3 store, ``out_dir/results.zarr``: one array per
+    metric, history and the final cable shape, over a ``scenario`` dimension (grid rows in C order,
+    axis values as coordinates) cut into Zarr chunks of the sweep's chunk size, so each sweep chunk
+    is written by whichever process computed it (:class:`ZarrChunks`) and never overlaps another.
+    ``xarray.open_zarr(out_dir / "results.zarr")`` reads it lazily at any time; unfinished rows read
+    as NaN. Same lock, manifest and interface (``done``, ``load``, ``save``) as :class:`ChunkStore`;
+    needs the ``distributed`` extra (zarr, dask)."""
+
+    FORMAT = "zarr"
+
+    def __init__(
+        self, out_dir: Path, spec: SweepSpec, size: int, overwrite: bool = False, warn: Callable[[str], None] = _warn
+    ):
+        try:
+            import dask.array  # noqa: F401  (the template's lazy arrays)
+            import zarr  # noqa: F401
+        except ImportError as e:
+            raise OutputError(f"the Zarr result store needs zarr and dask ({e}); install them: {EXTRA_HINT}") from None
+        self.n_scenarios = spec.n_scenarios
+        self.path = Path(out_dir) / "results.zarr"
+        super().__init__(out_dir, spec, size, overwrite, warn)
+
+    @property
+    def chunks(self) -> ZarrChunks:
+        return self._chunks
+
+    def _clear(self) -> None:
+        super()._clear()
+        shutil.rmtree(self.path, ignore_errors=True)
+        shutil.rmtree(self.dir / "done", ignore_errors=True)
+
+    def _open(self, spec: SweepSpec, fresh: bool) -> None:
+        self._chunks = ZarrChunks(str(self.path), str(self.dir / "done"), self.size, tuple(flat_shapes(spec)))
+        if fresh or not (self.path / "zarr.json").exists():
+            shutil.rmtree(self.dir / "done", ignore_errors=True)
+            _create_zarr(self.path, spec, self.size)
+        ensure_dir(self.dir / "done")
+        self.sums = {}
+        for i in range(self.n_chunks):
+            rec = self._chunks.record(i)
+            if rec is not None:
+                self.sums[f"{i:05d}"] = rec["sha256"]
+
+    def done(self, i: int) -> bool:
+        """True when chunk ``i`` has its completion record (written after its rows)."""
+        rec = self._chunks.record(i)
+        if rec is not None and self.sums.get(f"{i:05d}") != rec["sha256"]:
+            self.note(i, rec)
+        return rec is not None
+
+    def note(self, i: int, rec: dict) -> None:
+        """Enter a finished chunk's record in the manifest (the client is its only writer)."""
+        self.sums[f"{i:05d}"] = rec["sha256"]
+        self._write_manifest()
+
+    def save(self, i: int, arrays: dict[str, np.ndarray]) -> None:
+        self.note(i, self._chunks.write(i, arrays))
+
+    def load(self, i: int) -> dict[str, np.ndarray]:
+        """Chunk ``i``'s arrays, checked against its record (a damaged chunk raises OutputError)."""
+        arrays = self._chunks.read(i, self.n_scenarios)
+        if _digest(arrays) != self.sums.get(f"{i:05d}"):
+            raise OutputError(f"chunk {i} in {self.path} does not match its checksum: rerun with --overwrite")
+        return arrays
+
+    def flat(self) -> dict[str, object]:
+        """Every chunk array over all scenarios: metrics and cable shapes in memory, histories as lazy
+        dask arrays (read chunk by chunk when used)."""
+        ds = open_zarr(self.path)
+        return {
+            k: ds[_zarr_name(k)].data if k.startswith("h_") else ds[_zarr_name(k)].values for k in self._chunks.keys
+        }
+
+
+def open_zarr(path: Path):
+    """The store at ``path`` as a lazy (dask-backed) xarray Dataset."""
+    import xarray as xr
+
+    return xr.open_zarr(path, consolidated=False)
+
+
+def _create_zarr(path: Path, spec: SweepSpec, size: int) -> None:
+    """The store's arrays (NaN until written, Zarr chunks of ``size`` scenarios) and coordinates."""
+    import dask.array as da
+    import xarray as xr
+
+    n = spec.n_scenarios
+    extra = {"h": ("time_s",), "nodes": ("node", "xy")}
+    data = {}
+    for k, shape in flat_shapes(spec).items():
+        kind = "nodes" if k == "nodes" else k[0]
+        dims = ("scenario", *extra.get(kind, ()))
+        if kind == "m":
+            desc = METRICS[k[2:]]
+        elif kind == "h":
+            desc = f"decimated time history of {k[2:]}"
+        else:
+            desc = "final cable node positions (x upwind-positive from the winch, y up): winch .. knot"
+        name = _zarr_name(k)
+        values = da.full((n, *shape), np.nan, chunks=(size, *shape))
+        data[name] = labels.variable(dims, values, k[2:] if kind != "nodes" else name, desc)
+    rows = grid(spec)
+    coords = {"scenario": ("scenario", np.arange(n), {"description": "grid row, C order over the axes"})}
+    for j, a in enumerate(spec.axes):
+        dim, _, attrs = labels.axis_coord(a.path, a.values)
+        coords[dim] = ("scenario", rows[:, j], attrs)
+    coords["time_s"] = labels.coord("time_s", spec.sim.times_s())
+    coords["node"] = ("node", np.arange(spec.params.cable.n_segments + 1), {"description": "0 winch .. n knot"})
+    attrs = {"title": "balloonjax sweep store", "config_hash": spec.config_hash(), "system": spec.system}
+    attrs["grid_shape"] = json.dumps(list(spec.shape))
+    attrs["grid_dims"] = json.dumps(list(spec.dims))
+    ds = xr.Dataset(data, coords=coords, attrs=attrs)
+    ds.to_zarr(path, mode="w", compute=False, zarr_format=3, consolidated=False)
 
 
 def _alive(pid) -> bool:

@@ -305,6 +305,53 @@ def _flatten(metrics, history, nodes) -> dict[str, np.ndarray]:
     return out
 
 
+class ChunkRunner:
+    """The sweep's compiled chunk program: a block of grid rows (at most ``size``) in, host arrays out.
+
+    Every block is padded to one shape (``size`` rounded up to a multiple of the devices), so the
+    program compiles once, ahead of the first block it runs; ``on_compiled(seconds)`` reports that
+    phase. ``programs``: see :func:`compute`. A Dask worker keeps one per sweep and chunk size."""
+
+    def __init__(self, spec: SweepSpec, size: int, devices=None, programs=None, on_compiled=None):
+        self.spec, self.size, self.programs, self.on_compiled = spec, size, programs, on_compiled
+        self.devs = batch_devices(devices)
+        self.padded = math.ceil(size / len(self.devs)) * len(self.devs)  # every device gets the same share
+        self._runner = self._start = None
+
+    def __call__(self, block: np.ndarray) -> dict[str, np.ndarray]:
+        pad = np.concatenate([block, np.repeat(block[-1:], self.padded - len(block), axis=0)])
+        columns = [pad[:, k] for k in range(pad.shape[1])]
+        compiling = self._runner is None
+        if compiling:
+            t0 = time.perf_counter()
+            if not self.spec.shares_start_state:
+                self._start = start_states(self.spec).lower(*columns).compile()
+        if self._start is not None:
+            columns.append(self._start(*columns))
+        args = shard_batch(columns, self.devs)
+        if compiling:
+            self._runner = _compiled_runner(self.spec, self.devs, args, self.programs)
+            if self.on_compiled is not None:
+                self.on_compiled(time.perf_counter() - t0)
+        out = _flatten(*self._runner(*args))
+        return {k: v[: len(block)] for k, v in out.items()}
+
+
+def chunk_rows(spec: SweepSpec, size: int) -> list[tuple[int, int]]:
+    """[lo, hi) grid rows of each chunk of ``size`` scenarios (the last one shorter)."""
+    n = spec.n_scenarios
+    return [(lo, min(lo + size, n)) for lo in range(0, n, size)]
+
+
+def flat_shapes(spec: SweepSpec) -> dict[str, tuple[int, ...]]:
+    """Shape per scenario of each array a chunk returns (``m_*`` metrics, ``h_*`` histories, ``nodes``)."""
+    n_t = len(spec.sim.times_s())
+    shapes = {f"m_{k}": () for k in METRICS}
+    shapes.update({f"h_{k}": (n_t,) for k in HISTORY_FIELDS})
+    shapes["nodes"] = (spec.params.cable.n_segments + 1, 2)
+    return shapes
+
+
 def compute(
     spec: SweepSpec,
     *,
@@ -322,43 +369,25 @@ def compute(
     not depend on the split. ``store`` (``done(i)``, ``load(i)``, ``save(i, arrays)``) keeps finished
     chunks; ``on_chunk(n_scenarios, resumed)`` reports each chunk; when ``should_stop()`` turns true
     before a chunk starts, :class:`SweepInterrupted` is raised (the finished chunks are in the store).
-    The runner is compiled ahead of the first chunk it runs (every chunk has one padded shape);
+    The runner is compiled ahead of the first chunk it runs (:class:`ChunkRunner`);
     ``on_compiled(seconds)`` reports that phase (a persistent compilation cache makes it short).
     ``programs`` (``key(...)``, ``load(key)``, ``save(key, exported)``) keeps the traced runner
     (``jax.export``) so that a rerun skips tracing too.
     """
     rows = grid(spec)
     size = chunk if chunk is not None else chunk_size(spec)
-    devs = batch_devices(devices)
-    padded = math.ceil(size / len(devs)) * len(devs)  # every device gets the same share
-    n_chunks = math.ceil(len(rows) / size)
-    runner = start = None
-    results: list[dict[str, np.ndarray] | None] = [None] * n_chunks
-    for i in range(n_chunks):
-        lo, hi = i * size, min((i + 1) * size, len(rows))
+    run = ChunkRunner(spec, size, devices, programs, on_compiled)
+    ranges = chunk_rows(spec, size)
+    results: list[dict[str, np.ndarray] | None] = [None] * len(ranges)
+    for i, (lo, hi) in enumerate(ranges):
         if store is not None and store.done(i):
             results[i] = store.load(i)
             if on_chunk is not None:
                 on_chunk(hi - lo, True)
             continue
         if should_stop is not None and should_stop():
-            raise SweepInterrupted(sum(r is not None for r in results), n_chunks)
-        block = rows[lo:hi]
-        pad = np.concatenate([block, np.repeat(block[-1:], padded - len(block), axis=0)])
-        columns = [pad[:, k] for k in range(pad.shape[1])]
-        compiling = runner is None
-        if compiling:
-            t0 = time.perf_counter()
-            start = None if spec.shares_start_state else start_states(spec).lower(*columns).compile()
-        if start is not None:
-            columns.append(start(*columns))
-        args = shard_batch(columns, devs)
-        if compiling:
-            runner = _compiled_runner(spec, devs, args, programs)
-            if on_compiled is not None:
-                on_compiled(time.perf_counter() - t0)
-        out = _flatten(*runner(*args))
-        results[i] = {k: v[: hi - lo] for k, v in out.items()}
+            raise SweepInterrupted(sum(r is not None for r in results), len(ranges))
+        results[i] = run(rows[lo:hi])
         if store is not None:
             store.save(i, results[i])
         if on_chunk is not None:
