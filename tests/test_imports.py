@@ -5,7 +5,7 @@ Layers, bottom to top (docs/architecture in the README): errors / tree / constan
 params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
 simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability} ->
 {files, plots} ->
-{config, store, results} -> report -> api -> cli. An import must go to a strictly lower rank, so a
+{config, store, results} -> {report, cluster} -> api -> cli. An import must go to a strictly lower rank, so a
 cycle is impossible.
 """
 
@@ -48,6 +48,7 @@ RANK = {
     "io.programs": 13,
     "io.results": 13,
     "io.report": 14,
+    "io.cluster": 14,
     "api": 15,
     "cli": 16,
 }

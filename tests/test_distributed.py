@@ -1,0 +1,238 @@
+"""Sweeps on Dask distributed and the Zarr store: the same numbers as one process, a killed worker
+loses only its chunk, an interrupted client resumes from the store, bad cluster requests get one line.
+
+The cluster tests (slow) start a two-process LocalCluster once; its workers inherit the test session's
+XLA cache (conftest), so they compile each program once between them."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from balloonjax import api, cli
+from balloonjax.io import cluster, config
+from balloonjax.io.store import StoreMismatch, ZarrStore, open_zarr
+from balloonjax.studies import sweep
+
+TOML = {
+    "system": {"preset": "full", "segments": 4},
+    "integration": {"dt_s": 0.02, "duration_s": 12.0, "output_dt_s": 0.5},
+    "wind": {"speed_m_s": [4.0, 8.0, 12.0, 16.0], "vertical_m_s": [-2.0, 2.0], "start_s": 1.0, "ramp_s": 3.0},
+}
+CHUNK = 2  # 8 scenarios: 4 chunks
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return config.parse(TOML, "dist.toml")
+
+
+@pytest.fixture(scope="module")
+def reference(cfg):
+    """The single-process sweep (one device: the workers' split), no store."""
+    return api.run_sweep(cfg, chunk=CHUNK, devices=1)
+
+
+def _assert_same(ds, ref, rtol=1e-12):
+    for k in [*sweep.METRICS, *(f"history_{h}" for h in sweep.HISTORY_FIELDS), "final_node_y_m"]:
+        np.testing.assert_allclose(np.asarray(ds[k]), np.asarray(ref[k]), rtol=rtol, atol=1e-12, err_msg=k)
+
+
+# -- the store, in one process ---------------------------------------------------------------------
+
+
+def test_zarr_store_resumes_skips_recorded_chunks_and_recomputes_a_half_written_one(tmp_path, cfg, reference):
+    spec, out = cfg.sweep, tmp_path / "o"
+    with ZarrStore(out, spec, CHUNK) as store:
+        first = sweep.compute(spec, chunk=CHUNK, devices=1, store=store)
+    # a worker killed after writing chunk 2's rows but before its record: the rows alone do not count
+    (out / "chunks" / "done" / "chunk_00002.json").unlink()
+    seen = []
+    with ZarrStore(out, spec, CHUNK) as store:
+        assert [store.done(i) for i in range(4)] == [True, True, False, True]
+        again = sweep.compute(spec, chunk=CHUNK, devices=1, store=store, on_chunk=lambda n, r: seen.append(r))
+        lazy = store.flat()
+    assert seen == [True, True, False, True]
+    for k in first:
+        np.testing.assert_array_equal(again[k], first[k], err_msg=k)
+        np.testing.assert_array_equal(np.asarray(lazy[k]), first[k], err_msg=k)
+    assert type(lazy["h_main_tension_n"]).__module__.startswith("dask")  # histories stay on disk until used
+    # xarray opens it lazily, labelled: axis values as coordinates of each scenario row
+    ds = open_zarr(out / "results.zarr")
+    np.testing.assert_array_equal(ds["speed_m_s"].values, sweep.grid(spec)[:, 0])
+    np.testing.assert_allclose(
+        ds["peak_main_tension_n"].values, reference["peak_main_tension_n"].values.ravel(), rtol=1e-12
+    )
+    # the store names its sweep: another config, or the npz store, is refused
+    with pytest.raises(StoreMismatch, match="different chunk size"):
+        ZarrStore(out, spec, 3)
+    with pytest.raises(StoreMismatch, match="stored as zarr"):
+        from balloonjax.io.store import ChunkStore
+
+        ChunkStore(out, spec, CHUNK)
+
+
+def test_a_damaged_zarr_chunk_is_refused_when_read(tmp_path, cfg):
+    spec, out = cfg.sweep, tmp_path / "o"
+    with ZarrStore(out, spec, CHUNK) as store:
+        arrays = {k: np.full((CHUNK, *s), float(i)) for i, (k, s) in enumerate(sweep.flat_shapes(spec).items())}
+        store.save(1, arrays)
+        assert store.load(1)["m_status"].tolist() == arrays["m_status"].tolist()
+        import zarr
+
+        zarr.open_group(store.path, mode="r+")["status"][2] = 7.0  # bit rot after the record
+        with pytest.raises(Exception, match="checksum"):
+            store.load(1)
+
+
+# -- bad requests ------------------------------------------------------------------------------------
+
+
+def _sweep_file(tmp_path, extra=""):
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        '[system]\npreset = "full"\nsegments = 4\n[wind]\nspeed_m_s = [4.0, 8.0]\n'
+        f'[output]\ndir = "{tmp_path / "out"}"\n{extra}'
+    )
+    return toml
+
+
+def test_unreachable_scheduler_and_zero_workers_get_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1.0)
+    toml = _sweep_file(tmp_path)
+    assert cli.main(["sweep", str(toml), "--scheduler", "tcp://127.0.0.1:9"]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "tcp://127.0.0.1:9" in err and "no Dask scheduler answered" in err
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", str(toml), "--workers", "0"])
+    assert e.value.code == cli.EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--workers = '0': must be an integer >= 1" in err
+    assert not (tmp_path / "out").exists()  # nothing started
+
+
+def test_without_dask_the_flags_say_how_to_install_the_extra(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` now fails
+    assert cli.main(["sweep", str(_sweep_file(tmp_path)), "--workers", "2"]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "pip install -e '.[distributed]'" in err
+
+
+@pytest.mark.parametrize(
+    "table,expect",
+    [
+        ("workers = 0", "distributed.workers = 0: must be an integer >= 1"),
+        ('workers = 2\nscheduler = "tcp://h:8786"', "give exactly one"),
+        ("nodes = 2", "distributed.nodes"),
+        ('scheduler = ""', "distributed.scheduler = '': must be an address"),
+    ],
+)
+def test_distributed_table_is_validated(table, expect):
+    import tomllib
+
+    data = {**TOML, "distributed": tomllib.loads(table)}
+    with pytest.raises(config.ConfigError, match=expect.replace("(", r"\(").replace(")", r"\)")):
+        config.parse(data, "bad.toml")
+
+
+def test_a_sweep_without_cluster_flags_imports_no_dask():
+    code = (
+        "import sys, balloonjax.cli, balloonjax.api, balloonjax.io.report\n"
+        "from balloonjax.io import config\n"
+        "config.load('sweeps/quick.toml')\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed', 'zarr'))\n"
+        "assert not bad, bad\n"
+    )
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    r = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+
+
+# -- on a two-process LocalCluster (slow) ---------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def client():
+    with cluster.connect(config.Cluster(workers=2), dashboard=False) as c:
+        yield c
+
+
+@pytest.mark.slow
+def test_two_worker_sweep_equals_the_single_process_sweep(tmp_path, cfg, reference, client):
+    tasks = []
+    ds = api.run_sweep(cfg, out_dir=tmp_path / "o", chunk=CHUNK, client=client, on_task=tasks.append)
+    _assert_same(ds, reference)
+    assert sorted(t["chunk"] for t in tasks) == [0, 1, 2, 3] and not any(t["skipped"] for t in tasks)
+    assert len({t["pid"] for t in tasks}) == 2  # both workers computed
+    np.testing.assert_array_equal(ds["risk_class"].values, reference["risk_class"].values)
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_chunk_loses_only_that_chunk(tmp_path, client):
+    # a sweep the workers have not compiled yet: each task spends seconds tracing and compiling, so the
+    # SIGKILL lands inside a running task
+    other = config.parse({**TOML, "wind": {**TOML["wind"], "start_s": 1.5}}, "other.toml")
+    pids = client.run(os.getpid)
+    killed = {}
+
+    def kill_a_busy_worker():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not killed:
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            if busy:
+                time.sleep(0.5)
+                worker, keys = next(iter(busy.items()))
+                killed.update(pid=pids[worker], keys=list(keys))
+                os.kill(pids[worker], signal.SIGKILL)
+            time.sleep(0.05)
+
+    killer = threading.Thread(target=kill_a_busy_worker)
+    killer.start()
+    ds = api.run_sweep(other, out_dir=tmp_path / "killed", chunk=CHUNK, client=client)
+    killer.join()
+    assert killed, "no worker was busy"
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed["pid"], 0)
+    with ZarrStore(tmp_path / "killed", other.sweep, CHUNK) as store:
+        recs = [store.chunks.record(i) for i in range(4)]
+    assert all(r is not None for r in recs)  # every scenario is present
+    lost = [int(k.rsplit("-", 1)[1]) for k in killed["keys"]]
+    assert lost and all(recs[i]["pid"] != killed["pid"] for i in lost)  # its chunks ran elsewhere
+    client.wait_for_workers(2, timeout=120)  # the nanny restarted it
+    uninterrupted = api.run_sweep(other, out_dir=tmp_path / "whole", chunk=CHUNK, client=client)
+    _assert_same(ds, uninterrupted, rtol=0.0)
+
+
+@pytest.mark.slow
+def test_an_interrupted_client_resumes_from_the_store_without_recomputing(tmp_path, cfg, reference, client):
+    out, seen = tmp_path / "o", []
+    with pytest.raises(sweep.SweepInterrupted) as e:
+        api.run_sweep(
+            cfg,
+            out_dir=out,
+            chunk=CHUNK,
+            client=client,
+            should_stop=lambda: len(seen) >= 1,
+            on_chunk=lambda n, r: seen.append(r),
+        )
+    finished = e.value.done
+    assert 1 <= finished < 4
+    # (a task already running when the client stopped still finishes on its worker and records itself)
+    with ZarrStore(out, cfg.sweep, CHUNK) as store:
+        recorded = {i for i in range(4) if store.done(i)}
+    assert len(recorded) >= finished
+    seen.clear()
+    tasks = []
+    ds = api.run_sweep(
+        cfg, out_dir=out, chunk=CHUNK, client=client, on_chunk=lambda n, r: seen.append(r), on_task=tasks.append
+    )
+    assert seen.count(True) == len(recorded) and seen.count(False) == 4 - len(recorded)
+    # finished chunks are not computed again (tasks of the stopped run still running may finish the rest)
+    computed = {t["chunk"] for t in tasks if not t["skipped"]}
+    assert computed.isdisjoint(recorded) and len(computed) <= 4 - len(recorded)
+    _assert_same(ds, reference)
