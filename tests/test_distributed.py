@@ -90,6 +90,17 @@ def test_a_damaged_zarr_chunk_is_refused_when_read(tmp_path, cfg):
             store.load(1)
 
 
+def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):
+    big = {"nthreads": 1, "memory_limit": 64 * 2**30}
+    spec = cfg.sweep
+    per = sweep.bytes_per_scenario(spec)
+    assert cluster.chunk_size(spec, [big]) == sweep.chunk_size(spec, 1)  # memory to spare: as one machine
+    assert cluster.chunk_size(spec, [big] * 4) == 2  # 8 scenarios, 4 workers: every worker gets a chunk
+    small = {"nthreads": 1, "memory_limit": int(3.5 * per / cluster.WORKER_MEMORY_SHARE)}
+    assert cluster.chunk_size(spec, [big, small]) == 3  # the smallest worker bounds the chunk
+    assert cluster.chunk_size(spec, [{"nthreads": 1, "memory_limit": 0}]) == sweep.chunk_size(spec, 1)  # no limit
+
+
 # -- bad requests ------------------------------------------------------------------------------------
 
 
@@ -169,6 +180,7 @@ def test_two_worker_sweep_equals_the_single_process_sweep(tmp_path, cfg, referen
     _assert_same(ds, reference)
     assert sorted(t["chunk"] for t in tasks) == [0, 1, 2, 3] and not any(t["skipped"] for t in tasks)
     assert len({t["pid"] for t in tasks}) == 2  # both workers computed
+    assert sum(t["compile_s"] > 0 for t in tasks) <= 2  # each worker compiled once, then reused its runner
     np.testing.assert_array_equal(ds["risk_class"].values, reference["risk_class"].values)
 
 
