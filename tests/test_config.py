@@ -410,6 +410,12 @@ def _calibration_file(**changes):
             ["calibration.target[0].duration_s", "longer than start_s + ramp_s"],
         ),
         ({"target": {"duration_s": 100.0}}, ["calibration.target[0].duration_s", "is for a peak target"]),
+        ({"target": {"quantity": "mode_period_s"}}, ["calibration.target[0].mode = null", "balloon_pitch"]),
+        (
+            {"target": {"quantity": "mode_damping_ratio", "mode": "pitch"}},
+            ["calibration.target[0].mode = 'pitch'", "cable_axial"],
+        ),
+        ({"target": {"mode": "balloon_pitch"}}, ["calibration.target[0].mode", "is for a mode target"]),
     ],
 )
 def test_calibration_tables_are_checked_in_one_line(changes, expect):

@@ -3,7 +3,7 @@ inside a function (except the CLI's deferred command imports), and every module 
 
 Layers, bottom to top (docs/architecture in the README): errors / tree / constants / kernels ->
 params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
-simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability} ->
+simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability} -> calibration ->
 {files, plots} ->
 {config, store, results} -> {report, cluster} -> api -> cli. An import must go to a strictly lower rank, so a
 cycle is impossible.
@@ -38,19 +38,19 @@ RANK = {
     "studies.risk": 10,
     "studies.seeds": 11,
     "studies.stability": 11,
-    "studies.calibration": 11,
+    "studies.calibration": 12,
     "studies.sensitivity": 10,
     "studies.validation": 10,
-    "io.files": 12,
-    "io.plots": 12,
-    "io.config": 13,
-    "io.store": 13,
-    "io.programs": 13,
-    "io.results": 13,
-    "io.report": 14,
-    "io.cluster": 14,
-    "api": 15,
-    "cli": 16,
+    "io.files": 13,
+    "io.plots": 13,
+    "io.config": 14,
+    "io.store": 14,
+    "io.programs": 14,
+    "io.results": 14,
+    "io.report": 15,
+    "io.cluster": 15,
+    "api": 16,
+    "cli": 17,
 }
 FOLDER_ORDER = ("model", "solve", "studies", "io")  # the folders show the layers
 DEFERRED_OK = {"cli"}  # the CLI imports a command's modules when it runs (fast --help)

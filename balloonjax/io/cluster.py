@@ -115,6 +115,7 @@ def host_spec(spec: sweep.SweepSpec) -> sweep.SweepSpec:
 # -- on the worker ----------------------------------------------------------------------------------
 
 _RUNNERS: dict[tuple, sweep.ChunkRunner] = {}  # per worker process: (config hash, chunk size) -> runner
+MAX_RUNNERS = 4  # a long-lived worker keeps the runners of its last few sweeps (each holds compiled code)
 _ONE_AT_A_TIME = threading.Lock()  # a worker's Dask threads are its JAX devices: one chunk uses all
 
 
@@ -141,6 +142,8 @@ def run_chunk(spec: sweep.SweepSpec, i: int, size: int, chunks: ZarrChunks, cach
         key = (spec.config_hash(), size)
         compiled: list[float] = []
         if key not in _RUNNERS:
+            while len(_RUNNERS) >= MAX_RUNNERS:
+                _RUNNERS.pop(next(iter(_RUNNERS)))  # the oldest
             _RUNNERS[key] = sweep.ChunkRunner(spec, size, programs=programs, on_compiled=compiled.append)
         lo, hi = sweep.chunk_rows(spec, size)[i]
         t0 = time.perf_counter()

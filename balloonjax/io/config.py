@@ -25,10 +25,10 @@ from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
 from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
-from balloonjax.studies.calibration import PEAKS, QUANTITIES, CalibrationConfig, Free, Target
+from balloonjax.studies.calibration import MODES, PEAKS, QUANTITIES, CalibrationConfig, Free, Target
 from balloonjax.studies.risk import RiskLimits
 from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig, path_of
-from balloonjax.studies.stability import StabilityConfig
+from balloonjax.studies.stability import SHARES, StabilityConfig
 from balloonjax.studies.sweep import DERIVED_AXES, RAMP_RATE, Axis, MetricSettings, SweepSpec
 
 MAX_SCENARIOS = 1_000_000  # a grid larger than this is refused before anything is compiled
@@ -684,7 +684,7 @@ def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfi
 
 CALIBRATION_SECTIONS = ("balloon", "cable", "aero")  # what a free parameter may be (the targets set the wind)
 _FREE_KEYS = {"path", "bounds", "prior"}
-_TARGET_KEYS = {"name", "quantity", "wind", "over", "value", "sd", "start_s", "ramp_s", "duration_s"}
+_TARGET_KEYS = {"name", "quantity", "wind", "over", "value", "sd", "start_s", "ramp_s", "duration_s", "mode"}
 _RUN_KEYS = ("start_s", "ramp_s", "duration_s")  # a peak target's run (the steady ones have none)
 
 
@@ -743,7 +743,7 @@ def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
         key = f"calibration.target[{i}]"
         _check_keys(src, x, _TARGET_KEYS, key + ".")
         q = x.get("quantity")
-        allowed = (*QUANTITIES, *PEAKS)
+        allowed = (*QUANTITIES, *PEAKS, *MODES)
         if q not in allowed:
             close = difflib.get_close_matches(str(q), allowed, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -761,6 +761,12 @@ def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
             for k in _RUN_KEYS:
                 if k in x:
                     src.fail(f"{key}.{k}", x[k], f"is for a peak target ({', '.join(PEAKS)}); {q} is steady")
+        if q in MODES:
+            if x.get("mode") not in SHARES:
+                src.fail(f"{key}.mode", x.get("mode"), f"must name the mode's label: one of {', '.join(SHARES)}")
+            run["mode"] = x["mode"]
+        elif "mode" in x:
+            src.fail(f"{key}.mode", x["mode"], f"is for a mode target ({', '.join(MODES)})")
         for need in ("wind", "value", "sd"):
             if need not in x:
                 src.fail(f"{key}.{need}", None, "missing")

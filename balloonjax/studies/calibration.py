@@ -21,10 +21,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from balloonjax.errors import SimulationError
 from balloonjax.model.params import Params, _parse_path, get_path, replace_paths
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
-from balloonjax.studies import sensitivity
+from balloonjax.studies import sensitivity, stability
 
 # steady quantities a target may name: index into the per-scenario vector of _steady_quantities
 QUANTITIES = (
@@ -41,6 +42,8 @@ PEAKS = {
     "peak_offset_m": "max_offset_m",
     "min_knot_height_m": "min_knot_height_m",
 }
+# quantities of one mode of the linearised system at a steady wind (docs/model.md §17), named by its label
+MODES = ("mode_period_s", "mode_damping_ratio")
 IDENTIFIABLE_RCOND = 1e-6  # singular value of the normalised Jacobian below this x the largest: not separable
 AT_BOUND = 1e-3  # a fitted value within this fraction of its range from a bound is "at the bound"
 
@@ -71,14 +74,22 @@ class Target:
     start_s: float = 10.0
     ramp_s: float = 10.0
     duration_s: float = 0.0
+    # a mode quantity (MODES) is of the slowest oscillatory mode with this label (stability.SHARES) at
+    # the nominal parameters, followed to the nearest eigenvalue as the parameters move
+    mode: str | None = None
 
     @property
     def dynamic(self) -> bool:
         return self.quantity in PEAKS
 
-    def runs(self) -> list[tuple[float, ...]]:
-        """The (speed, vertical[, start, ramp, duration]) keys of the solves this target needs."""
-        tail = (self.start_s, self.ramp_s, self.duration_s) if self.dynamic else ()
+    @property
+    def modal(self) -> bool:
+        return self.quantity in MODES
+
+    def runs(self) -> list[tuple]:
+        """The (speed, vertical[, start, ramp, duration] or [, mode label]) keys of the solves this
+        target needs."""
+        tail = (self.start_s, self.ramp_s, self.duration_s) if self.dynamic else (self.mode,) if self.modal else ()
         return [w + tail for w in (self.wind, self.over) if w is not None]
 
 
@@ -95,7 +106,12 @@ class CalibrationConfig:
 
 def winds(cfg: CalibrationConfig) -> list[tuple[float, float]]:
     """The distinct steady winds the steady targets need, in first-use order."""
-    return list(dict.fromkeys(k for t in cfg.targets if not t.dynamic for k in t.runs()))
+    return list(dict.fromkeys(k for t in cfg.targets if not (t.dynamic or t.modal) for k in t.runs()))
+
+
+def mode_keys(cfg: CalibrationConfig) -> list[tuple[float, float, str]]:
+    """The distinct (speed, vertical, mode label) the mode targets need."""
+    return list(dict.fromkeys(k for t in cfg.targets if t.modal for k in t.runs()))
 
 
 def dynamic_runs(cfg: CalibrationConfig) -> list[tuple[float, ...]]:
@@ -118,15 +134,19 @@ class Problem:
         self.dt_s, self.output_dt_s = dt_s, output_dt_s
         self.winds = winds(cfg)
         self.runs = dynamic_runs(cfg)
+        self.modes = mode_keys(cfg)
         self.lower = np.array([f.lower for f in cfg.free])
         self.upper = np.array([f.upper for f in cfg.free])
         self.nominal = np.array([float(get_path(base, f.path)) for f in cfg.free])
 
         steady_block = len(self.winds) * len(QUANTITIES)
+        peak_block = steady_block + len(self.runs) * len(PEAKS)
 
-        def index(key, t):  # position in the flat vector (winds x QUANTITIES, then runs x PEAKS)
+        def index(key, t):  # position in the flat vector (winds x QUANTITIES, runs x PEAKS, modes x MODES)
             if t.dynamic:
                 return steady_block + self.runs.index(key) * len(PEAKS) + list(PEAKS).index(t.quantity)
+            if t.modal:
+                return peak_block + self.modes.index(key) * len(MODES) + MODES.index(t.quantity)
             return self.winds.index(key) * len(QUANTITIES) + QUANTITIES.index(t.quantity)
 
         keys = [t.runs() for t in cfg.targets]
@@ -138,6 +158,7 @@ class Problem:
         self._prior_index = np.array([i for i, _ in priors], dtype=int)
         self._prior_mean = np.array([m for _, (m, _) in priors])
         self._prior_sd = np.array([s for _, (_, s) in priors])
+        self.mode_eigenvalues = np.array([_nominal_eigenvalue(base, key) for key in self.modes], dtype=complex)
 
     # -- coordinates
     def to_box(self, theta):
@@ -167,6 +188,8 @@ class Problem:
             parts.append(q.ravel())
         if self.runs:
             parts.append(self._peaks(p).ravel())
+        if self.modes:
+            parts.append(self._mode_values(p).ravel())
         flat = jnp.concatenate(parts)
         num = flat[self._num]
         den = jnp.where(self._den >= 0, flat[np.maximum(self._den, 0)], 1.0)
@@ -188,6 +211,18 @@ class Problem:
             peaks = jax.vmap(run)(keys)
             for j, i in enumerate(group):
                 out[i] = peaks[j]
+        return jnp.stack(out)
+
+    def _mode_values(self, p: Params):
+        """MODES of each mode key (keys, 2): the eigenvalue of the RHS Jacobian at the steady state
+        nearest the key's nominal one (its index is piecewise constant; the derivative goes through
+        the eigenvalue, the Jacobian and the steady solve)."""
+        out = []
+        for (speed, vertical, _), lam0 in zip(self.modes, self.mode_eigenvalues, strict=True):
+            q = replace_paths(p, {"wind.speed_m_s": speed, "wind.vertical_m_s": vertical})
+            lam = jnp.linalg.eigvals(stability.steady_rhs_jacobian(q))
+            one = lam[jnp.argmin(jnp.abs(lam - lam0))]
+            out.append(jnp.stack([2.0 * jnp.pi / jnp.abs(jnp.imag(one)), -jnp.real(one) / jnp.abs(one)]))
         return jnp.stack(out)
 
     def residuals(self, values, observed=None):
@@ -248,6 +283,25 @@ class Problem:
         obs = jnp.asarray(self.value if observed is None else observed, dtype=jnp.float64)
         out = self._solve(jnp.asarray(self.from_box(start)), obs)
         return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _nominal_eigenvalue(base: Params, key: tuple[float, float, str]) -> complex:
+    """The eigenvalue (Im > 0) of the slowest oscillatory mode labelled ``key[2]`` at the steady wind
+    (key[0], key[1]) of the base parameters (host: stability.modes_of)."""
+    speed, vertical, label = key
+    p = replace_paths(base, {"wind.speed_m_s": speed, "wind.vertical_m_s": vertical})
+    lin = jax.jit(stability.linearise)(p)
+    m = stability.modes_of({k: np.asarray(v) for k, v in lin.items()}, stability.state_layout(p))
+    code = stability.SHARES.index(label)
+    pick = (np.imag(m["lam"]) > 0) & (np.argmax(m["share"], axis=1) == code)
+    if not pick.any():
+        found = sorted({stability.SHARES[c] for c in np.argmax(m["share"][np.imag(m["lam"]) > 0], axis=1)})
+        raise SimulationError(
+            f"mode target at wind ({speed:g}, {vertical:g}) m/s: no oscillatory {label} mode at the nominal "
+            f"parameters (oscillatory modes there: {', '.join(found) or 'none'})"
+        )
+    lam = m["lam"][pick]
+    return complex(lam[np.argmin(np.imag(lam))])
 
 
 def latin_hypercube(lower: np.ndarray, upper: np.ndarray, n: int, seed: int) -> np.ndarray:

@@ -66,6 +66,14 @@ def _flat(p: Params, y: dynamics.State):
     return x, unravel, f
 
 
+def steady_rhs_jacobian(p: Params) -> Array:
+    """The RHS Jacobian (N, N) at p's steady state, differentiable in p: the steady solve's implicit
+    adjoint carries the state's change (:func:`linearise` takes its parameter derivatives explicitly)."""
+    y, _ = equilibrium.steady_state(p)
+    x, _, f = _flat(p, y)
+    return jax.jacfwd(f)(x, p)
+
+
 def state_layout(p: Params) -> dict[str, np.ndarray]:
     """Index arrays of each State field in the flat state vector (ravel_pytree order)."""
     y = equilibrium.windless_state(p)
