@@ -34,6 +34,7 @@ from balloonjax.io.store import EXTRA_HINT, ZarrChunks, ZarrStore
 from balloonjax.solve import devices
 from balloonjax.studies import sweep
 
+PIN_ENV = "BALLOONJAX_LOCAL_CORES"  # a LocalCluster's workers share these cores, each pinned to its own slice
 CONNECT_TIMEOUT_S = 10.0  # an unreachable scheduler is reported after this long
 WORKER_MEMORY_SHARE = 0.5  # of a worker's memory limit, for one chunk's device arrays (the rest: Python, copies)
 
@@ -57,12 +58,14 @@ def connect(where: Cluster, dashboard: bool = True) -> Iterator:
     distributed = _distributed()
     if where.workers is not None:
         threads = max(1, devices.cpu_cores() // where.workers)
+        cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
         cluster = distributed.LocalCluster(
             n_workers=where.workers,
             threads_per_worker=threads,
             processes=True,
             dashboard_address=":8787" if dashboard else None,
             silence_logs=logging.ERROR,
+            env={PIN_ENV: ",".join(map(str, cores))} if where.workers * threads <= len(cores) else {},
         )
         try:
             with distributed.Client(cluster) as client:
@@ -119,13 +122,33 @@ MAX_RUNNERS = 4  # a long-lived worker keeps the runners of its last few sweeps 
 _ONE_AT_A_TIME = threading.Lock()  # a worker's Dask threads are its JAX devices: one chunk uses all
 
 
-def _worker_threads() -> int:
+_PINNED: list[bool] = []
+
+
+def _worker() -> tuple[int, object]:
+    """(Dask threads, name) of the worker running this task ((1, None) outside one)."""
     try:
         from distributed import get_worker
 
-        return get_worker().state.nthreads
+        w = get_worker()
+        return w.state.nthreads, w.name
     except (ImportError, ValueError, AttributeError):
-        return 1
+        return 1, None
+
+
+def _pin(threads: int, name) -> None:
+    """On a LocalCluster (PIN_ENV set): pin this worker process's threads to its own ``threads`` cores
+    before XLA starts its thread pool. Unpinned, each single-device worker's XLA pool spreads over
+    every core and the workers slow each other by ~1.4x (benchmarks/DASK_SWEEP.md)."""
+    cores = [int(c) for c in os.environ.get(PIN_ENV, "").split(",") if c]
+    if _PINNED or not cores or not isinstance(name, int):
+        return
+    mine = set(cores[name * threads : (name + 1) * threads])
+    if len(mine) == threads:
+        for tid in os.listdir("/proc/self/task"):
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(int(tid), mine)
+    _PINNED.append(True)
 
 
 def run_chunk(spec: sweep.SweepSpec, i: int, size: int, chunks: ZarrChunks, cache_dir: str | None = None) -> dict:
@@ -135,7 +158,9 @@ def run_chunk(spec: sweep.SweepSpec, i: int, size: int, chunks: ZarrChunks, cach
     if chunks.record(i) is not None:
         return timings
     with _ONE_AT_A_TIME:
-        devices.use_cpu_cores(_worker_threads())  # before this process's first JAX computation
+        threads, name = _worker()
+        _pin(threads, name)
+        devices.use_cpu_cores(threads)  # both before this process's first JAX computation
         programs = None
         if cache_dir is not None and devices.use_compilation_cache(Path(cache_dir)) is not None:
             programs = ProgramCache(Path(cache_dir) / "programs")

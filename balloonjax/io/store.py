@@ -323,12 +323,17 @@ class ZarrStore(_Store):
         return arrays
 
     def flat(self) -> dict[str, object]:
-        """Every chunk array over all scenarios: metrics and cable shapes in memory, histories as lazy
-        dask arrays (read chunk by chunk when used)."""
-        ds = open_zarr(self.path)
-        return {
-            k: ds[_zarr_name(k)].data if k.startswith("h_") else ds[_zarr_name(k)].values for k in self._chunks.keys
-        }
+        """Every chunk array over all scenarios: metrics and cable shapes in memory (one read per Zarr
+        chunk), histories as lazy dask arrays (read chunk by chunk when used)."""
+        import dask.array as da
+        import zarr
+
+        group = zarr.open_group(self.path, mode="r")
+        out: dict[str, object] = {}
+        for k in self._chunks.keys:
+            arr = group[_zarr_name(k)]
+            out[k] = da.from_zarr(arr) if k.startswith("h_") else np.asarray(arr[...])
+        return out
 
 
 def open_zarr(path: Path):

@@ -2,7 +2,7 @@
 on every CPU device (today's sweep), a LocalCluster of one worker (as many devices as cores), and one
 of two single-device workers; each per-task cost (compile, compute, Zarr write, scheduling) apart.
 
-    pip install -e '.[bench]' && python benchmarks/distributed.py [--out benchmarks/DISTRIBUTED.md]
+    pip install -e '.[bench]' && python benchmarks/dask_sweep.py [--out benchmarks/DASK_SWEEP.md]
 
 The full system at n = 10, dt = 5 ms, 120 s, 128 scenarios (16 speeds x 8 vertical winds), chunks of
 16. Each engine runs the sweep twice into fresh output directories: the first run compiles (the
@@ -73,7 +73,7 @@ def _same(a, b) -> float:
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--out", type=Path, default=Path(__file__).with_name("DISTRIBUTED.md"))
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_name("DASK_SWEEP.md"))
     args = ap.parse_args()
     cores = devices.use_cpu_cores() or devices.cpu_cores()
     cache = devices.use_compilation_cache(Path(tempfile.mkdtemp(prefix="balloonjax-bench-xla-")))
@@ -104,7 +104,7 @@ def main() -> int:
     lines = [
         "# Sweeps on Dask distributed: throughput and per-task overhead",
         "",
-        f"`python benchmarks/distributed.py` on {cores} CPU cores: {n} scenarios (full system, n = 10, dt = 5 ms, 120 s), "
+        f"`python benchmarks/dask_sweep.py` on {cores} CPU cores: {n} scenarios (full system, n = 10, dt = 5 ms, 120 s), "
         f"chunks of {CHUNK} ({n // CHUNK} tasks), one run. Each engine runs the sweep twice into fresh output "
         "directories: *first* includes compiling, *warm* is the throughput. Cluster start-up is apart.",
         "",
