@@ -158,13 +158,11 @@ def test_a_peak_target_jacobian_matches_central_differences():
 @pytest.mark.slow
 def test_a_mode_target_is_recovered_and_its_jacobian_matches_central_differences():
     # the pitch mode's period and damping at 10 m/s (the eigenvalues of the RHS Jacobian at the steady
-    # state, differentiated through the steady solve) beside a steady tension: a truth of area x 1.7 and
-    # drag x 1.3 is recovered from the nominal start, and d r / d p equals central differences. A
+    # state, differentiated through the steady solve) beside a steady tension: d r / d p equals central
+    # differences, and a truth of area x 1.7 and drag x 1.3 is recovered from the nominal start. A
     # Jacobian that missed the steady state's change with the parameters (a linearisation about a
-    # frozen state) would fail the second check by a factor of ~100 in the drag column
-    import jax
-
-    base = preset("full", 6)
+    # frozen state) fails the first check by a factor of ~100 in the drag column
+    base = preset("full", 4)
     free = (cal.Free("balloon.ref_area_m2", 50.0, 600.0), cal.Free("aero.cd_scale", 0.3, 3.0))
     shape = (
         ("pitch period", "mode_period_s", 0.1),
@@ -174,19 +172,17 @@ def test_a_mode_target_is_recovered_and_its_jacobian_matches_central_differences
     targets = tuple(
         cal.Target(n, q, (10.0, 0.0), 0.0, sd, mode="balloon_pitch" if "mode" in q else None) for n, q, sd in shape
     )
+    prob = cal.Problem(base, cal.CalibrationConfig(free=free, targets=targets))  # observed 0: r = prediction / sd
+    at = np.array([250.0, 1.1])
+    jac = prob.evaluate(at)[3]
+    for k in range(at.size):  # the residuals of the same compiled program
+        fd = richardson_column(lambda v: prob.evaluate(v)[2], at, k)
+        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-6, atol=1e-8 * np.max(np.abs(fd)))
     truth = np.array([TRUTH[f.path] for f in free])
-    pred = cal.Problem(base, cal.CalibrationConfig(free=free, targets=targets)).evaluate(truth)[0]
+    pred = prob.evaluate(truth)[0]
     assert 1.0 < pred[0] < 60.0 and 0.0 < pred[1] < 1.0  # a damped oscillation of seconds
     targets = tuple(
         cal.Target(t.name, t.quantity, t.wind, float(v), t.sd, mode=t.mode) for t, v in zip(targets, pred, strict=True)
     )
-    cfg = cal.CalibrationConfig(free=free, targets=targets, starts=1)
-    prob = cal.Problem(base, cfg)
-    at = np.array([250.0, 1.1])
-    jac = prob.evaluate(at)[3]
-    r = jax.jit(prob.residuals)
-    for k in range(at.size):
-        fd = richardson_column(r, at, k)
-        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-6, atol=1e-8 * np.max(np.abs(fd)))
-    result = cal.fit(base, cfg)
+    result = cal.fit(base, cal.CalibrationConfig(free=free, targets=targets, starts=1))
     assert result.cost_after < 1e-12 and np.all(np.abs(result.values - truth) < 1e-3 * result.std_error)
