@@ -9,7 +9,6 @@ stability`` and ``balloonjax calibrate`` run. Call
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -17,7 +16,7 @@ import xarray as xr
 
 from balloonjax.io import cluster, config
 from balloonjax.io.config import ConfigError, SweepConfig
-from balloonjax.io.store import ChunkStore, ZarrStore
+from balloonjax.io.store import ChunkStore, ZarrStore, stored_chunk_size
 from balloonjax.solve.devices import batch_devices
 from balloonjax.studies import calibration, risk, sensitivity, stability, sweep
 
@@ -69,14 +68,9 @@ def run_sweep(
     """
     cfg = load(source)
     spec = cfg.sweep
-    if client is not None:
-        if out_dir is None:
-            raise ConfigError("a sweep on a Dask cluster needs out_dir: its workers write into out_dir/results.zarr")
-        size = chunk if chunk is not None else cluster.chunk_size(spec, cluster.workers_of(client))
-    else:
-        size = chunk if chunk is not None else sweep.chunk_size(spec, len(batch_devices(devices)))
-    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-        raise ConfigError(f"chunk = {size!r}: must be an integer >= 1 (scenarios per compiled call)")
+    if client is not None and out_dir is None:
+        raise ConfigError("a sweep on a Dask cluster needs out_dir: its workers write into out_dir/results.zarr")
+    size = chunk_size(cfg, chunk, devices=devices, client=client, out_dir=out_dir)
     if client is not None:
         with ZarrStore(out_dir, spec, size, overwrite) as store:
             cluster.compute(
@@ -108,14 +102,27 @@ def run_sweep(
     return _judged(cfg, flat)
 
 
+def chunk_size(cfg: SweepConfig, chunk: int | None = None, *, devices=None, client=None, out_dir=None) -> int:
+    """Scenarios per chunk: ``chunk``; else, on a Dask cluster, the size its store in ``out_dir`` was made
+    with (a resume on other workers keeps it) or one sized from the workers' memory; else from this
+    process's devices (:func:`balloonjax.studies.sweep.chunk_size`)."""
+    spec = cfg.sweep
+    if chunk is None and client is not None:
+        stored = stored_chunk_size(out_dir, spec) if out_dir is not None else None
+        chunk = stored if stored is not None else cluster.chunk_size(spec, cluster.workers_of(client))
+    elif chunk is None:
+        chunk = sweep.chunk_size(spec, len(batch_devices(devices)))
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ConfigError(f"chunk = {chunk!r}: must be an integer >= 1 (scenarios per compiled call)")
+    return chunk
+
+
 def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path) -> xr.Dataset:
     """The Dataset of a finished sweep in the Zarr store ``out_dir/results.zarr`` (histories lazy)."""
     cfg = load(source)
-    manifest = Path(out_dir) / "chunks" / "manifest.json"
-    try:
-        size = json.loads(manifest.read_text())["chunk_size"]
-    except (OSError, ValueError, KeyError):
-        raise ConfigError(f"{out_dir}: no sweep store ({manifest} missing or unreadable)") from None
+    size = stored_chunk_size(out_dir, cfg.sweep)
+    if size is None:
+        raise ConfigError(f"{out_dir}: holds no store of {cfg.source} (no matching chunks/manifest.json)")
     with ZarrStore(out_dir, cfg.sweep, size) as store:
         missing = [i for i in range(store.n_chunks) if not store.done(i)]
         if missing:

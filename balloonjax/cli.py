@@ -7,6 +7,7 @@ Errors are one line (``--debug``: traceback). Progress bars and Ctrl-C handling 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import re
 import signal
@@ -354,16 +355,15 @@ def _sweep_here(args, cfg, report, client=None) -> int:
 
     spec = cfg.sweep
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
+    size = api.chunk_size(cfg, args.chunk_size, devices=args.devices, client=client, out_dir=out)
     if client is None:
         n_dev = len(devices.batch_devices(args.devices))
-        size = args.chunk_size if args.chunk_size is not None else sweep.chunk_size(spec, n_dev)
         where = f"{n_dev} {jax.default_backend()} device(s)"
     else:
         from balloonjax.io import cluster
 
         workers = cluster.workers_of(client)
         n_dev = sum(w.get("nthreads", 1) for w in workers)
-        size = args.chunk_size if args.chunk_size is not None else cluster.chunk_size(spec, workers)
         where = f"{len(workers)} Dask worker(s) with {n_dev} thread(s) (dashboard: {cluster.dashboard(client)})"
     n_chunks = math.ceil(spec.n_scenarios / size)
     mem_mb, eta_s = sweep.estimate(spec, size, n_dev)
@@ -398,16 +398,18 @@ def _sweep_here(args, cfg, report, client=None) -> int:
     bar.close()
     wall = time.perf_counter() - t0
     ds.attrs["wall_time_s"] = wall
-    if client is not None:
-        import dask
-
-        with dask.config.set(scheduler="threads"):  # reading the store here, not through the workers
-            report().write_sweep(cfg, ds, out)
-    else:
+    with _local_dask() if client is not None else contextlib.nullcontext():
         report().write_sweep(cfg, ds, out)
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
     print(f"done in {wall:.1f} s ({spec.n_scenarios / wall:.2f} scenarios/s): {counts}; see {out / 'summary.md'}")
     return 0
+
+
+def _local_dask():
+    """Lazy results read by this process's threads, not through the cluster's workers."""
+    import dask
+
+    return dask.config.set(scheduler="threads")
 
 
 def _cmd_export(args) -> int:

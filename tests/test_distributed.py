@@ -77,17 +77,26 @@ def test_zarr_store_resumes_skips_recorded_chunks_and_recomputes_a_half_written_
         ChunkStore(out, spec, CHUNK)
 
 
-def test_a_damaged_zarr_chunk_is_refused_when_read(tmp_path, cfg):
+def test_a_damaged_zarr_chunk_is_recomputed_and_a_stale_task_writes_nothing(tmp_path, cfg):
     spec, out = cfg.sweep, tmp_path / "o"
+    arrays = {k: np.full((CHUNK, *s), float(i)) for i, (k, s) in enumerate(sweep.flat_shapes(spec).items())}
     with ZarrStore(out, spec, CHUNK) as store:
-        arrays = {k: np.full((CHUNK, *s), float(i)) for i, (k, s) in enumerate(sweep.flat_shapes(spec).items())}
         store.save(1, arrays)
-        assert store.load(1)["m_status"].tolist() == arrays["m_status"].tolist()
-        import zarr
+        assert store.done(1) and store.load(1)["m_status"].tolist() == arrays["m_status"].tolist()
+        stale = store.chunks
+    import zarr
 
-        zarr.open_group(store.path, mode="r+")["status"][2] = 7.0  # bit rot after the record
-        with pytest.raises(Exception, match="checksum"):
-            store.load(1)
+    zarr.open_group(out / "results.zarr", mode="r+")["status"][2] = 7.0  # bit rot after the record
+    warned = []
+    with ZarrStore(out, spec, CHUNK, warn=warned.append) as store:
+        assert not store.done(1) and len(warned) == 1 and "chunk 1" in warned[0]  # computed again
+        store.save(1, arrays)
+        assert store.done(1)
+    # a task of this sweep still running after --overwrite replaced it by another: it writes nothing
+    other = config.parse({**TOML, "wind": {**TOML["wind"], "start_s": 2.0}}, "other.toml").sweep
+    with ZarrStore(out, other, CHUNK, overwrite=True) as store:
+        assert stale.write(0, arrays) is None and not store.done(0)
+        assert stale.record(0) is None  # and the new sweep's records are not its
 
 
 def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):
@@ -99,6 +108,13 @@ def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):
     small = {"nthreads": 1, "memory_limit": int(3.5 * per / cluster.WORKER_MEMORY_SHARE)}
     assert cluster.chunk_size(spec, [big, small]) == 3  # the smallest worker bounds the chunk
     assert cluster.chunk_size(spec, [{"nthreads": 1, "memory_limit": 0}]) == sweep.chunk_size(spec, 1)  # no limit
+
+
+def test_a_resume_keeps_the_stored_chunk_size_whatever_the_workers(tmp_path, cfg):
+    ZarrStore(tmp_path, cfg.sweep, 3).close()
+    never = object()  # a client that is not asked: the store's size wins (a resume on 4 workers after 2)
+    assert api.chunk_size(cfg, None, client=never, out_dir=tmp_path) == 3
+    assert api.chunk_size(cfg, 2, client=never, out_dir=tmp_path) == 2  # --chunk-size still decides
 
 
 # -- bad requests ------------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ workers on one host share the machine code), writes its rows into the sweep's Za
 (:class:`~balloonjax.io.store.ZarrStore`) and returns only its timings, so no history passes through
 the client. A worker process runs one chunk at a time on as many JAX CPU devices as it has Dask
 threads. Dask reruns the task of a worker that dies; a task whose chunk is already recorded returns
-at once, so none is written twice, and a client that stops resumes from the store. Dask is
+at once, so a finished chunk is not computed again, and a client that stops resumes from the store. Dask is
 imported only here, and only when a cluster is asked for.
 """
 
@@ -158,6 +158,8 @@ def run_chunk(spec: sweep.SweepSpec, i: int, size: int, chunks: ZarrChunks, cach
     if chunks.record(i) is not None:
         return timings
     with _ONE_AT_A_TIME:
+        if chunks.record(i) is not None:  # finished while this task waited (a rerun of a lost worker's task)
+            return timings
         threads, name = _worker()
         _pin(threads, name)
         devices.use_cpu_cores(threads)  # both before this process's first JAX computation
@@ -223,8 +225,15 @@ def compute(
             i = futures[future]
             try:
                 timings = future.result()
-            except distributed.KilledWorker as e:  # its workers died (Dask's allowed-failures), e.g. out of memory
-                raise ClusterError(f"chunk {i}: {e}; chunks finished so far are in {store.path}") from None
+            except UserError:
+                raise
+            except Exception as e:  # lost workers (KilledWorker), a lost scheduler, a worker without balloonjax or
+                # without the output directory (not on a shared file system), ...
+                first = (str(e).splitlines() or [""])[0]
+                raise ClusterError(
+                    f"chunk {i} failed on the cluster ({type(e).__name__}: {first}); finished chunks are kept in "
+                    f"{store.path}: the same command resumes"
+                ) from None
             rec = store.chunks.record(i)
             if rec is None:  # the task returned without its record: never expected, never hidden
                 raise ClusterError(f"chunk {i}: its task finished but {store.chunks.record_path(i)} is missing")

@@ -64,8 +64,10 @@ NETCDF_MAX_BYTES = 2 * 2**30  # a sweep writes results.nc at its end up to this 
 
 
 def fits_netcdf(ds: xr.Dataset) -> bool:
-    """Whether a sweep writes results.nc at its end (larger ones: the Zarr store, ``balloonjax export``)."""
-    return ds.nbytes <= NETCDF_MAX_BYTES
+    """Whether a sweep writes results.nc at its end: always when its results are in memory (a one-process
+    sweep); from a Zarr store (lazy histories) up to NETCDF_MAX_BYTES (larger: ``balloonjax export``)."""
+    lazy = any(v.chunks is not None for v in ds.variables.values())
+    return not lazy or ds.nbytes <= NETCDF_MAX_BYTES
 
 
 def write_netcdf(ds: xr.Dataset, path: Path) -> Path:

@@ -63,10 +63,18 @@ class _Store:
         self.warn = warn
         self._lock = self.dir / "lock"
         self._acquire(out_dir)
+        try:
+            self._start(spec, overwrite)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, spec: SweepSpec, overwrite: bool) -> None:
+        out_dir = self.out_dir
         identity = {
             "format": self.FORMAT,
             "config_hash": spec.config_hash(),
-            "chunk_size": size,
+            "chunk_size": self.size,
             "n_scenarios": spec.n_scenarios,
             "n_chunks": self.n_chunks,
         }
@@ -224,6 +232,7 @@ class ZarrChunks:
     done_dir: str
     size: int  # scenarios per chunk: chunk i holds rows [i * size, (i + 1) * size)
     keys: tuple[str, ...]  # the chunk arrays (sweep.flat_shapes)
+    config_hash: str  # the sweep: a record or a store of another one (a stale task after --overwrite) is not it
 
     def record_path(self, i: int) -> Path:
         return Path(self.done_dir) / f"chunk_{i:05d}.json"
@@ -234,17 +243,29 @@ class ZarrChunks:
             rec = json.loads(self.record_path(i).read_text())
         except (OSError, ValueError):
             return None
-        return rec if isinstance(rec, dict) and isinstance(rec.get("sha256"), str) else None
+        if not (isinstance(rec, dict) and isinstance(rec.get("sha256"), str)):
+            return None
+        return rec if (rec.get("config_hash"), rec.get("chunk_size")) == (self.config_hash, self.size) else None
 
-    def write(self, i: int, arrays: dict[str, np.ndarray]) -> dict:
+    def write(self, i: int, arrays: dict[str, np.ndarray]) -> dict | None:
+        """Write chunk ``i`` and its record; None (nothing written) when the store now holds another sweep."""
         import zarr
 
         group = zarr.open_group(self.path, mode="r+")
+        if group.attrs.get("config_hash") != self.config_hash:
+            return None
         lo = i * self.size
         hi = lo + len(next(iter(arrays.values())))
         for k in self.keys:
             group[_zarr_name(k)][lo:hi] = arrays[k]
-        rec = {"sha256": _digest(arrays), "rows": [lo, hi], "host": socket.gethostname(), "pid": os.getpid()}
+        rec = {
+            "sha256": _digest(arrays),
+            "config_hash": self.config_hash,
+            "chunk_size": self.size,
+            "rows": [lo, hi],
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+        }
         atomic_write_text(self.record_path(i), json.dumps(rec) + "\n")
         return rec
 
@@ -289,7 +310,9 @@ class ZarrStore(_Store):
         shutil.rmtree(self.dir / "done", ignore_errors=True)
 
     def _open(self, spec: SweepSpec, fresh: bool) -> None:
-        self._chunks = ZarrChunks(str(self.path), str(self.dir / "done"), self.size, tuple(flat_shapes(spec)))
+        self._chunks = ZarrChunks(
+            str(self.path), str(self.dir / "done"), self.size, tuple(flat_shapes(spec)), spec.config_hash()
+        )
         if fresh or not (self.path / "zarr.json").exists():
             shutil.rmtree(self.dir / "done", ignore_errors=True)
             _create_zarr(self.path, spec, self.size)
@@ -301,11 +324,20 @@ class ZarrStore(_Store):
                 self.sums[f"{i:05d}"] = rec["sha256"]
 
     def done(self, i: int) -> bool:
-        """True when chunk ``i`` has its completion record (written after its rows)."""
+        """True when chunk ``i`` has its completion record (written after its rows) and its rows match
+        the record's checksum; a damaged chunk (rows rewritten or cut after the record) is recomputed
+        with a warning."""
         rec = self._chunks.record(i)
-        if rec is not None and self.sums.get(f"{i:05d}") != rec["sha256"]:
+        if rec is None:
+            return False
+        if _digest(self._chunks.read(i, self.n_scenarios)) != rec["sha256"]:
+            self.warn(f"chunk {i} in {self.path} is damaged (its checksum does not match): recomputing it")
+            self._chunks.record_path(i).unlink(missing_ok=True)
+            self.sums.pop(f"{i:05d}", None)
+            return False
+        if self.sums.get(f"{i:05d}") != rec["sha256"]:
             self.note(i, rec)
-        return rec is not None
+        return True
 
     def note(self, i: int, rec: dict) -> None:
         """Enter a finished chunk's record in the manifest (the client is its only writer)."""
@@ -313,14 +345,14 @@ class ZarrStore(_Store):
         self._write_manifest()
 
     def save(self, i: int, arrays: dict[str, np.ndarray]) -> None:
-        self.note(i, self._chunks.write(i, arrays))
+        rec = self._chunks.write(i, arrays)
+        if rec is None:
+            raise OutputError(f"{self.path}: now holds another sweep (replaced while this one ran)")
+        self.note(i, rec)
 
     def load(self, i: int) -> dict[str, np.ndarray]:
-        """Chunk ``i``'s arrays, checked against its record (a damaged chunk raises OutputError)."""
-        arrays = self._chunks.read(i, self.n_scenarios)
-        if _digest(arrays) != self.sums.get(f"{i:05d}"):
-            raise OutputError(f"chunk {i} in {self.path} does not match its checksum: rerun with --overwrite")
-        return arrays
+        """Chunk ``i``'s arrays (checked by :meth:`done`)."""
+        return self._chunks.read(i, self.n_scenarios)
 
     def flat(self) -> dict[str, object]:
         """Every chunk array over all scenarios: metrics and cable shapes in memory (one read per Zarr
@@ -334,6 +366,17 @@ class ZarrStore(_Store):
             arr = group[_zarr_name(k)]
             out[k] = da.from_zarr(arr) if k.startswith("h_") else np.asarray(arr[...])
         return out
+
+
+def stored_chunk_size(out_dir: Path, spec: SweepSpec) -> int | None:
+    """The chunk size of this sweep's store in ``out_dir`` (a resume keeps it whatever the workers now are),
+    or None when there is none."""
+    try:
+        m = json.loads((Path(out_dir) / "chunks" / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return None
+    same = m.get("config_hash") == spec.config_hash() and m.get("n_scenarios") == spec.n_scenarios
+    return m.get("chunk_size") if same and isinstance(m.get("chunk_size"), int) else None
 
 
 def open_zarr(path: Path):
