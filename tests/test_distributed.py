@@ -46,6 +46,7 @@ def _assert_same(ds, ref, rtol=1e-12):
 # -- the store, in one process ---------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_zarr_store_resumes_skips_recorded_chunks_and_recomputes_a_half_written_one(tmp_path, cfg, reference):
     spec, out = cfg.sweep, tmp_path / "o"
     with ZarrStore(out, spec, CHUNK) as store:
@@ -198,6 +199,30 @@ def test_two_worker_sweep_equals_the_single_process_sweep(tmp_path, cfg, referen
     assert len({t["pid"] for t in tasks}) == 2  # both workers computed
     assert sum(t["compile_s"] > 0 for t in tasks) <= 2  # each worker compiled once, then reused its runner
     np.testing.assert_array_equal(ds["risk_class"].values, reference["risk_class"].values)
+    _assert_same(api.stored_sweep(cfg, tmp_path / "o"), reference)  # what `balloonjax export` writes
+
+
+@pytest.mark.slow
+def test_the_sweep_command_on_two_local_workers_writes_the_report_and_export_the_netcdf(tmp_path):
+    from balloonjax.io import results
+
+    toml = _sweep_file(tmp_path, "[integration]\ndt_s = 0.02\nduration_s = 30.0\noutput_dt_s = 0.5\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--workers", "2", "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "2 Dask worker(s)" in r.stdout
+    out = tmp_path / "out"
+    for name in ("results.nc", "summary.md", "risk_table.csv", "histories.png", "results.zarr"):
+        assert (out / name).exists(), name
+    first = results.open_results(out / "results.nc")
+    (out / "results.nc").unlink()
+    assert cli.main(["export", str(toml)]) == 0
+    again = results.open_results(out / "results.nc")
+    _assert_same(again, first, rtol=0.0)
 
 
 @pytest.mark.slow
