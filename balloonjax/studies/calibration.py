@@ -174,7 +174,7 @@ class Problem:
         return replace_paths(self.base, {f.path: values[i] for i, f in enumerate(self.cfg.free)})
 
     def predictions(self, values):
-        """Each target's model value (T,) and each steady wind's solve residual (W,) (the runs of the peak
+        """Each target's model value (T,) and each steady solve's residual (winds, then mode keys) (the runs of the peak
         targets: a non-finite peak shows as a non-finite prediction)."""
         p = self.params(values)
         parts, resid = [], jnp.zeros((0,))
@@ -189,7 +189,9 @@ class Problem:
         if self.runs:
             parts.append(self._peaks(p).ravel())
         if self.modes:
-            parts.append(self._mode_values(p).ravel())
+            values, mode_resid = self._mode_values(p)
+            parts.append(values.ravel())
+            resid = jnp.concatenate([resid, mode_resid])
         flat = jnp.concatenate(parts)
         num = flat[self._num]
         den = jnp.where(self._den >= 0, flat[np.maximum(self._den, 0)], 1.0)
@@ -216,14 +218,16 @@ class Problem:
     def _mode_values(self, p: Params):
         """MODES of each mode key (keys, 2): the eigenvalue of the RHS Jacobian at the steady state
         nearest the key's nominal one (its index is piecewise constant; the derivative goes through
-        the eigenvalue, the Jacobian and the steady solve)."""
-        out = []
+        the eigenvalue, the Jacobian and the steady solve), and each steady solve's residual (keys,)."""
+        out, resid = [], []
         for (speed, vertical, _), lam0 in zip(self.modes, self.mode_eigenvalues, strict=True):
             q = replace_paths(p, {"wind.speed_m_s": speed, "wind.vertical_m_s": vertical})
-            lam = jnp.linalg.eigvals(stability.steady_rhs_jacobian(q))
+            a, r = stability.steady_rhs_jacobian(q)
+            lam = jnp.linalg.eigvals(a)
+            resid.append(r)
             one = lam[jnp.argmin(jnp.abs(lam - lam0))]
             out.append(jnp.stack([2.0 * jnp.pi / jnp.abs(jnp.imag(one)), -jnp.real(one) / jnp.abs(one)]))
-        return jnp.stack(out)
+        return jnp.stack(out), jnp.stack(resid)
 
     def residuals(self, values, observed=None):
         """Normalised residuals: (model - observed) / sd per target (observed: the targets' values unless

@@ -66,12 +66,13 @@ def _flat(p: Params, y: dynamics.State):
     return x, unravel, f
 
 
-def steady_rhs_jacobian(p: Params) -> Array:
-    """The RHS Jacobian (N, N) at p's steady state, differentiable in p: the steady solve's implicit
-    adjoint carries the state's change (:func:`linearise` takes its parameter derivatives explicitly)."""
-    y, _ = equilibrium.steady_state(p)
+def steady_rhs_jacobian(p: Params) -> tuple[Array, Array]:
+    """The RHS Jacobian (N, N) at p's steady state and the solve's relative residual, differentiable
+    in p: the steady solve's implicit adjoint carries the state's change (:func:`linearise` takes its
+    parameter derivatives explicitly)."""
+    y, resid = equilibrium.steady_state(p)
     x, _, f = _flat(p, y)
-    return jax.jacfwd(f)(x, p)
+    return jax.jacfwd(f)(x, p), resid
 
 
 def state_layout(p: Params) -> dict[str, np.ndarray]:
