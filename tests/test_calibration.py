@@ -186,3 +186,188 @@ def test_a_mode_target_is_recovered_and_its_jacobian_matches_central_differences
     )
     result = cal.fit(base, cal.CalibrationConfig(free=free, targets=targets, starts=1))
     assert result.cost_after < 1e-12 and np.all(np.abs(result.values - truth) < 1e-3 * result.std_error)
+
+
+# -- measured series (a record in history.csv's columns)
+
+
+def _record(tmp_path, params, name="record.csv", **scenario):
+    """A ``balloonjax simulate``-style history.csv of a ramp run of ``params`` (the model as the
+    instrument: an independent run's history, written and read through the CSV)."""
+    from balloonjax.io import results
+    from balloonjax.solve import simulate as sm
+
+    kw = {"wind_m_s": 8.0, "vertical_m_s": -2.0, "start_s": 2.0, "ramp_s": 6.0, "duration_s": 20.0}
+    h = sm.scenario("full", params=params, dt_s=0.01, output_dt_s=0.1, **(kw | scenario))
+    return results.write_history_csv(tmp_path / name, h), h
+
+
+def test_a_record_reads_back_what_simulate_writes_and_bad_records_say_where(tmp_path):
+    from balloonjax.io import records, results
+
+    t = np.arange(6) * 0.2 + 3.0  # a record need not start at 0: its first sample is the model's start
+    h = {k: np.linspace(1.0, 2.0, t.size) * (i + 1) for i, (k, _, _) in enumerate(records.HISTORY_COLUMNS)}
+    h["time_s"] = t
+    path = results.write_history_csv(tmp_path / "h.csv", h)
+    dt, wind, value = records.read_record(path, "pitch_rad")
+    assert dt == pytest.approx(0.2, rel=1e-12)
+    np.testing.assert_allclose(wind, np.stack([h["wind_x_m_s"], h["wind_y_m_s"]], axis=1), rtol=1e-9)
+    np.testing.assert_allclose(value, h["pitch_rad"], rtol=1e-9)  # the CSV's degrees, back in radians
+    text = path.read_text().splitlines()
+    cells = text[2].split(",")
+    cells[3] = "x"  # data row 2's pitch_deg
+    cases = {
+        "no column main_tension_N": "\n".join(line.replace("main_tension_N", "T") for line in text),
+        "data row 2, column pitch_deg": "\n".join(text[:2] + [",".join(cells)] + text[3:]),
+        "time_s must increase in even steps": "\n".join(text[:3] + text[4:]),
+        "at least 4 are needed": "\n".join(text[:3]),
+    }
+    for message, body in cases.items():
+        (tmp_path / "bad.csv").write_text(body + "\n")
+        with pytest.raises(records.RecordError, match=message) as e:
+            records.read_record(tmp_path / "bad.csv", "main_tension_n" if "main_tension" in message else "pitch_rad")
+        assert "\n" not in str(e.value)
+
+
+def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
+    from balloonjax.errors import ConfigError
+    from balloonjax.io import config, records, results
+
+    t = np.arange(8) * 0.05
+    h = {k: np.ones(t.size) for k, _, _ in records.HISTORY_COLUMNS} | {"time_s": t}
+    results.write_history_csv(tmp_path / "r.csv", h)
+
+    def load(series, dt=0.01):
+        toml = tmp_path / "c.toml"
+        toml.write_text(
+            f'[system]\npreset = "full"\nsegments = 4\n[integration]\ndt_s = {dt}\n[wind]\nspeed_m_s = [10.0]\n'
+            '[[calibration.free]]\npath = "balloon.ref_area_m2"\nbounds = [50.0, 600.0]\n'
+            "[[calibration.series]]\n" + series
+        )
+        return config.load(toml)
+
+    good = load('file = "r.csv"\nquantity = "pitch_deg"\nsd = 0.5\n')  # relative to the TOML file
+    (s,) = good.calibration.series
+    assert s.quantity == "pitch_rad" and s.sd == pytest.approx(np.deg2rad(0.5)) and s.dt_s == pytest.approx(0.05)
+    bad = {
+        'file = "r.csv"\nquantity = "tension"\nsd = 1.0\n': "calibration.series[0].quantity = 'tension'",
+        'file = "nope.csv"\nquantity = "main_tension_N"\nsd = 1.0\n': "calibration.series[0].file = 'nope.csv'",
+        'file = "r.csv"\nquantity = "main_tension_N"\nsd = 0.0\n': "calibration.series[0].sd",
+        'file = "r.csv"\nquantity = "main_tension_N"\n': "calibration.series[0].sd",
+    }
+    for body, key in bad.items():
+        with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")) as e:
+            load(body)
+        assert "\n" not in str(e.value)
+    # a record sampled every 0.05 s cannot be followed by steps of 0.02 s (the wind's cubic)
+    with pytest.raises(ConfigError, match=r"series\[0\]\.file.*whole multiple") as e:
+        load('file = "r.csv"\nquantity = "main_tension_N"\nsd = 1.0\n', dt=0.02)
+
+
+def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
+    # the report's series files from a fit result: series_0.csv is itself a record (the measured
+    # column, the model before and after), summary.md gives the rms of the normalised residuals
+    from balloonjax.io import config, records, report, results
+
+    t = np.arange(8) * 0.05
+    h = {k: np.ones(t.size) for k, _, _ in records.HISTORY_COLUMNS} | {"time_s": t, "main_tension_n": 1e4 + t}
+    results.write_history_csv(tmp_path / "r.csv", h)
+    (tmp_path / "c.toml").write_text(
+        '[system]\npreset = "full"\nsegments = 4\n[integration]\ndt_s = 0.01\n[wind]\nspeed_m_s = [10.0]\n'
+        '[[calibration.free]]\npath = "balloon.ref_area_m2"\nbounds = [50.0, 600.0]\n'
+        '[[calibration.series]]\nname = "load cell"\nfile = "r.csv"\nquantity = "main_tension_N"\nsd = 2.0\n'
+    )
+    cfg = config.load(tmp_path / "c.toml")
+    (s,) = cfg.calibration.series
+    before, after = s.value + 4.0, s.value - 2.0  # r = +2 everywhere before, -1 after
+    one = np.ones(1)
+    fit = cal.FitResult(
+        names=("balloon.ref_area_m2",), nominal=181.2 * one, values=200.0 * one, std_error=one,
+        correlation=one[:, None], before=before, after=after, cost_before=16.0, cost_after=4.0,
+        start_values=181.2 * one[:, None], start_fits=200.0 * one[:, None], start_costs=4.0 * one,
+        at_bound=np.zeros(1, bool), unidentified=[], converged=True, jacobian=np.ones((t.size, 1)),
+    )  # fmt: skip
+    report.write_calibration(cfg, fit, tmp_path / "o")
+    for name in ("series_0.csv", "series_0.png", "residuals.png", "summary.md"):
+        assert (tmp_path / "o" / name).stat().st_size > 0, name
+    dt, _, value = records.read_record(tmp_path / "o" / "series_0.csv", "main_tension_n")
+    assert dt == pytest.approx(0.05) and np.allclose(value, s.value)
+    rows = (tmp_path / "o" / "series_0.csv").read_text().splitlines()
+    assert rows[0].endswith("main_tension_N,main_tension_N_before,main_tension_N_after")
+    assert [float(x) for x in rows[1].split(",")[-2:]] == [1e4 + 4.0, 1e4 - 2.0]
+    assert "| load cell | 8 | 2 | 1 | 1 |" in (tmp_path / "o" / "summary.md").read_text()
+
+
+def test_a_tabulated_wind_passes_through_its_samples_and_is_c1():
+    import jax.numpy as jnp
+
+    from balloonjax.model import turbulence
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(12, 2))
+    field = turbulence.tabulated(x, 0.5, lead=1)
+    for k in range(12):  # sample k at (lead + k) dt
+        np.testing.assert_allclose(np.asarray(turbulence.at_time(field, (1 + k) * 0.5).value[0]), x[k], atol=1e-14)
+    at = [turbulence.at_time(field, t) for t in (2.0 - 1e-9, 2.0 + 1e-9)]  # across a grid time
+    np.testing.assert_allclose(*(np.asarray(c.value) for c in at), atol=1e-8)
+    np.testing.assert_allclose(*(np.asarray(c.rate) for c in at), atol=1e-7)
+    assert jnp.isfinite(turbulence.at_time(field, 100.0).value).all()  # past the end: the last value, held
+
+
+@pytest.mark.slow
+def test_a_series_reproduces_an_independent_run_of_its_record(tmp_path):
+    # the series model (steady start at the record's first wind, departures as a frozen field) against
+    # the ramp run that wrote the record: the same history, but for the cubic's rounding of the ramp's
+    # two corners. A sign slip in the wind (x points upwind) or a shifted sample time breaks it.
+    import jax
+
+    from balloonjax.io import config
+
+    base = preset("full", 5)
+    path, h = _record(tmp_path, base)
+    toml = tmp_path / "c.toml"
+    toml.write_text(
+        '[system]\npreset = "full"\nsegments = 5\n[integration]\ndt_s = 0.01\n[wind]\nspeed_m_s = [8.0]\n'
+        '[[calibration.free]]\npath = "balloon.ref_area_m2"\nbounds = [50.0, 600.0]\n'
+        f'[[calibration.series]]\nfile = "{path.name}"\nquantity = "main_tension_N"\nsd = 50.0\n'
+        f'[[calibration.series]]\nfile = "{path.name}"\nquantity = "main_node_x_downwind_m"\nsd = 0.5\n'
+    )
+    cfg = config.load(toml)
+    prob = cal.Problem(base, cfg.calibration, dt_s=0.01)
+    pred, resid = (np.asarray(a) for a in jax.jit(prob.predictions)(prob.nominal))
+    assert np.all(resid < 1e-9)
+    tension, offset = (pred[part] for part in cfg.calibration.series_slices())
+    assert tension.size == h["time_s"].size == 201
+    np.testing.assert_allclose(tension, h["main_tension_n"], atol=1e-3 * h["main_tension_n"].max())
+    np.testing.assert_allclose(offset, h["knot_x_downwind_m"], atol=1e-3 * np.ptp(h["knot_x_downwind_m"]))
+
+
+@pytest.mark.slow
+def test_a_series_fit_recovers_its_truth_and_its_jacobian_matches_central_differences():
+    # a tension record under a 1-cosine gust on 8 m/s (from the steady state at 8 m/s), made by the
+    # series model at area x 1.3 and drag x 1.2 and fitted from the nominal values: recovered to
+    # round-off; the Jacobian (forward mode through the steady start and the scan) against Richardson
+    # central differences. One compiled program gives the record, the Jacobian and the differences.
+    t = np.arange(151) * 0.1
+    gust = np.where((t > 3.0) & (t < 9.0), 0.5 * (1 - np.cos(2 * np.pi * (t - 3.0) / 6.0)), 0.0)
+    wind = np.stack([8.0 + 4.0 * gust, -1.5 * gust], axis=1)
+    base = preset("full", 5)
+    free = (cal.Free("balloon.ref_area_m2", 50.0, 600.0), cal.Free("aero.cd_scale", 0.3, 3.0))
+
+    def config(value):
+        series = (cal.Series("tension", "main_tension_n", 0.1, wind, value, 20.0),)
+        return cal.CalibrationConfig(free=free, targets=(), series=series, starts=1)
+
+    prob = cal.Problem(base, config(np.zeros(t.size)), dt_s=0.01)
+    truth = np.array([181.19291 * 1.3, 1.2])
+    record = prob.evaluate(truth)[0]
+    assert np.ptp(record) > 1e3  # the gust moves the tension by kilonewtons
+    at = np.array([250.0, 1.1])
+    jac = prob.evaluate(at)[3]
+    for k in range(at.size):
+        fd = richardson_column(lambda v: prob.evaluate(v)[0] / 20.0, at, k)
+        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-5, atol=1e-6 * np.max(np.abs(fd)))
+    result = cal.fit(base, config(record), dt_s=0.01)
+    assert result.converged and result.cost_after < 1e-12, result.cost_after
+    assert np.all(np.abs(result.values - truth) < 1e-3 * result.std_error), (result.values, result.std_error)
+    assert np.all(result.std_error < 0.05 * truth)  # a 15 s record pins both to a few per cent at sd 20 N

@@ -79,6 +79,7 @@ ramp_s = 5.0
     assert "Safe envelope" in (out / "summary.md").read_text()
 
 
+@pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
 def test_simulate_cli_writes_csv_and_png(tmp_path):
     out = tmp_path / "sim"
     r = subprocess.run(
@@ -151,6 +152,7 @@ max_offset_m = 40.0
 )
 
 
+@pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
 def test_design_sweep_command_in_process(tmp_path, capsys):
     toml = tmp_path / "design.toml"
     toml.write_text(DESIGN_TOML)
@@ -190,6 +192,7 @@ smooth = true
 """
 
 
+@pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
 def test_sensitivity_command_writes_table_netcdf_and_plots(tmp_path, capsys):
     toml = tmp_path / "sens.toml"
     toml.write_text(SENS_TOML)
@@ -293,6 +296,7 @@ max_offset_m = 40.0
 )
 
 
+@pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
 def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys):
     toml = tmp_path / "turb.toml"
     toml.write_text(TURBULENT_TOML)

@@ -4,7 +4,7 @@ inside a function (except the CLI's deferred command imports), and every module 
 Layers, bottom to top (docs/architecture in the README): errors / tree / constants / kernels ->
 params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
 simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability} -> calibration ->
-{files, plots} ->
+{files, plots, records} ->
 {config, store, results} -> {report, cluster} -> api -> cli. An import must go to a strictly lower rank, so a
 cycle is impossible.
 """
@@ -43,6 +43,7 @@ RANK = {
     "studies.validation": 10,
     "io.files": 13,
     "io.plots": 13,
+    "io.records": 13,
     "io.config": 14,
     "io.store": 14,
     "io.programs": 14,

@@ -144,6 +144,7 @@ def test_a_short_cable_pushed_through_the_ground_is_a_contact(short):
     assert int(ds["risk_class"].sel(speed_m_s=0.0, vertical_m_s=-14.0).squeeze()) == risk.UNSAFE
 
 
+@pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
 def test_a_compressed_cable_is_slack_and_snaps_taut(short):
     cfg, ds = short
     spec = cfg.sweep

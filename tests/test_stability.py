@@ -60,6 +60,7 @@ def test_windless_swing_period_matches_the_release_simulation(linearise, case):
     assert period == pytest.approx(estimate, rel=0.2)
 
 
+@pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
 def test_stability_command_writes_modes_and_flags_windless_modes_neutral(tmp_path, capsys):
     # the command end to end on the scaled system at 0 and 2 m/s. |V|V drag has zero slope at V = 0:
     # windless, the swing modes are undamped in the linear model (only the cable's structural damping

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from balloonjax.errors import ConfigError, SimulationError
+from balloonjax.io.records import RecordError, read_record, record_columns
 from balloonjax.model import cable as C
 from balloonjax.model import params as P
 from balloonjax.model import turbulence
@@ -25,7 +26,7 @@ from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
 from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
-from balloonjax.studies.calibration import MODES, PEAKS, QUANTITIES, CalibrationConfig, Free, Target
+from balloonjax.studies.calibration import MODES, PEAKS, QUANTITIES, SERIES, CalibrationConfig, Free, Series, Target
 from balloonjax.studies.risk import RiskLimits
 from balloonjax.studies.sensitivity import SENS_PARAMS, SensitivityConfig, path_of
 from balloonjax.studies.stability import SHARES, StabilityConfig
@@ -101,7 +102,7 @@ _SECTIONS = {
     "run": {"chunk_size", "memory_budget_mb"},
     "sensitivity": {"params", "tornado_speeds_m_s", "smooth"},
     "stability": {f.name for f in dataclasses.fields(StabilityConfig)},
-    "calibration": {"free", "target", "starts", "seed", "max_steps"},
+    "calibration": {"free", "target", "series", "starts", "seed", "max_steps"},
 }
 _REQUIRED = {"system": {"preset"}}
 
@@ -614,7 +615,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     budget = _number(src, "run.memory_budget_mb", rn.get("memory_budget_mb", 2048.0), minimum=1.0)
     sens = _sensitivity(src, data["sensitivity"], axes) if "sensitivity" in data else None
     stab = _stability(src, data["stability"], axes, p) if "stability" in data else None
-    calib = _calibration(src, data["calibration"], p) if "calibration" in data else None
+    calib = _calibration(src, data["calibration"], p, sim, base_dir) if "calibration" in data else None
     dist = None
     if "distributed" in data:
         try:
@@ -685,6 +686,7 @@ def _sensitivity(src: _Src, t: dict, axes: tuple[Axis, ...]) -> SensitivityConfi
 CALIBRATION_SECTIONS = ("balloon", "cable", "aero")  # what a free parameter may be (the targets set the wind)
 _FREE_KEYS = {"path", "bounds", "prior"}
 _TARGET_KEYS = {"name", "quantity", "wind", "over", "value", "sd", "start_s", "ramp_s", "duration_s", "mode"}
+_SERIES_KEYS = {"name", "file", "quantity", "sd"}
 _RUN_KEYS = ("start_s", "ramp_s", "duration_s")  # a peak target's run (the steady ones have none)
 
 
@@ -699,14 +701,18 @@ def _wind_pair(src: _Src, key: str, v: Any) -> tuple[float, float]:
     return (speed, vertical)
 
 
-def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
-    """[calibration] with [[calibration.free]] (path, bounds, prior) and [[calibration.target]]
-    (name, quantity, wind, over, value, sd) tables (docs/model.md §18)."""
-    free_t, target_t = t.get("free", []), t.get("target", [])
+def _calibration(src: _Src, t: dict, p: P.Params, sim: SimConfig, base_dir: Path | None) -> CalibrationConfig:
+    """[calibration] with [[calibration.free]] (path, bounds, prior), [[calibration.target]] (name,
+    quantity, wind, over, value, sd) and [[calibration.series]] (name, file, quantity, sd) tables
+    (docs/model.md §18)."""
+    free_t, target_t, series_t = t.get("free", []), t.get("target", []), t.get("series", [])
     if not isinstance(free_t, list) or not free_t or not all(isinstance(f, dict) for f in free_t):
         src.fail("calibration.free", free_t, "must be one or more [[calibration.free]] tables (path, bounds)")
-    if not isinstance(target_t, list) or not target_t or not all(isinstance(x, dict) for x in target_t):
-        src.fail("calibration.target", target_t, "must be one or more [[calibration.target]] tables")
+    for name, tables in (("target", target_t), ("series", series_t)):
+        if not isinstance(tables, list) or not all(isinstance(x, dict) for x in tables):
+            src.fail(f"calibration.{name}", tables, f"must be [[calibration.{name}]] tables")
+    if not target_t and not series_t:
+        src.fail("calibration.target", target_t, "must be one or more [[calibration.target]] (or .series) tables")
     free, seen = [], set()
     for i, f in enumerate(free_t):
         key = f"calibration.free[{i}]"
@@ -787,10 +793,45 @@ def _calibration(src: _Src, t: dict, p: P.Params) -> CalibrationConfig:
     return CalibrationConfig(
         free=tuple(free),
         targets=tuple(targets),
+        series=tuple(_series(src, f"calibration.series[{i}]", x, sim, base_dir) for i, x in enumerate(series_t)),
         starts=_integer(src, "calibration.starts", t.get("starts", 4), 1),
         seed=_integer(src, "calibration.seed", t.get("seed", 0), 0),
         max_steps=_integer(src, "calibration.max_steps", t.get("max_steps", 64), 1),
     )
+
+
+def _series(src: _Src, key: str, x: dict, sim: SimConfig, base_dir: Path | None) -> Series:
+    """One [[calibration.series]]: a measured record (a CSV in history.csv's columns, relative to the
+    file), the column it fits and that column's per-sample standard deviation."""
+    _check_keys(src, x, _SERIES_KEYS, key + ".")
+    for need in ("file", "quantity", "sd"):
+        if need not in x:
+            src.fail(f"{key}.{need}", None, "missing")
+    columns = record_columns(SERIES)
+    q = x["quantity"]
+    if q not in columns:
+        close = difflib.get_close_matches(str(q), columns, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        src.fail(f"{key}.quantity", q, f"must be a history.csv column: one of {', '.join(columns)}{hint}")
+    if not isinstance(x["file"], str) or not x["file"]:
+        src.fail(f"{key}.file", x["file"], "must be the path of a CSV record")
+    path = Path(x["file"])
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    quantity, scale = columns[q]
+    try:
+        dt, wind, value = read_record(path, quantity)
+    except RecordError as e:
+        src.fail(f"{key}.file", x["file"], str(e))
+    sd = _number(src, f"{key}.sd", x["sd"], minimum=0.0, strict=True) / scale
+    name = x.get("name", path.stem)
+    if not isinstance(name, str):
+        src.fail(f"{key}.name", name, "must be a string")
+    series = Series(name=name, quantity=quantity, dt_s=dt, wind=wind, value=value, sd=sd)
+    problem = series.problem(sim.dt_s)
+    if problem:
+        src.fail(f"{key}.file", x["file"], f"its sample spacing {dt:g} s {problem}")
+    return series
 
 
 def default_sensitivity(cfg: SweepConfig) -> SensitivityConfig:

@@ -87,6 +87,37 @@ def time_histories(
     return _save(fig, path)
 
 
+def record_fit(
+    time_s: np.ndarray,
+    wind_m_s: np.ndarray,
+    measured: np.ndarray,
+    model: Mapping[str, np.ndarray],
+    path: Path,
+    *,
+    ylabel: str,
+    title: str = "",
+) -> Path:
+    """A measured record against the model's histories ({label: values}, e.g. before / after a fit),
+    with the record's wind (n, 2: downwind, up) in the panel below."""
+    fig, (top, bottom) = _subplots(2, 1, figsize=(8, 6), sharex=True, height_ratios=(2, 1))
+    top.plot(time_s, measured, ".", ms=3, color="0.3", label="measured")
+    for label, values in model.items():
+        top.plot(time_s, values, lw=1.2, label=label)
+    top.set_ylabel(ylabel)
+    bottom.plot(time_s, wind_m_s[:, 0], lw=1.0, label="downwind")
+    bottom.plot(time_s, wind_m_s[:, 1], lw=1.0, label="up")
+    bottom.set_ylabel("wind [m/s]")
+    bottom.set_xlabel("time [s]")
+    bottom.legend(fontsize=8, loc="best")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+        _plain_ticks(ax)
+    _legend_below(fig, top, 1 + len(model))
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
 def heatmap(
     values: np.ndarray,
     x: np.ndarray,

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from balloonjax.io import plots, results
+from balloonjax.io import plots, records, results
 from balloonjax.io.config import SweepConfig
 from balloonjax.io.files import atomic_write_text, ensure_dir
 from balloonjax.solve.simulate import Status
@@ -590,7 +590,7 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
     lines = [
         f"# Calibration: {cfg.source}",
         "",
-        f"{len(c.free)} free parameters, {len(c.targets)} targets, {c.starts} starts (Levenberg-Marquardt; "
+        f"{len(c.free)} free parameters, {len(c.targets)} targets, {len(c.series)} series, {c.starts} starts (Levenberg-Marquardt; "
         f"costs {', '.join(f'{x:.4g}' for x in result.start_costs)}). Cost ½Σr² {result.cost_before:.4g} -> "
         f"{result.cost_after:.4g} (r = (model - value) / sd). A fit, not a validation (docs/model.md §18).",
         "",
@@ -611,6 +611,14 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
         lines.append(
             f"| {t.name} | {t.value:.6g} ± {t.sd:.3g} | {result.before[k]:.6g} | {result.after[k]:.6g} | {r:+.2f} |"
         )
+    if c.series:
+        lines += ["", "| series | samples | rms r before | rms r after | max abs r after |", "|---|---|---|---|---|"]
+        for s, part in zip(c.series, c.series_slices(), strict=True):
+            before, after = ((x[part] - s.value) / s.sd for x in (result.before, result.after))
+            lines.append(
+                f"| {s.name} | {s.value.size} | {np.sqrt(np.mean(before**2)):.3g} | "
+                f"{np.sqrt(np.mean(after**2)):.3g} | {np.max(np.abs(after)):.3g} |"
+            )
     best = np.isfinite(result.start_costs) & (result.start_costs <= result.cost_after * (1 + 1e-6) + 1e-12)
     spread = np.ptp(result.start_fits[best], axis=0) > 1e-3 * np.maximum(np.abs(result.values), 1e-12)
     others = int(np.sum(~best))
@@ -636,9 +644,33 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
     return "\n".join(lines) + "\n"
 
 
+def _series_files(s: calibration.Series, before: np.ndarray, after: np.ndarray, stem: Path, source: str) -> list[Path]:
+    """series_<k>.csv and .png of one record: time, wind, the record and the model before and after
+    the fit, in the record's columns (history.csv's)."""
+    column, scale = next((col, sc) for col, (k, sc) in records.record_columns((s.quantity,)).items())
+    t = np.arange(s.value.size) * s.dt_s
+    time_wind = list(records.record_columns(("time_s", *records.RECORD_WIND)))  # a record itself
+    header = time_wind + [column, f"{column}_before", f"{column}_after"]
+    cols = (t, s.wind[:, 0], s.wind[:, 1], s.value * scale, before * scale, after * scale)
+    rows = ([f"{v:.10g}" for v in row] for row in zip(*cols, strict=True))
+    return [
+        atomic_write_text(stem.with_suffix(".csv"), results._csv(header, rows)),
+        plots.record_fit(
+            t,
+            s.wind,
+            s.value * scale,
+            {"model before": before * scale, "model after": after * scale},
+            stem.with_suffix(".png"),
+            ylabel=column,
+            title=f"{source}: {s.name} (sd {s.sd * scale:.3g})",
+        ),
+    ]
+
+
 def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path) -> list[Path]:
     """calibration.json, residuals.csv, fitted.toml (a [system] every command accepts), summary.md and
-    residuals.png (normalised residual of each target before and after)."""
+    residuals.png (normalised residual of each target before and after, each series' rms); per series
+    series_<k>.csv (record, model before and after, in the record's columns) and series_<k>.png."""
     import tomllib
 
     out = ensure_dir(out)
@@ -673,14 +705,21 @@ def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path
         ),
         atomic_write_text(out / "summary.md", calibration_markdown(cfg, result)),
     ]
+    names = [t.name for t in c.targets] + [f"{s.name} (rms)" for s in c.series]
     sd = np.array([t.sd for t in c.targets])
     value = np.array([t.value for t in c.targets])
+    bars = {}
+    for label, pred in (("before", result.before), ("after", result.after)):
+        r = list((pred[: len(c.targets)] - value) / sd) + [
+            float(np.sqrt(np.mean(((pred[part] - s.value) / s.sd) ** 2)))
+            for s, part in zip(c.series, c.series_slices(), strict=True)
+        ]
+        bars[label] = dict(zip(names, r, strict=True))
+    for k, (s, part) in enumerate(zip(c.series, c.series_slices(), strict=True)):
+        paths += _series_files(s, result.before[part], result.after[part], out / f"series_{k}", cfg.source)
     paths.append(
         plots.tornado(
-            {
-                "before": dict(zip([t.name for t in c.targets], ((result.before - value) / sd).tolist(), strict=True)),
-                "after": dict(zip([t.name for t in c.targets], ((result.after - value) / sd).tolist(), strict=True)),
-            },
+            bars,
             out / "residuals.png",
             xlabel="(model - value) / sd",
             title=f"{cfg.source}: targets before and after the fit",

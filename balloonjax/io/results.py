@@ -14,24 +14,10 @@ import numpy as np
 import xarray as xr
 
 from balloonjax.io.files import atomic_write_text
+from balloonjax.io.records import HISTORY_COLUMNS
 from balloonjax.solve.simulate import SUMMARY_FIELDS, Status
 from balloonjax.studies import risk, sensitivity
 from balloonjax.studies.stability import SHARES
-
-# (history key, CSV column with unit, scale)
-HISTORY_COLUMNS = (
-    ("time_s", "time_s", 1.0),
-    ("main_tension_n", "main_tension_N", 1.0),
-    ("anchor_tension_n", "anchor_tension_N", 1.0),
-    ("pitch_rad", "pitch_deg", 180.0 / np.pi),
-    ("rate_rad_s", "pitch_rate_deg_s", 180.0 / np.pi),
-    ("knot_x_downwind_m", "main_node_x_downwind_m", 1.0),
-    ("knot_y_m", "main_node_y_m", 1.0),
-    ("wind_x_m_s", "wind_x_downwind_m_s", 1.0),
-    ("wind_y_m_s", "wind_y_up_m_s", 1.0),
-    ("beta_rad", "beta_deg", 180.0 / np.pi),
-    ("pivot", "pivot_index", 1.0),
-)
 
 
 def _csv(header, rows) -> str:

@@ -197,6 +197,15 @@ def synthesize(w, duration_s: float) -> Field:
     return Field(values=jnp.stack(series, axis=-1), top_m=jnp.asarray(w.turbulence_top_m), dt_s=dt)
 
 
+def tabulated(series_m_s, dt_s: float, lead: int = 0) -> Field:
+    """A frozen field (the same at every height) from samples (n, 2) of (u' downwind, w' up) [m/s] at
+    times (lead + k) dt_s, k = 0..n-1 (a measured record's departures from its mean wind): the grid's
+    samples before the first and the two after the last repeat the end values (the cubic's stencil)."""
+    x = jnp.asarray(series_m_s, dtype=jnp.float64)
+    padded = jnp.concatenate([jnp.repeat(x[:1], lead + 1, axis=0), x, x[-1:], x[-1:]])
+    return Field(values=padded[:, None, :], top_m=jnp.asarray(1.0), dt_s=float(dt_s))
+
+
 @pytree
 class Column:
     """A field at one time: (u', w') and their time derivatives at each grid height, (n_h, 2) each."""
@@ -254,7 +263,13 @@ def step_problem(w, dt_s: float) -> str | None:
     then lies within one cubic of the C1 interpolant, smooth inside, and its half steps too)."""
     if w.turbulence == "none":
         return None
-    k = w.turbulence_dt_s / dt_s
+    return grid_step_problem(w.turbulence_dt_s, dt_s)
+
+
+def grid_step_problem(grid_dt_s: float, dt_s: float) -> str | None:
+    """Why RK4 steps of dt_s would lose their order on a C1 cubic sampled every grid_dt_s (a "must be
+    ..." phrase), or None (the rule of :func:`step_problem`, for any tabulated series)."""
+    k = grid_dt_s / dt_s
     if k < 2 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
         return (
             f"must be a whole multiple (>= 2) of dt_s = {dt_s:g} s: each RK4 step must lie within one piece "

@@ -2,7 +2,8 @@
 
 Each target is a steady-state quantity of one steady wind, or a peak of a ramp run from the windless
 start (RK4 in lax.scan, differentiated in forward mode), or the ratio of either to the same quantity
-in a second wind, with a value and a standard deviation. Free parameters are field paths with bounds,
+in a second wind, with a value and a standard deviation; or a measured history (a series: samples
+of a quantity under a measured wind, from its steady start). Free parameters are field paths with bounds,
 fitted in the unconstrained coordinate theta (p = lo + (hi - lo) sigmoid(theta)), optionally with
 Gaussian priors (one more residual each). The solver is optimistix's Levenberg-Marquardt; the
 Jacobian goes through the steady-state Newton solve by the implicit function theorem (optimistix's
@@ -22,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from balloonjax.errors import SimulationError
+from balloonjax.model import turbulence
 from balloonjax.model.params import Params, _parse_path, get_path, replace_paths
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
@@ -44,6 +46,8 @@ PEAKS = {
 }
 # quantities of one mode of the linearised system at a steady wind (docs/model.md §17), named by its label
 MODES = ("mode_period_s", "mode_damping_ratio")
+# quantities of a measured history (a series target), as simulate.run names its history
+SERIES = ("main_tension_n", "anchor_tension_n", "knot_x_downwind_m", "knot_y_m", "pitch_rad")
 IDENTIFIABLE_RCOND = 1e-6  # singular value of the normalised Jacobian below this x the largest: not separable
 AT_BOUND = 1e-3  # a fitted value within this fraction of its range from a bound is "at the bound"
 
@@ -93,15 +97,45 @@ class Target:
         return [w + tail for w in (self.wind, self.over) if w is not None]
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class Series:
+    """A measured history: samples ``value`` (n,) of ``quantity`` (SERIES) at times k dt_s under the
+    measured wind (n, 2) (downwind horizontal, up) [m/s] at the same times, each sample with standard
+    deviation ``sd``. The model starts from the steady state of the first sample's wind; the wind's
+    departures from it act at every height (a frozen column, C1 in time, docs/model.md §18)."""
+
+    name: str
+    quantity: str
+    dt_s: float
+    wind: np.ndarray
+    value: np.ndarray
+    sd: float
+
+    @property
+    def duration_s(self) -> float:
+        return (self.value.shape[0] - 1) * self.dt_s
+
+    def problem(self, dt_s: float) -> str | None:
+        """Why RK4 steps of dt_s cannot follow this record's wind (its sample spacing), or None."""
+        return turbulence.grid_step_problem(self.dt_s, dt_s)
+
+
 @dataclasses.dataclass(frozen=True)
 class CalibrationConfig:
-    """[calibration]: free parameters, targets, number of starts (nominal + Latin hypercube), seed."""
+    """[calibration]: free parameters, targets, measured series, number of starts (nominal + Latin
+    hypercube), seed."""
 
     free: tuple[Free, ...]
     targets: tuple[Target, ...]
     starts: int = 4
     seed: int = 0
     max_steps: int = 64
+    series: tuple[Series, ...] = ()
+
+    def series_slices(self) -> list[slice]:
+        """Where each series' samples lie in the residual vector (after the targets')."""
+        ends = len(self.targets) + np.cumsum([x.value.shape[0] for x in self.series], dtype=int)
+        return [slice(int(e) - x.value.shape[0], int(e)) for e, x in zip(ends, self.series, strict=True)]
 
 
 def winds(cfg: CalibrationConfig) -> list[tuple[float, float]]:
@@ -152,8 +186,13 @@ class Problem:
         keys = [t.runs() for t in cfg.targets]
         self._num = np.array([index(k[0], t) for k, t in zip(keys, cfg.targets, strict=True)], dtype=int)
         self._den = np.array([index(k[1], t) if len(k) > 1 else -1 for k, t in zip(keys, cfg.targets, strict=True)])
-        self.value = np.array([t.value for t in cfg.targets])
-        self.sd = np.array([t.sd for t in cfg.targets])
+        for s in cfg.series:
+            problem = s.problem(dt_s)
+            if problem:
+                raise SimulationError(f"series {s.name!r}: its sample spacing {s.dt_s:g} s {problem}")
+        # residuals: the targets', then every series' samples
+        self.value = np.concatenate([[t.value for t in cfg.targets]] + [s.value for s in cfg.series])
+        self.sd = np.concatenate([[t.sd for t in cfg.targets]] + [np.full(s.value.shape, s.sd) for s in cfg.series])
         priors = [(i, f.prior) for i, f in enumerate(cfg.free) if f.prior is not None]
         self._prior_index = np.array([i for i, _ in priors], dtype=int)
         self._prior_mean = np.array([m for _, (m, _) in priors])
@@ -174,8 +213,8 @@ class Problem:
         return replace_paths(self.base, {f.path: values[i] for i, f in enumerate(self.cfg.free)})
 
     def predictions(self, values):
-        """Each target's model value (T,) and each steady solve's residual (winds, then mode keys) (the runs of the peak
-        targets: a non-finite peak shows as a non-finite prediction)."""
+        """Each target's model value (T,) then each series' samples, and each steady solve's residual
+        (winds, mode keys, series starts) (a run that blows up shows as non-finite predictions)."""
         p = self.params(values)
         parts, resid = [], jnp.zeros((0,))
         if self.winds:
@@ -192,10 +231,40 @@ class Problem:
             values, mode_resid = self._mode_values(p)
             parts.append(values.ravel())
             resid = jnp.concatenate([resid, mode_resid])
-        flat = jnp.concatenate(parts)
-        num = flat[self._num]
-        den = jnp.where(self._den >= 0, flat[np.maximum(self._den, 0)], 1.0)
-        return num / den, resid
+        out = []
+        if self.cfg.targets:
+            flat = jnp.concatenate(parts)
+            den = jnp.where(self._den >= 0, flat[np.maximum(self._den, 0)], 1.0)
+            out.append(flat[self._num] / den)
+        for s in self.cfg.series:
+            history, r = self._series(p, s)
+            out.append(history)
+            resid = jnp.concatenate([resid, r[None]])
+        return jnp.concatenate(out), resid
+
+    def _series(self, p: Params, s: Series):
+        """The model's history of ``s.quantity`` at the record's sample times (n,), and the steady
+        start's residual: RK4 from the steady state of the first wind, the departures from it as a
+        frozen field. Differentiated in forward mode like every target (one tangent per free
+        parameter: no tape, so the scan needs no checkpoints)."""
+        first = s.wind[0]
+        # the mean wind is the first sample's, ramped in over one record step from t = 0: the record's
+        # sample k is at t = (k + 1) dt_s, after the ramp
+        ramp = {"wind.speed_m_s": first[0], "wind.vertical_m_s": first[1], "wind.start_s": 0.0, "wind.ramp_s": s.dt_s}
+        q = replace_paths(p, ramp)
+        q = q.replace(wind=dataclasses.replace(q.wind, gust="none", turbulence="none"))
+        y0, resid = equilibrium.steady_state(q)
+        cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=s.duration_s, output_dt_s=s.dt_s)
+        field = turbulence.tabulated(s.wind - first, s.dt_s, lead=1)
+        frames = sm.simulate(q, cfg, y0, t0=s.dt_s, field=field)[2]
+        history = {
+            "main_tension_n": frames.main_tension_n,
+            "anchor_tension_n": frames.anchor_tension_n,
+            "knot_x_downwind_m": -frames.knot_pos_m[:, 0],
+            "knot_y_m": frames.knot_pos_m[:, 1],
+            "pitch_rad": frames.pitch_rad,
+        }[s.quantity]
+        return history, resid
 
     def _peaks(self, p: Params):
         """PEAKS of each dynamic run (runs, 4): RK4 from the windless start, runs of one duration vmapped."""

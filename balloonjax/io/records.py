@@ -1,0 +1,81 @@
+"""Time-history CSV columns (history.csv, which ``balloonjax simulate`` writes) and the reader of
+measured records in the same columns (calibration's series targets, docs/model.md §18)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+# (history key, CSV column with unit, scale)
+HISTORY_COLUMNS = (
+    ("time_s", "time_s", 1.0),
+    ("main_tension_n", "main_tension_N", 1.0),
+    ("anchor_tension_n", "anchor_tension_N", 1.0),
+    ("pitch_rad", "pitch_deg", 180.0 / np.pi),
+    ("rate_rad_s", "pitch_rate_deg_s", 180.0 / np.pi),
+    ("knot_x_downwind_m", "main_node_x_downwind_m", 1.0),
+    ("knot_y_m", "main_node_y_m", 1.0),
+    ("wind_x_m_s", "wind_x_downwind_m_s", 1.0),
+    ("wind_y_m_s", "wind_y_up_m_s", 1.0),
+    ("beta_rad", "beta_deg", 180.0 / np.pi),
+    ("pivot", "pivot_index", 1.0),
+)
+
+
+RECORD_WIND = ("wind_x_m_s", "wind_y_m_s")  # the history keys of a record's wind columns
+RECORD_MIN_SAMPLES = 4  # the wind's cubic needs four samples
+RECORD_SPACING_RTOL = 1e-6  # sample times this close to an even grid count as evenly spaced
+
+
+class RecordError(ValueError):
+    """A record that cannot be read: the message says where (row, column) and what is allowed."""
+
+
+def record_columns(keys) -> dict[str, tuple[str, float]]:
+    """{CSV column: (history key, scale)} of history.csv's columns for the history ``keys``."""
+    return {col: (k, scale) for k, col, scale in HISTORY_COLUMNS if k in keys}
+
+
+def read_record(path: Path, key: str) -> tuple[float, np.ndarray, np.ndarray]:
+    """A measured record in history.csv's columns (a header row names them, in any order; others are
+    ignored; # comments): time_s, the wind's and the history ``key``'s column, evenly spaced in time.
+    Returns (sample spacing dt_s [s], wind (n, 2) (downwind, up) [m/s], values (n,) in the key's
+    units: a *_deg column is read back into radians). A ``balloonjax simulate`` history.csv is one."""
+    columns = {k: (col, scale) for col, (k, scale) in record_columns(("time_s", *RECORD_WIND, key)).items()}
+    need = [columns[k] for k in ("time_s", *RECORD_WIND, key)]
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(line for line in f if line.strip() and not line.lstrip().startswith("#")))
+    except OSError as e:
+        raise RecordError(f"cannot read {str(path)!r}: {e.strerror or e}") from None
+    header = [h.strip() for h in rows[0]] if rows else []
+    missing = [col for col, _ in need if col not in header]
+    if missing:
+        raise RecordError(
+            f"{path}: no column {', '.join(missing)} (header: {', '.join(header) or 'none'}; "
+            f"needed: {', '.join(col for col, _ in need)})"
+        )
+    index = [header.index(col) for col, _ in need]
+    data = np.empty((len(rows) - 1, len(need)))
+    for r, row in enumerate(rows[1:]):
+        for j, ((col, scale), i) in enumerate(zip(need, index, strict=True)):
+            cell = row[i].strip() if i < len(row) else ""
+            try:
+                data[r, j] = float(cell) / scale
+            except ValueError:
+                data[r, j] = np.nan
+            if not np.isfinite(data[r, j]):
+                raise RecordError(f"{path}: data row {r + 1}, column {col}: {cell!r} must be a finite number")
+    if data.shape[0] < RECORD_MIN_SAMPLES:
+        raise RecordError(f"{path}: {data.shape[0]} samples: at least {RECORD_MIN_SAMPLES} are needed")
+    steps = np.diff(data[:, 0])
+    dt = (data[-1, 0] - data[0, 0]) / (data.shape[0] - 1)
+    if not dt > 0 or np.any(np.abs(steps - dt) > RECORD_SPACING_RTOL * dt):
+        k = int(np.argmax(np.abs(steps - dt)))
+        raise RecordError(
+            f"{path}: time_s must increase in even steps (mean {dt:g} s; data rows {k + 1}-{k + 2}: "
+            f"{steps[k]:g} s): resample the record onto an even grid"
+        )
+    return float(dt), data[:, 1:3].copy(), data[:, 3].copy()
