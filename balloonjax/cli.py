@@ -166,8 +166,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    c = sub.add_parser("calibrate", help="fit free parameters to observed steady numbers (least squares)")
-    c.add_argument("config", type=Path, help="file with [[calibration.free]] and [[calibration.target]] tables")
+    c = sub.add_parser("calibrate", help="fit free parameters to observed numbers and records (least squares)")
+    c.add_argument(
+        "config",
+        type=Path,
+        help="file with [[calibration.free]] and [[calibration.target]] or [[calibration.series]] tables",
+    )
     c.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -474,7 +478,9 @@ def _cmd_calibrate(args) -> int:
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     c = cfg.calibration
     print(
-        f"{cfg.source}: {len(c.free)} free parameters, {len(c.targets)} targets, {c.starts} starts -> {out}", flush=True
+        f"{cfg.source}: {len(c.free)} free parameters, {len(c.targets)} targets, {len(c.series)} series, "
+        f"{c.starts} starts -> {out}",
+        flush=True,
     )
     bar = _Progress(not args.no_progress, c.starts, 1, unit="start", desc="Levenberg-Marquardt")
     result = api.run_calibration(cfg, on_start=lambda k, cost: bar(1, False))

@@ -209,8 +209,8 @@ def test_a_record_reads_back_what_simulate_writes_and_bad_records_say_where(tmp_
     h = {k: np.linspace(1.0, 2.0, t.size) * (i + 1) for i, (k, _, _) in enumerate(records.HISTORY_COLUMNS)}
     h["time_s"] = t
     path = results.write_history_csv(tmp_path / "h.csv", h)
-    dt, wind, value = records.read_record(path, "pitch_rad")
-    assert dt == pytest.approx(0.2, rel=1e-12)
+    t0, dt, wind, value = records.read_record(path, "pitch_rad")
+    assert t0 == 3.0 and dt == pytest.approx(0.2, rel=1e-12)
     np.testing.assert_allclose(wind, np.stack([h["wind_x_m_s"], h["wind_y_m_s"]], axis=1), rtol=1e-9)
     np.testing.assert_allclose(value, h["pitch_rad"], rtol=1e-9)  # the CSV's degrees, back in radians
     text = path.read_text().splitlines()
@@ -227,6 +227,12 @@ def test_a_record_reads_back_what_simulate_writes_and_bad_records_say_where(tmp_
         with pytest.raises(records.RecordError, match=message) as e:
             records.read_record(tmp_path / "bad.csv", "main_tension_n" if "main_tension" in message else "pitch_rad")
         assert "\n" not in str(e.value)
+    # a spreadsheet's byte-order mark is not part of the first column's name; a binary file is one line
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert records.read_record(tmp_path / "bom.csv", "pitch_rad")[1] == pytest.approx(0.2)
+    (tmp_path / "bin.csv").write_bytes(bytes(range(256)))
+    with pytest.raises(records.RecordError, match="not a CSV text file"):
+        records.read_record(tmp_path / "bin.csv", "pitch_rad")
 
 
 def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
@@ -236,6 +242,8 @@ def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
     t = np.arange(8) * 0.05
     h = {k: np.ones(t.size) for k, _, _ in records.HISTORY_COLUMNS} | {"time_s": t}
     results.write_history_csv(tmp_path / "r.csv", h)
+    results.write_history_csv(tmp_path / "back.csv", h | {"wind_x_m_s": -np.ones(t.size)})
+    results.write_history_csv(tmp_path / "storm.csv", h | {"wind_y_m_s": np.full(t.size, 60.0)})
 
     def load(series, dt=0.01):
         toml = tmp_path / "c.toml"
@@ -249,11 +257,17 @@ def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
     good = load('file = "r.csv"\nquantity = "pitch_deg"\nsd = 0.5\n')  # relative to the TOML file
     (s,) = good.calibration.series
     assert s.quantity == "pitch_rad" and s.sd == pytest.approx(np.deg2rad(0.5)) and s.dt_s == pytest.approx(0.05)
+    assert s.name == "r pitch_deg"  # the default name: the file and its column
     bad = {
         'file = "r.csv"\nquantity = "tension"\nsd = 1.0\n': "calibration.series[0].quantity = 'tension'",
         'file = "nope.csv"\nquantity = "main_tension_N"\nsd = 1.0\n': "calibration.series[0].file = 'nope.csv'",
         'file = "r.csv"\nquantity = "main_tension_N"\nsd = 0.0\n': "calibration.series[0].sd",
         'file = "r.csv"\nquantity = "main_tension_N"\n': "calibration.series[0].sd",
+        'file = "r.csv"\nquantity = ["main_tension_N"]\nsd = 1.0\n': "calibration.series[0].quantity",
+        'file = "back.csv"\nquantity = "main_tension_N"\nsd = 1.0\n': "calibration.series[0].file = 'back.csv'.*>= 0",
+        'file = "storm.csv"\nquantity = "main_tension_N"\nsd = 1.0\n': "calibration.series[0].file = 'storm.csv'.*60",
+        'file = "r.csv"\nquantity = "pitch_deg"\nsd = 1.0\n[[calibration.series]]\n'
+        'file = "r.csv"\nquantity = "pitch_deg"\nsd = 2.0\n': "calibration.series[1].name = 'r pitch_deg'",
     }
     for body, key in bad.items():
         with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")) as e:
@@ -269,11 +283,11 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
     # column, the model before and after), summary.md gives the rms of the normalised residuals
     from balloonjax.io import config, records, report, results
 
-    t = np.arange(8) * 0.05
+    t = 3.0 + np.arange(8) * 0.008  # a record at 2 dt, from its own t = 3 s
     h = {k: np.ones(t.size) for k, _, _ in records.HISTORY_COLUMNS} | {"time_s": t, "main_tension_n": 1e4 + t}
     results.write_history_csv(tmp_path / "r.csv", h)
     (tmp_path / "c.toml").write_text(
-        '[system]\npreset = "full"\nsegments = 4\n[integration]\ndt_s = 0.01\n[wind]\nspeed_m_s = [10.0]\n'
+        '[system]\npreset = "full"\nsegments = 4\n[integration]\ndt_s = 0.004\n[wind]\nspeed_m_s = [10.0]\n'
         '[[calibration.free]]\npath = "balloon.ref_area_m2"\nbounds = [50.0, 600.0]\n'
         '[[calibration.series]]\nname = "load cell"\nfile = "r.csv"\nquantity = "main_tension_N"\nsd = 2.0\n'
     )
@@ -290,11 +304,11 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
     report.write_calibration(cfg, fit, tmp_path / "o")
     for name in ("series_0.csv", "series_0.png", "residuals.png", "summary.md"):
         assert (tmp_path / "o" / name).stat().st_size > 0, name
-    dt, _, value = records.read_record(tmp_path / "o" / "series_0.csv", "main_tension_n")
-    assert dt == pytest.approx(0.05) and np.allclose(value, s.value)
+    t0, dt, _, value = records.read_record(tmp_path / "o" / "series_0.csv", "main_tension_n")
+    assert (t0, dt) == pytest.approx((3.0, 0.008)) and np.allclose(value, s.value)
     rows = (tmp_path / "o" / "series_0.csv").read_text().splitlines()
     assert rows[0].endswith("main_tension_N,main_tension_N_before,main_tension_N_after")
-    assert [float(x) for x in rows[1].split(",")[-2:]] == [1e4 + 4.0, 1e4 - 2.0]
+    assert [float(x) for x in rows[1].split(",")[-2:]] == [1e4 + 3.0 + 4.0, 1e4 + 3.0 - 2.0]
     assert "| load cell | 8 | 2 | 1 | 1 |" in (tmp_path / "o" / "summary.md").read_text()
 
 

@@ -790,10 +790,16 @@ def _calibration(src: _Src, t: dict, p: P.Params, sim: SimConfig, base_dir: Path
                 **run,
             )
         )
+    series = tuple(_series(src, f"calibration.series[{i}]", x, sim, base_dir) for i, x in enumerate(series_t))
+    names = [t.name for t in targets]
+    for i, x in enumerate(series):
+        if x.name in names:
+            src.fail(f"calibration.series[{i}].name", x.name, "is already the name of a target or series")
+        names.append(x.name)
     return CalibrationConfig(
         free=tuple(free),
         targets=tuple(targets),
-        series=tuple(_series(src, f"calibration.series[{i}]", x, sim, base_dir) for i, x in enumerate(series_t)),
+        series=series,
         starts=_integer(src, "calibration.starts", t.get("starts", 4), 1),
         seed=_integer(src, "calibration.seed", t.get("seed", 0), 0),
         max_steps=_integer(src, "calibration.max_steps", t.get("max_steps", 64), 1),
@@ -809,7 +815,7 @@ def _series(src: _Src, key: str, x: dict, sim: SimConfig, base_dir: Path | None)
             src.fail(f"{key}.{need}", None, "missing")
     columns = record_columns(SERIES)
     q = x["quantity"]
-    if q not in columns:
+    if not isinstance(q, str) or q not in columns:
         close = difflib.get_close_matches(str(q), columns, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         src.fail(f"{key}.quantity", q, f"must be a history.csv column: one of {', '.join(columns)}{hint}")
@@ -820,14 +826,19 @@ def _series(src: _Src, key: str, x: dict, sim: SimConfig, base_dir: Path | None)
         path = base_dir / path
     quantity, scale = columns[q]
     try:
-        dt, wind, value = read_record(path, quantity)
+        t0, dt, wind, value = read_record(path, quantity)
     except RecordError as e:
         src.fail(f"{key}.file", x["file"], str(e))
+    if wind[0, 0] < 0.0:
+        src.fail(f"{key}.file", x["file"], f"its first downwind wind {wind[0, 0]:g} m/s must be >= 0 (the mean wind)")
+    if np.max(np.abs(wind)) > P.MAX_WIND_M_S:
+        top = np.max(np.abs(wind))
+        src.fail(f"{key}.file", x["file"], f"its wind reaches {top:g} m/s: at most {P.MAX_WIND_M_S:g} (the model)")
     sd = _number(src, f"{key}.sd", x["sd"], minimum=0.0, strict=True) / scale
-    name = x.get("name", path.stem)
+    name = x.get("name", f"{path.stem} {q}")
     if not isinstance(name, str):
         src.fail(f"{key}.name", name, "must be a string")
-    series = Series(name=name, quantity=quantity, dt_s=dt, wind=wind, value=value, sd=sd)
+    series = Series(name=name, quantity=quantity, dt_s=dt, wind=wind, value=value, sd=sd, start_s=t0)
     problem = series.problem(sim.dt_s)
     if problem:
         src.fail(f"{key}.file", x["file"], f"its sample spacing {dt:g} s {problem}")

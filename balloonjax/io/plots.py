@@ -33,10 +33,15 @@ def _subplots(*grid, figsize, **kw):
     return fig, fig.subplots(*grid, **kw)
 
 
-def _save(fig, path: Path, title: str = "") -> Path:
-    """The figure (with its ``title`` above the panels, if any) as a png, written atomically."""
+def _titled(fig, path: Path, title: str) -> Path:
+    """:func:`_save` with ``title`` above the panels (if any)."""
     if title:
         fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    """The figure as a png, written atomically."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.savefig(tmp, dpi=110)  # every figure has a constrained layout: no second "tight" draw
@@ -85,7 +90,7 @@ def time_histories(
         if limits:
             axes[-1].plot([], [], color="tab:red", ls="--", lw=1.0, label="limit")
         _legend_below(fig, axes[-1], len(runs) + bool(limits))
-    return _save(fig, path, title)
+    return _titled(fig, path, title)
 
 
 def record_fit(
@@ -114,7 +119,7 @@ def record_fit(
         ax.grid(alpha=0.3)
         _plain_ticks(ax)
     _legend_below(fig, top, 1 + len(model))
-    return _save(fig, path, title)
+    return _titled(fig, path, title)
 
 
 def heatmap(
@@ -268,7 +273,7 @@ def exceedance(
         title += f" ({n_lines} conditions, coloured by {shade[0]})"
     else:
         title += f" ({n_lines} conditions, no legend)"
-    return _save(fig, path, title)
+    return _titled(fig, path, title)
 
 
 def modes_vs_wind(
@@ -323,4 +328,4 @@ def root_locus(speed: np.ndarray, eigenvalues: np.ndarray, path: Path, *, zeta_m
         ax.legend(fontsize=7, frameon=False, loc="lower left")
     axes[0][0].set_xscale("symlog", linthresh=1e-2)
     fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[0].tolist(), label="wind speed [m/s]")
-    return _save(fig, path, title)
+    return _titled(fig, path, title)

@@ -38,18 +38,20 @@ def record_columns(keys) -> dict[str, tuple[str, float]]:
     return {col: (k, scale) for k, col, scale in HISTORY_COLUMNS if k in keys}
 
 
-def read_record(path: Path, key: str) -> tuple[float, np.ndarray, np.ndarray]:
+def read_record(path: Path, key: str) -> tuple[float, float, np.ndarray, np.ndarray]:
     """A measured record in history.csv's columns (a header row names them, in any order; others are
     ignored; # comments): time_s, the wind's and the history ``key``'s column, evenly spaced in time.
-    Returns (sample spacing dt_s [s], wind (n, 2) (downwind, up) [m/s], values (n,) in the key's
-    units: a *_deg column is read back into radians). A ``balloonjax simulate`` history.csv is one."""
+    Returns (first time [s], sample spacing dt_s [s], wind (n, 2) (downwind, up) [m/s], values (n,) in
+    the key's units: a *_deg column is read back into radians). A ``balloonjax simulate`` history.csv is one."""
     columns = {k: (col, scale) for col, (k, scale) in record_columns(("time_s", *RECORD_WIND, key)).items()}
     need = [columns[k] for k in ("time_s", *RECORD_WIND, key)]
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:  # -sig: a spreadsheet's byte-order mark
             rows = list(csv.reader(line for line in f if line.strip() and not line.lstrip().startswith("#")))
     except OSError as e:
         raise RecordError(f"cannot read {str(path)!r}: {e.strerror or e}") from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise RecordError(f"{path}: not a CSV text file ({e})") from None
     header = [h.strip() for h in rows[0]] if rows else []
     missing = [col for col, _ in need if col not in header]
     if missing:
@@ -78,4 +80,4 @@ def read_record(path: Path, key: str) -> tuple[float, np.ndarray, np.ndarray]:
             f"{path}: time_s must increase in even steps (mean {dt:g} s; data rows {k + 1}-{k + 2}: "
             f"{steps[k]:g} s): resample the record onto an even grid"
         )
-    return float(dt), data[:, 1:3].copy(), data[:, 3].copy()
+    return float(data[0, 0]), float(dt), data[:, 1:3].copy(), data[:, 3].copy()

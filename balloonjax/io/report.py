@@ -605,7 +605,8 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
             if np.isfinite(se)
             else f"| {n} | {result.nominal[i]:.6g} | {result.values[i]:.6g} | not identified | {note} |"
         )
-    lines += ["", "| target | value ± sd | before | after | r after |", "|---|---|---|---|---|"]
+    if c.targets:
+        lines += ["", "| target | value ± sd | before | after | r after |", "|---|---|---|---|---|"]
     for k, t in enumerate(c.targets):
         r = (result.after[k] - t.value) / t.sd
         lines.append(
@@ -648,7 +649,7 @@ def _series_files(s: calibration.Series, before: np.ndarray, after: np.ndarray, 
     """series_<k>.csv and .png of one record: time, wind, the record and the model before and after
     the fit, in the record's columns (history.csv's)."""
     column, scale = next((col, sc) for col, (k, sc) in records.record_columns((s.quantity,)).items())
-    t = np.arange(s.value.size) * s.dt_s
+    t = s.start_s + np.arange(s.value.size) * s.dt_s
     time_wind = list(records.record_columns(("time_s", *records.RECORD_WIND)))  # a record itself
     header = time_wind + [column, f"{column}_before", f"{column}_after"]
     cols = (t, s.wind[:, 0], s.wind[:, 1], s.value * scale, before * scale, after * scale)
@@ -692,7 +693,7 @@ def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path
     parsed = tomllib.loads(cfg.text) if cfg.text else {}
     system = parsed.get("system", {"preset": cfg.sweep.system})
     fitted = calibration.fitted_system(
-        system, calibration.Problem(cfg.sweep.params, c).params(result.values), result.names
+        system, calibration.fitted_params(cfg.sweep.params, c, result.values), result.names
     )
     paths = [
         atomic_write_text(out / "calibration.json", calibration_json(result)),

@@ -102,7 +102,7 @@ class Series:
     """A measured history: samples ``value`` (n,) of ``quantity`` (SERIES) at times k dt_s under the
     measured wind (n, 2) (downwind horizontal, up) [m/s] at the same times, each sample with standard
     deviation ``sd``. The model starts from the steady state of the first sample's wind; the wind's
-    departures from it act at every height (a frozen column, C1 in time, docs/model.md §18)."""
+    departures from it act at every height (a frozen column, C1 in time, no shear: docs/model.md §18)."""
 
     name: str
     quantity: str
@@ -110,6 +110,7 @@ class Series:
     wind: np.ndarray
     value: np.ndarray
     sd: float
+    start_s: float = 0.0  # the record's own time of its first sample (reports only)
 
     @property
     def duration_s(self) -> float:
@@ -118,6 +119,11 @@ class Series:
     def problem(self, dt_s: float) -> str | None:
         """Why RK4 steps of dt_s cannot follow this record's wind (its sample spacing), or None."""
         return turbulence.grid_step_problem(self.dt_s, dt_s)
+
+    def spacing_s(self, dt_s: float) -> float:
+        """The sample spacing as the model runs it: the whole number of steps of dt_s nearest to it
+        (the record's own times may carry round-off)."""
+        return round(self.dt_s / dt_s) * dt_s
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,7 +216,7 @@ class Problem:
 
     # -- model
     def params(self, values) -> Params:
-        return replace_paths(self.base, {f.path: values[i] for i, f in enumerate(self.cfg.free)})
+        return fitted_params(self.base, self.cfg, values)
 
     def predictions(self, values):
         """Each target's model value (T,) then each series' samples, and each steady solve's residual
@@ -236,35 +242,42 @@ class Problem:
             flat = jnp.concatenate(parts)
             den = jnp.where(self._den >= 0, flat[np.maximum(self._den, 0)], 1.0)
             out.append(flat[self._num] / den)
+        runs = {}  # series of one record (the same wind and spacing) share its run
         for s in self.cfg.series:
-            history, r = self._series(p, s)
-            out.append(history)
-            resid = jnp.concatenate([resid, r[None]])
+            key = (s.dt_s, s.wind.tobytes())
+            if key not in runs:
+                runs[key] = self._record_run(p, s)
+                resid = jnp.concatenate([resid, runs[key][1][None]])
+            out.append(runs[key][0][s.quantity])
         return jnp.concatenate(out), resid
 
-    def _series(self, p: Params, s: Series):
-        """The model's history of ``s.quantity`` at the record's sample times (n,), and the steady
+    def _record_run(self, p: Params, s: Series):
+        """The model's histories (SERIES: (n,) each) at the record's sample times, and the steady
         start's residual: RK4 from the steady state of the first wind, the departures from it as a
-        frozen field. Differentiated in forward mode like every target (one tangent per free
-        parameter: no tape, so the scan needs no checkpoints)."""
-        first = s.wind[0]
+        frozen field, no shear (the record's wind is the wind it flew in). Differentiated in forward
+        mode like every target (one tangent per free parameter: no tape, so no checkpoints)."""
+        first, spacing = s.wind[0], s.spacing_s(self.dt_s)
         # the mean wind is the first sample's, ramped in over one record step from t = 0: the record's
-        # sample k is at t = (k + 1) dt_s, after the ramp
-        ramp = {"wind.speed_m_s": first[0], "wind.vertical_m_s": first[1], "wind.start_s": 0.0, "wind.ramp_s": s.dt_s}
+        # sample k is at t = (k + 1) spacing, after the ramp
+        ramp = {"wind.speed_m_s": first[0], "wind.vertical_m_s": first[1], "wind.start_s": 0.0, "wind.ramp_s": spacing}
         q = replace_paths(p, ramp)
-        q = q.replace(wind=dataclasses.replace(q.wind, gust="none", turbulence="none"))
+        uniform = {"gust": "none", "turbulence": "none", "shear": "power", "shear_exponent": 0.0}
+        q = q.replace(wind=dataclasses.replace(q.wind, **uniform))
         y0, resid = equilibrium.steady_state(q)
-        cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=s.duration_s, output_dt_s=s.dt_s)
-        field = turbulence.tabulated(s.wind - first, s.dt_s, lead=1)
-        frames = sm.simulate(q, cfg, y0, t0=s.dt_s, field=field)[2]
-        history = {
+        n = s.value.shape[0]
+        cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=(n - 1) * spacing, output_dt_s=spacing)
+        if cfg.n_saves + 1 != n:  # a guard on the float arithmetic of the frame count
+            raise SimulationError(f"series {s.name!r}: {cfg.n_saves + 1} frames for {n} samples")
+        field = turbulence.tabulated(s.wind - first, spacing, lead=1)
+        frames = sm.simulate(q, cfg, y0, t0=spacing, field=field)[2]
+        histories = {
             "main_tension_n": frames.main_tension_n,
             "anchor_tension_n": frames.anchor_tension_n,
             "knot_x_downwind_m": -frames.knot_pos_m[:, 0],
             "knot_y_m": frames.knot_pos_m[:, 1],
             "pitch_rad": frames.pitch_rad,
-        }[s.quantity]
-        return history, resid
+        }
+        return histories, resid
 
     def _peaks(self, p: Params):
         """PEAKS of each dynamic run (runs, 4): RK4 from the windless start, runs of one duration vmapped."""
@@ -358,6 +371,11 @@ class Problem:
         return {k: np.asarray(v) for k, v in out.items()}
 
 
+def fitted_params(base: Params, cfg: CalibrationConfig, values) -> Params:
+    """``base`` with the free parameters of ``cfg`` set to ``values`` (P,)."""
+    return replace_paths(base, {f.path: values[i] for i, f in enumerate(cfg.free)})
+
+
 def _nominal_eigenvalue(base: Params, key: tuple[float, float, str]) -> complex:
     """The eigenvalue (Im > 0) of the slowest oscillatory mode labelled ``key[2]`` at the steady wind
     (key[0], key[1]) of the base parameters (host: stability.modes_of)."""
@@ -387,8 +405,9 @@ def latin_hypercube(lower: np.ndarray, upper: np.ndarray, n: int, seed: int) -> 
 
 @dataclasses.dataclass(frozen=True)
 class FitResult:
-    """The fit: values, standard errors, correlation, per-target model values before (at the first
-    start: the nominal values, clipped into the bounds) and after, the starts' costs, flags.
+    """The fit: values, standard errors, correlation, the model's values of every target, then of every
+    series sample (CalibrationConfig.series_slices), before (at the first start: the nominal values,
+    clipped into the bounds) and after, the starts' costs, flags.
     cost = 1/2 sum of squared normalised residuals (targets and priors)."""
 
     names: tuple[str, ...]
