@@ -59,7 +59,13 @@ def fits_netcdf(ds: xr.Dataset) -> bool:
 def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
     """NetCDF (scipy engine, netCDF3 64-bit offset) written atomically."""
     tmp = path.with_name(f".{path.name}.tmp")
-    ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
+    if any(v.chunks is not None for v in ds.variables.values()):
+        import dask  # lazy (Zarr) results, so dask is loaded: read them here, whatever client is the default
+
+        with dask.config.set(scheduler="threads"):  # scipy's writer refuses a distributed scheduler
+            ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
+    else:
+        ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
     tmp.replace(path)
     return path
 
