@@ -614,11 +614,11 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
         )
     if c.series:
         lines += ["", "| series | samples | rms r before | rms r after | max abs r after |", "|---|---|---|---|---|"]
-        for s, part in zip(c.series, c.series_slices(), strict=True):
-            before, after = ((x[part] - s.value) / s.sd for x in (result.before, result.after))
+        rms = {k: _series_rms(c, pred) for k, pred in (("before", result.before), ("after", result.after))}
+        for j, (s, part) in enumerate(zip(c.series, c.series_slices(), strict=True)):
+            worst = np.max(np.abs(result.after[part] - s.value) / s.sd)
             lines.append(
-                f"| {s.name} | {s.value.size} | {np.sqrt(np.mean(before**2)):.3g} | "
-                f"{np.sqrt(np.mean(after**2)):.3g} | {np.max(np.abs(after)):.3g} |"
+                f"| {s.name} | {s.value.size} | {rms['before'][j]:.3g} | {rms['after'][j]:.3g} | {worst:.3g} |"
             )
     best = np.isfinite(result.start_costs) & (result.start_costs <= result.cost_after * (1 + 1e-6) + 1e-12)
     spread = np.ptp(result.start_fits[best], axis=0) > 1e-3 * np.maximum(np.abs(result.values), 1e-12)
@@ -643,6 +643,14 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
     if not result.converged:
         lines += ["", "**A steady state at the fitted values did not converge**: the values are not trustworthy."]
     return "\n".join(lines) + "\n"
+
+
+def _series_rms(c: calibration.CalibrationConfig, pred: np.ndarray) -> list[float]:
+    """Each series' rms normalised residual (model - sample) / sd of the model values ``pred``."""
+    return [
+        float(np.sqrt(np.mean(((pred[part] - s.value) / s.sd) ** 2)))
+        for s, part in zip(c.series, c.series_slices(), strict=True)
+    ]
 
 
 def _series_files(s: calibration.Series, before: np.ndarray, after: np.ndarray, stem: Path, source: str) -> list[Path]:
@@ -711,10 +719,7 @@ def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path
     value = np.array([t.value for t in c.targets])
     bars = {}
     for label, pred in (("before", result.before), ("after", result.after)):
-        r = list((pred[: len(c.targets)] - value) / sd) + [
-            float(np.sqrt(np.mean(((pred[part] - s.value) / s.sd) ** 2)))
-            for s, part in zip(c.series, c.series_slices(), strict=True)
-        ]
+        r = list((pred[: len(c.targets)] - value) / sd) + _series_rms(c, pred)
         bars[label] = dict(zip(names, r, strict=True))
     for k, (s, part) in enumerate(zip(c.series, c.series_slices(), strict=True)):
         paths += _series_files(s, result.before[part], result.after[part], out / f"series_{k}", cfg.source)
