@@ -132,34 +132,35 @@ def _real_synthesis(coef, n: int):
     worker runs one (a sweep split over CPU devices does)."""
     a = 2 ** (int(math.log2(n)) // 2)
     b = n // a
-    full = jnp.concatenate([coef, jnp.zeros((n - coef.shape[0], coef.shape[1]), coef.dtype)])
-    c = full.reshape(b, a, -1)  # c[j2, j1] = coef[j1 + a j2]
+    rows = -(-coef.shape[0] // a)  # the rows j2 of c that hold coefficients (the rest are zero): ~b/2
+    full = jnp.concatenate([coef, jnp.zeros((rows * a - coef.shape[0], coef.shape[1]), coef.dtype)])
+    c = full.reshape(rows, a, -1)  # c[j2, j1] = coef[j1 + a j2]
 
-    def dft(size):  # e^(2 pi i p q / size)
-        k = jnp.arange(size, dtype=jnp.float64)
-        return _cis(2 * jnp.pi * jnp.outer(k, k) / size)
+    def angle(size, p, q):  # 2 pi p q / size, p x q
+        return 2 * jnp.pi * jnp.outer(jnp.arange(p, dtype=jnp.float64), jnp.arange(q, dtype=jnp.float64)) / size
 
-    y = jnp.einsum("qp,pjm->qjm", dft(b), c)  # y[n2, j1] = sum_j2 e^(2 pi i j2 n2 / b) c[j2, j1]
-    n2, j1 = jnp.arange(b, dtype=jnp.float64)[:, None], jnp.arange(a, dtype=jnp.float64)[None, :]
-    y = y * _cis(2 * jnp.pi * n2 * j1 / n)[:, :, None]  # twiddle e^(2 pi i j1 n2 / n)
-    z = jnp.einsum("rj,qjm->rqm", dft(a), y)  # z[n1, n2], k = b n1 + n2
-    return z.reshape(n, -1).real
+    y = jnp.einsum("qp,pjm->qjm", _cis(angle(b, b, rows)), c)  # y[n2, j1] = sum_j2 e^(2 pi i j2 n2 / b) c[j2, j1]
+    y = y * _cis(angle(n, b, a))[:, :, None]  # twiddle e^(2 pi i j1 n2 / n)
+    # z[n1, n2] = Re sum_j1 e^(2 pi i j1 n1 / a) y[n2, j1], k = b n1 + n2: only the real part is needed
+    w = angle(a, a, a)
+    z = jnp.einsum("rj,qjm->rqm", jnp.cos(w), y.real) - jnp.einsum("rj,qjm->rqm", jnp.sin(w), y.imag)
+    return z.reshape(n, -1)
 
 
 def _cholesky(a):
     """Lower Cholesky factor of the symmetric positive definite matrices ``a`` (..., n, n), column
-    by column in plain array operations. Not jnp.linalg.cholesky: batched, LAPACK's kernel splits
-    the batch over the thread pool it runs on and waits, which deadlocks when every worker runs one
-    (a sweep split over CPU devices does); n is the number of field heights (~11)."""
+    by column in elementwise array operations (n is the number of field heights, ~11). Not
+    jnp.linalg.cholesky: batched, LAPACK's kernel splits the batch over the thread pool it runs on
+    and waits, which deadlocks when every worker runs one (a sweep split over CPU devices does).
+    Nor batched matrix products for the updates: XLA:CPU runs tiny batched products slowly, and
+    these rank-1 updates are elementwise, which it vectorises."""
     n = a.shape[-1]
-    cols = []
+    cols = []  # cols[k] = L[..., :, k]
     for j in range(n):
-        prev = jnp.stack(cols, axis=-1) if cols else jnp.zeros(a.shape[:-1] + (0,), a.dtype)
-        # row j of L so far, (..., j); column j below the diagonal from a[:, j] - L[:, :j] L[j, :j]
-        rest = a[..., :, j] - jnp.einsum("...ik,...k->...i", prev, prev[..., j, :])
-        diag = jnp.sqrt(rest[..., j])
-        below = jnp.arange(n) > j
-        cols.append(jnp.where(below, rest / diag[..., None], jnp.where(jnp.arange(n) == j, diag[..., None], 0.0)))
+        rest = a[..., :, j]
+        for k in range(j):
+            rest = rest - cols[k] * cols[k][..., j : j + 1]
+        cols.append(jnp.where(jnp.arange(n) >= j, rest / jnp.sqrt(rest[..., j : j + 1]), 0.0))
     return jnp.stack(cols, axis=-1)
 
 
@@ -178,21 +179,21 @@ def synthesize(w, duration_s: float) -> Field:
     sig_u = w.turbulence_intensity * w.speed_m_s
     sig_w = w.vertical_intensity * w.speed_m_s
     resolved = (f > 0) & (jnp.arange(f.shape[0]) < n_t // 2)  # no mean, no Nyquist term
-    heights = jnp.linspace(0.0, 1.0, n_h) * w.turbulence_top_m
-    dz = jnp.abs(heights[:, None] - heights[None, :])[None]  # (1, n_h, n_h)
-    eye = jnp.eye(n_h)[None]
-    coh = coherence(w.coherence, f[:, None, None], dz, speed, w.coherence_decay, w.coherence_length_m)
-    coh = jnp.where(resolved[:, None, None], coh, eye)  # f = 0 (all ones) is singular and unused
-    chol = _cholesky(coh + 1e-12 * eye)
+    # evenly spaced heights: the coherence of heights i, j is that of lag |i - j| (n_h values, not n_h^2)
+    lag_m = jnp.arange(n_h, dtype=jnp.float64) * w.turbulence_top_m / max(n_h - 1, 1)
+    coh = coherence(w.coherence, f[:, None], lag_m[None, :], speed, w.coherence_decay, w.coherence_length_m)
+    coh = jnp.where(resolved[:, None] | (lag_m[None, :] == 0), coh, 0.0)  # f = 0 (all ones) is singular, unused
+    lags = abs(jnp.arange(n_h)[:, None] - jnp.arange(n_h)[None, :])
+    chol = _cholesky(coh[:, lags] + 1e-12 * jnp.eye(n_h)[None])
     key = jax.random.key(jnp.asarray(w.turbulence_seed).astype(jnp.uint32))
     series = []
     for component, sigma, length, k in (("u", sig_u, w.length_u_m, 0), ("w", sig_w, w.length_w_m, 1)):
         s = jnp.where(resolved, psd(w.turbulence, component, f, sigma, length, speed), 0.0)
         xi = _normal(jax.random.fold_in(key, k), (2, f.shape[0], n_h))
-        xi_c = jax.lax.complex(xi[0], xi[1])
-        coef = jnp.sqrt(s * df)[:, None].astype(jnp.complex128) * jnp.einsum(
-            "fij,fj->fi", chol.astype(jnp.complex128), xi_c
-        )
+        # coefficients sqrt(S df) C xi, real and imaginary parts (C is real), as rank-1 updates
+        re, im = (sum(chol[:, :, j] * x[:, j : j + 1] for j in range(n_h)) for x in xi)
+        amp = jnp.sqrt(s * df)[:, None]
+        coef = jax.lax.complex(amp * re, amp * im)
         series.append(_real_synthesis(coef, n_t))
     return Field(values=jnp.stack(series, axis=-1), top_m=jnp.asarray(w.turbulence_top_m), dt_s=dt)
 
@@ -242,9 +243,12 @@ def at_heights(col: Column, y_m, rate: bool = False) -> tuple:
     if n_h == 1:
         return tuple(jnp.broadcast_to(a[0, c], jnp.shape(y_m)) for c in (0, 1))
     z = jnp.clip(y_m / col.top_m, 0.0, 1.0) * (n_h - 1)  # evenly spaced heights: the cell by division
+    if z.ndim == 0:  # one height (the hull): hat weights, elementwise over a batch (a gather is not)
+        hat = [jnp.maximum(0.0, 1.0 - jnp.abs(z - j)) for j in range(n_h)]
+        return kernels.materialize(*(sum(h * a[j, c] for j, h in enumerate(hat)) for c in (0, 1)))
     j = jnp.clip(jnp.floor(z).astype(jnp.int32), 0, n_h - 2)
     frac = z - j.astype(jnp.float64)
-    return tuple((1.0 - frac) * a[j, c] + frac * a[j + 1, c] for c in (0, 1))
+    return kernels.materialize(*((1.0 - frac) * a[j, c] + frac * a[j + 1, c] for c in (0, 1)))
 
 
 def column(field: Field | None, t_s) -> Column | None:
