@@ -248,7 +248,8 @@ def at_heights(col: Column, y_m, rate: bool = False) -> tuple:
         return kernels.materialize(*(sum(h * a[j, c] for j, h in enumerate(hat)) for c in (0, 1)))
     j = jnp.clip(jnp.floor(z).astype(jnp.int32), 0, n_h - 2)
     frac = z - j.astype(jnp.float64)
-    return kernels.materialize(*((1.0 - frac) * a[j, c] + frac * a[j + 1, c] for c in (0, 1)))
+    both = (1.0 - frac)[..., None] * a[j] + frac[..., None] * a[j + 1]  # (..., 2): two gathers, not four
+    return kernels.materialize(both[..., 0], both[..., 1])
 
 
 def column(field: Field | None, t_s) -> Column | None:
