@@ -181,6 +181,23 @@ def test_the_field_is_c1_in_time_and_interpolates_its_samples():
     np.testing.assert_allclose(T.at_heights(col, 500.0), col.value[-1], atol=0)  # above the top: clamped
 
 
+def test_one_height_and_many_heights_interpolate_alike():
+    """The hull's single height (hat weights) and the cable's rows (a gather of each row's pair) are two
+    codings of one linear interpolant: at grid heights, between them, below 0 and above the top."""
+    field = jax.jit(T.synthesize, static_argnums=1)(
+        _wind(coherence="iec", turbulence_heights=5, turbulence_top_m=80.0), 30.0
+    )
+    col = T.at_time(field, 7.3)
+    ys = jnp.array([-5.0, 0.0, 7.0, 20.0, 33.3, 60.0, 79.99, 80.0, 95.0])
+    for rate in (False, True):
+        rows = np.stack(T.at_heights(col, ys, rate=rate), -1)
+        one = np.stack([np.stack(T.at_heights(col, y, rate=rate)) for y in ys])
+        np.testing.assert_allclose(one, rows, rtol=0, atol=1e-14)
+        grid = col.rate if rate else col.value
+        np.testing.assert_allclose(rows[3], grid[1], atol=1e-14)  # 20 m is grid height 1 of 0, 20, .., 80
+        np.testing.assert_allclose(rows[4], grid[1] + (13.3 / 20.0) * (grid[2] - grid[1]), atol=1e-13)
+
+
 def test_wind_adds_the_ramped_field_and_its_rate():
     w = _wind(coherence="iec", turbulence_heights=3, turbulence_top_m=100.0, start_s=2.0, ramp_s=4.0)
     field = jax.jit(T.synthesize, static_argnums=1)(w, 30.0)
