@@ -615,10 +615,10 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
     if c.series:
         lines += ["", "| series | samples | rms r before | rms r after | max abs r after |", "|---|---|---|---|---|"]
         rms = {k: _series_rms(c, pred) for k, pred in (("before", result.before), ("after", result.after))}
-        for j, (s, part) in enumerate(zip(c.series, c.series_slices(), strict=True)):
-            worst = np.max(np.abs(result.after[part] - s.value) / s.sd)
+        worst = [np.max(np.abs(r)) for r in _series_residuals(c, result.after)]
+        for j, s in enumerate(c.series):
             lines.append(
-                f"| {s.name} | {s.value.size} | {rms['before'][j]:.3g} | {rms['after'][j]:.3g} | {worst:.3g} |"
+                f"| {s.name} | {s.value.size} | {rms['before'][j]:.3g} | {rms['after'][j]:.3g} | {worst[j]:.3g} |"
             )
     best = np.isfinite(result.start_costs) & (result.start_costs <= result.cost_after * (1 + 1e-6) + 1e-12)
     spread = np.ptp(result.start_fits[best], axis=0) > 1e-3 * np.maximum(np.abs(result.values), 1e-12)
@@ -645,12 +645,14 @@ def calibration_markdown(cfg: SweepConfig, result: calibration.FitResult) -> str
     return "\n".join(lines) + "\n"
 
 
+def _series_residuals(c: calibration.CalibrationConfig, pred: np.ndarray) -> list[np.ndarray]:
+    """Each series' normalised residuals (model - sample) / sd of the model values ``pred``."""
+    return [(pred[part] - s.value) / s.sd for s, part in zip(c.series, c.series_slices(), strict=True)]
+
+
 def _series_rms(c: calibration.CalibrationConfig, pred: np.ndarray) -> list[float]:
-    """Each series' rms normalised residual (model - sample) / sd of the model values ``pred``."""
-    return [
-        float(np.sqrt(np.mean(((pred[part] - s.value) / s.sd) ** 2)))
-        for s, part in zip(c.series, c.series_slices(), strict=True)
-    ]
+    """Each series' rms normalised residual (:func:`_series_residuals`)."""
+    return [float(np.sqrt(np.mean(r**2))) for r in _series_residuals(c, pred)]
 
 
 def _series_files(s: calibration.Series, before: np.ndarray, after: np.ndarray, stem: Path, source: str) -> list[Path]:
