@@ -182,7 +182,7 @@ def synthesize(w, duration_s: float) -> Field:
     # evenly spaced heights: the coherence of heights i, j is that of lag |i - j| (n_h values, not n_h^2)
     lag_m = jnp.arange(n_h, dtype=jnp.float64) * w.turbulence_top_m / max(n_h - 1, 1)
     coh = coherence(w.coherence, f[:, None], lag_m[None, :], speed, w.coherence_decay, w.coherence_length_m)
-    coh = jnp.where(resolved[:, None] | (lag_m[None, :] == 0), coh, 0.0)  # f = 0 (all ones) is singular, unused
+    coh = jnp.where(resolved[:, None] | (jnp.arange(n_h) == 0)[None, :], coh, 0.0)  # f = 0 (all ones): singular, unused
     lags = abs(jnp.arange(n_h)[:, None] - jnp.arange(n_h)[None, :])
     chol = _cholesky(coh[:, lags] + 1e-12 * jnp.eye(n_h)[None])
     key = jax.random.key(jnp.asarray(w.turbulence_seed).astype(jnp.uint32))
