@@ -1,7 +1,7 @@
 """Does each compiler trick of the RHS still earn its place? One pinned process, one run.
 
 Every trick lives behind one seam, ``balloonjax.model.kernels`` (plus the ghost-row padding
-``dynamics.ROW_MULTIPLE``). This script builds the sweep's engine (run.py's ``balloonjax`` engine:
+``kernels.ROW_MULTIPLE``). This script builds the sweep's engine (run.py's ``balloonjax`` engine:
 full system, N = 20, batch 256, 400 RK4 steps, ``devices.blocked_vmap``) once with every trick on and
 once with each trick replaced by plain JAX, compiles them all in one process pinned to one core, and
 times them in alternation (best of ``--rounds``), so a change of the machine's load hits every
@@ -43,10 +43,10 @@ def main() -> None:
     import jax.numpy as jnp
 
     jax.config.update("jax_num_cpu_devices", 1)
-    from balloonjax.model import dynamics, kernels
+    from balloonjax.model import kernels
 
     original = {name: getattr(kernels, name) for name in ("materialize", "sincos", "atan2", "matvec3")}
-    row_multiple = dynamics.ROW_MULTIPLE
+    row_multiple = kernels.ROW_MULTIPLE
 
     def materialize_except(off: set[str]):
         def m(*xs):
@@ -74,7 +74,7 @@ def main() -> None:
         kernels.materialize = materialize or original["materialize"]
         for name in ("sincos", "atan2", "matvec3"):
             setattr(kernels, name, plain[name] if name in swap else original[name])
-        dynamics.ROW_MULTIPLE = rows
+        kernels.ROW_MULTIPLE = rows
         try:
             t0 = time.perf_counter()
             compiled, speeds, *_ = bench._build("balloonjax", B, n_seg, bench.STEPS)
@@ -84,7 +84,7 @@ def main() -> None:
             kernels.materialize = original["materialize"]
             for name in ("sincos", "atan2", "matvec3"):
                 setattr(kernels, name, original[name])
-            dynamics.ROW_MULTIPLE = row_multiple
+            kernels.ROW_MULTIPLE = row_multiple
 
     variants = {ALL: build("all on", materialize=record)}
     variants["materialize off (every site)"] = build("materialize off", materialize_except({"*"}))

@@ -38,8 +38,9 @@ def _variant(turbulent: bool):
         n = len(t["wind"]["speed_m_s"]) * SEEDS
         t["wind"]["speed_m_s"] = [float(v) for v in np.linspace(4.0, 18.0, n)]
     spec = config.parse(t, "cost.toml").sweep
-    runner = sweep.batched_runner(spec)
-    cols = [np.asarray(c) for c in sweep.grid(spec).T]
+    devs = jax.devices()  # split over every device as a sweep's chunk is (shard_map, one share each)
+    runner = sweep.batched_runner(spec, devs)
+    cols = devices.shard_batch([np.asarray(c) for c in sweep.grid(spec).T], devs)
     t0 = time.perf_counter()
     jax.block_until_ready(runner(*cols))
     return spec, runner, cols, time.perf_counter() - t0

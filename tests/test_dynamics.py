@@ -10,7 +10,7 @@ import pytest
 from conftest import lossless
 
 import balloonjax as bj
-from balloonjax.model import balloon, cable, dynamics, wind
+from balloonjax.model import balloon, cable, dynamics, kernels, wind
 from balloonjax.solve import equilibrium, integrate
 from balloonjax.solve import simulate as sm
 
@@ -161,9 +161,9 @@ def test_ghost_segments_change_nothing(monkeypatch, n):
         )(1.1)
         return jax.tree_util.tree_leaves(out), grad
 
-    assert -n % dynamics.ROW_MULTIPLE != 0  # these n do get ghosts
+    assert -n % kernels.ROW_MULTIPLE != 0  # these n do get ghosts
     padded, g_padded = evaluate()
-    monkeypatch.setattr(dynamics, "ROW_MULTIPLE", 1)
+    monkeypatch.setattr(kernels, "ROW_MULTIPLE", 1)
     plain, g_plain = evaluate()
     for a, b in zip(padded, plain, strict=True):
         np.testing.assert_array_equal(a, b)

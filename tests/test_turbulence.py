@@ -38,7 +38,7 @@ def _wind(**kw):
 
 
 def _fields(w, seeds=SEEDS):
-    """Fields of ``seeds`` seeds of ``w`` (one vmapped call): values (seeds, n_t, n_h, 2)."""
+    """Fields of ``seeds`` seeds of ``w`` (one vmapped call): values (seeds, n_t, 2, n_c)."""
     batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (seeds,)), w)
     batch = dataclasses.replace(batch, turbulence_seed=jnp.arange(seeds, dtype=float))
     return np.asarray(jax.jit(jax.vmap(lambda q: T.synthesize(q, DURATION_S).values))(batch))
@@ -78,7 +78,7 @@ def test_generated_fields_have_the_target_psd_and_variance():
     nyquist = 0.5 / dt
     for values, spectrum in zip(fields, T.SPECTRA, strict=True):
         for c, (component, sigma, length) in enumerate((("u", 1.0, L_U), ("w", 0.8, L_W))):
-            x = values[:, :, 0, c]
+            x = values[:, :, c, 0]
             nper = 512
             f, pxx = signal.welch(x, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
             est = pxx.mean(axis=0)
@@ -108,9 +108,10 @@ def test_coherence_between_two_heights_is_the_target(kind):
     values = _fields(w)
     dt = w.turbulence_dt_s
     nper = 256
-    f, s12 = signal.csd(values[:, :, 0, 0], values[:, :, 1, 0], fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
-    _, s11 = signal.welch(values[:, :, 0, 0], fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
-    _, s22 = signal.welch(values[:, :, 1, 0], fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+    u_low, u_high = values[:, :, 0, 0], values[:, :, 0, 1]  # u' at heights 0 and 10 m
+    f, s12 = signal.csd(u_low, u_high, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+    _, s11 = signal.welch(u_low, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+    _, s22 = signal.welch(u_high, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
     gamma = s12.mean(0) / np.sqrt(s11.mean(0) * s22.mean(0))  # coherency: real, as Veers builds it
     target = np.asarray(T.coherence(kind, f, 10.0, U, 2.0, 60.0))
     band = (f >= 4 / (nper * dt)) & (target > 0.05)
@@ -177,25 +178,29 @@ def test_the_field_is_c1_in_time_and_interpolates_its_samples():
         np.testing.assert_allclose(at(field, t).rate, fd, atol=1e-6)
     col = at(field, 5.0)
     mid = T.at_heights(col, 15.0)  # halfway between grid heights 0 and 30 m: the mean of the two
-    np.testing.assert_allclose(mid, 0.5 * (col.value[0] + col.value[1]), atol=1e-14)
-    np.testing.assert_allclose(T.at_heights(col, 500.0), col.value[-1], atol=0)  # above the top: clamped
+    np.testing.assert_allclose(mid, 0.5 * (col.value[:, 0] + col.value[:, 1]), atol=1e-14)
+    np.testing.assert_allclose(T.at_heights(col, 500.0), col.value[:, 3], atol=1e-14)  # above the top: clamped
 
 
-def test_one_height_and_many_heights_interpolate_alike():
-    """The hull's single height (hat weights) and the cable's rows (a gather of each row's pair) are two
-    codings of one linear interpolant: at grid heights, between them, below 0 and above the top."""
+def test_heights_interpolate_linearly_and_never_read_the_padding():
+    """One height (the hull) and many (the cable's rows) are np.interp of the grid values over the grid
+    heights, clamped below 0 and above the top, values and rates; the padding columns beyond the top
+    height (5 heights stored as 8) are never read: NaN there changes nothing."""
     field = jax.jit(T.synthesize, static_argnums=1)(
         _wind(coherence="iec", turbulence_heights=5, turbulence_top_m=80.0), 30.0
     )
+    assert field.values.shape[1:] == (2, 8) and T.columns(5) == 8
+    field = dataclasses.replace(field, values=field.values.at[:, :, 5:].set(jnp.nan))
     col = T.at_time(field, 7.3)
     ys = jnp.array([-5.0, 0.0, 7.0, 20.0, 33.3, 60.0, 79.99, 80.0, 95.0])
+    grid_m = np.linspace(0.0, 80.0, 5)
     for rate in (False, True):
+        grid = np.asarray(col.rate if rate else col.value)[:, :5]
+        expected = np.stack([np.interp(ys, grid_m, grid[c]) for c in (0, 1)], -1)
         rows = np.stack(T.at_heights(col, ys, rate=rate), -1)
         one = np.stack([np.stack(T.at_heights(col, y, rate=rate)) for y in ys])
-        np.testing.assert_allclose(one, rows, rtol=0, atol=1e-14)
-        grid = col.rate if rate else col.value
-        np.testing.assert_allclose(rows[3], grid[1], atol=1e-14)  # 20 m is grid height 1 of 0, 20, .., 80
-        np.testing.assert_allclose(rows[4], grid[1] + (13.3 / 20.0) * (grid[2] - grid[1]), atol=1e-13)
+        np.testing.assert_allclose(rows, expected, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(one, expected, rtol=0, atol=1e-13)
 
 
 def test_wind_adds_the_ramped_field_and_its_rate():

@@ -142,26 +142,18 @@ def _cable_loads(p: Params, t, pos, vel, gusts=None):
     return tension, (tension * ex, tension * ey), f_aero
 
 
-# XLA:CPU vectorises a row whose length is a multiple of 4 (one AVX2 register of float64) and
-# handles the remainder element by element: segment rows of 10 cost as much as rows of 20. The
-# RHS therefore pads the segment rows to a multiple of 4 with zero-length "ghost" segments beyond
-# the knot (all their nodes at the knot): a ghost is slack (T = 0, pull exactly 0), its aero force
-# only reaches ghost nodes, whose accelerations are dropped, so the result is unchanged bit for
-# bit (tests/test_dynamics.py) and n = 10 runs 1.7x faster (benchmarks/README.md).
-ROW_MULTIPLE = 4
-
-
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     """dY/dt for one scenario and the diagnostics at (t, Y). Pure; no Python control flow on values.
 
     Written on separate x / y components with :func:`~balloonjax.model.kernels.materialize` at the values
     several kernels share (cos/sin, segment geometry, tension and aero force, balloon forces), segment
-    rows padded to a multiple of :data:`ROW_MULTIPLE` (benchmarks/README.md).
+    rows padded to a multiple of :data:`~balloonjax.model.kernels.ROW_MULTIPLE` with ghost segments
+    (benchmarks/README.md).
     """
     p = m.params
     c = p.cable
     n = c.n_segments
-    ghosts = -n % ROW_MULTIPLE
+    ghosts = kernels.padded_length(n) - n  # ghost segments beyond the knot
     rot = balloon.rotation(y.pitch_rad)
     knot_body, x_k, v_k, pivot, beta = _knot_kinematics(p, y, rot)
     zero = jnp.zeros((1,))

@@ -37,6 +37,17 @@ Derivatives are exact (custom JVP: d sin = cos, d atan2 = (x dy - y dx) / (x^2 +
 
 **matvec3**: a 3x3 matrix-vector product written out (a reduction over 3 fuses badly).
 
+**ROW_MULTIPLE** (rows padded to a multiple of 4).
+
+XLA:CPU vectorises a row whose length is a multiple of 4 (one AVX2 register of float64) and
+handles the remainder element by element: segment rows of 10 cost as much as rows of 20. The
+RHS therefore pads the segment rows to a multiple of 4 with zero-length "ghost" segments beyond
+the knot (all their nodes at the knot): a ghost is slack (T = 0, pull exactly 0), its aero force
+only reaches ghost nodes, whose accelerations are dropped, so the result is unchanged bit for
+bit (tests/test_dynamics.py) and n = 10 runs 1.7x faster (benchmarks/README.md). A turbulence
+field's heights are padded the same way (the top height repeated, never read by the
+interpolation): its time cubic on 11 heights costs 2.3x that on 12 (benchmarks/README.md).
+
 """
 
 from __future__ import annotations
@@ -147,3 +158,11 @@ def _atan2_jvp(primals, tangents):
 def matvec3(a, x0, x1, x2) -> tuple:
     """a @ (x0, x1, x2) for a (3, 3) matrix, written out component by component."""
     return tuple(a[i, 0] * x0 + a[i, 1] * x1 + a[i, 2] * x2 for i in range(3))
+
+
+ROW_MULTIPLE = 4  # see the module docstring
+
+
+def padded_length(n: int) -> int:
+    """n rounded up to a multiple of :data:`ROW_MULTIPLE`."""
+    return n + (-n % ROW_MULTIPLE)

@@ -85,14 +85,28 @@ def coherence(kind: str, f_hz, dz_m, speed_m_s, decay, length_m):
     return jnp.exp(-decay * jnp.sqrt((f_hz * dz_m / speed_m_s) ** 2 + (0.12 * dz_m / length_m) ** 2))
 
 
-@pytree(meta=("dt_s",))
+@pytree(meta=("dt_s", "n_heights"))
 class Field:
-    """One scenario's turbulence: values (n_t, n_h, 2) of (u' downwind, w' up) [m/s] at times
-    (k - 1) dt_s, k = 0..n_t-1, and heights linspace(0, top_m, n_h) (n_h = 1: the same at every height)."""
+    """One scenario's turbulence: values (n_t, 2, n_c) of (u' downwind, w' up) [m/s] at times
+    (k - 1) dt_s, k = 0..n_t-1, and heights linspace(0, top_m, n_heights) (n_heights = 1: the same at
+    every height). Heights run along the last axis, padded to n_c = :func:`columns` by repeating the
+    top one (kernels.ROW_MULTIPLE: the time cubic then vectorises over them)."""
 
     values: jax.Array
     top_m: jax.Array
     dt_s: float
+    n_heights: int
+
+
+def columns(n_heights: int) -> int:
+    """A field's stored height columns: n_heights padded to a multiple of kernels.ROW_MULTIPLE (1 stays 1)."""
+    return 1 if n_heights == 1 else kernels.padded_length(n_heights)
+
+
+def _stored(series, n_heights: int):
+    """(n_t, 2, n_heights) series padded to the stored columns by repeating the top height."""
+    pad = columns(n_heights) - n_heights
+    return jnp.concatenate([series, jnp.repeat(series[:, :, -1:], pad, axis=2)], axis=2)
 
 
 def grid_times(duration_s: float, dt_s: float) -> int:
@@ -109,7 +123,7 @@ def field_bytes(w, duration_s: float) -> int:
     """Memory of one scenario's field [bytes] (for the chunk-size budget; 0 without turbulence)."""
     if w.turbulence == "none":
         return 0
-    return 8 * 2 * grid_times(duration_s, w.turbulence_dt_s) * grid_heights(w)
+    return 8 * 2 * grid_times(duration_s, w.turbulence_dt_s) * columns(grid_heights(w))
 
 
 def _normal(key, shape):
@@ -195,7 +209,8 @@ def synthesize(w, duration_s: float) -> Field:
         amp = jnp.sqrt(s * df)[:, None]
         coef = jax.lax.complex(amp * re, amp * im)
         series.append(_real_synthesis(coef, n_t))
-    return Field(values=jnp.stack(series, axis=-1), top_m=jnp.asarray(w.turbulence_top_m), dt_s=dt)
+    values = _stored(jnp.stack(series, axis=1), n_h)
+    return Field(values=values, top_m=jnp.asarray(w.turbulence_top_m), dt_s=dt, n_heights=n_h)
 
 
 def tabulated(series_m_s, dt_s: float, lead: int = 0) -> Field:
@@ -204,52 +219,64 @@ def tabulated(series_m_s, dt_s: float, lead: int = 0) -> Field:
     samples before the first and the two after the last repeat the end values (the cubic's stencil)."""
     x = jnp.asarray(series_m_s, dtype=jnp.float64)
     padded = jnp.concatenate([jnp.repeat(x[:1], lead + 1, axis=0), x, x[-1:], x[-1:]])
-    return Field(values=padded[:, None, :], top_m=jnp.asarray(1.0), dt_s=float(dt_s))
+    return Field(values=padded[:, :, None], top_m=jnp.asarray(1.0), dt_s=float(dt_s), n_heights=1)
 
 
-@pytree
+@pytree(meta=("n_heights",))
 class Column:
-    """A field at one time: (u', w') and their time derivatives at each grid height, (n_h, 2) each."""
+    """A field at one time: (u', w') and their time derivatives at each grid height, (2, n_c) each
+    (the field's stored columns, padding included)."""
 
     value: jax.Array
     rate: jax.Array
     top_m: jax.Array
+    n_heights: int
+
+
+def catmull_rom_weights(s) -> tuple[tuple, tuple]:
+    """Weights of samples k-1, k, k+1, k+2 for the Catmull-Rom cubic Hermite at s in [0, 1] between
+    samples k and k+1 (slopes (p_{k+1} - p_{k-1}) / 2 per sample), and of its derivative d/ds."""
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+
+    def on_samples(b00, b10, b01, b11):  # b00 p_k + b10 m_k + b01 p_{k+1} + b11 m_{k+1}
+        return -0.5 * b10, b00 - 0.5 * b11, b01 + 0.5 * b10, 0.5 * b11
+
+    return on_samples(h00, h10, h01, h11), on_samples(d00, d10, d01, d11)
 
 
 def at_time(field: Field, t_s) -> Column:
     """The field at time t by a Catmull-Rom cubic Hermite in time (C1: value and slope continuous at
-    the grid times; its derivative is the exact rate of the interpolant)."""
+    the grid times; its derivative is the exact rate of the interpolant). The weights depend on t
+    only (scalars, shared by a batch); each height's value is four multiply-adds of its samples."""
     dt = field.dt_s
     n_t = field.values.shape[0]
     pos = t_s / dt + 1.0  # sample k is at time (k - 1) dt
     k = jnp.clip(jnp.floor(pos).astype(jnp.int32), 1, n_t - 3)
-    s = pos - k.astype(jnp.float64)
-    p0, p1, p2, p3 = (jax.lax.dynamic_index_in_dim(field.values, k + i, keepdims=False) for i in (-1, 0, 1, 2))
-    m1, m2 = 0.5 * (p2 - p0), 0.5 * (p3 - p1)  # slopes per sample
-    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-    value = h00 * p1 + h10 * m1 + h01 * p2 + h11 * m2
-    rate = (d00 * p1 + d10 * m1 + d01 * p2 + d11 * m2) / dt
+    w_value, w_slope = catmull_rom_weights(pos - k.astype(jnp.float64))
+    p = [jax.lax.dynamic_index_in_dim(field.values, k + i, keepdims=False) for i in (-1, 0, 1, 2)]
+    value = sum(w * q for w, q in zip(w_value, p, strict=True))
+    rate = sum(w * q for w, q in zip(w_slope, p, strict=True)) / dt
     value, rate = kernels.materialize(value, rate)  # computed once, not fused into each height's use
-    return Column(value=value, rate=rate, top_m=field.top_m)
+    return Column(value=value, rate=rate, top_m=field.top_m, n_heights=field.n_heights)
 
 
 def at_heights(col: Column, y_m, rate: bool = False) -> tuple:
     """(u', w') at height(s) y [m/s] (or their rates [m/s^2]), linear between the grid heights and
-    clamped to [0, top_m]; each shaped like y. One height (n_h = 1): the same everywhere."""
+    clamped to [0, top_m]; each shaped like y. One height (n_heights = 1): the same everywhere.
+
+    The linear interpolant as a sum of ramps, a_0 + sum_j clip(z - j, 0, 1) (a_{j+1} - a_j) at grid
+    position z: elementwise over the heights and the batch, which XLA:CPU vectorises (a gather of
+    each height's cell is not vectorised: the cable's rows cost ~1.6x; benchmarks/README.md)."""
     a = col.rate if rate else col.value
     y_m = jnp.asarray(y_m)
-    n_h = a.shape[0]
+    n_h = col.n_heights
     if n_h == 1:
-        return tuple(jnp.broadcast_to(a[0, c], jnp.shape(y_m)) for c in (0, 1))
-    z = jnp.clip(y_m / col.top_m, 0.0, 1.0) * (n_h - 1)  # evenly spaced heights: the cell by division
-    if z.ndim == 0:  # one height (the hull): hat weights, elementwise over a batch (a gather is not)
-        hat = [jnp.maximum(0.0, 1.0 - jnp.abs(z - j)) for j in range(n_h)]
-        return kernels.materialize(*(sum(h * a[j, c] for j, h in enumerate(hat)) for c in (0, 1)))
-    j = jnp.clip(jnp.floor(z).astype(jnp.int32), 0, n_h - 2)
-    frac = z - j.astype(jnp.float64)
-    both = (1.0 - frac)[..., None] * a[j] + frac[..., None] * a[j + 1]  # (..., 2): two gathers, not four
-    return kernels.materialize(both[..., 0], both[..., 1])
+        return tuple(jnp.broadcast_to(a[c, 0], jnp.shape(y_m)) for c in (0, 1))
+    z = jnp.clip(y_m / col.top_m, 0.0, 1.0) * (n_h - 1)  # evenly spaced heights: the position by division
+    ramps = [jnp.clip(z - j, 0.0, 1.0) for j in range(n_h - 1)]
+    steps = a[:, 1:n_h] - a[:, : n_h - 1]
+    return kernels.materialize(*(a[c, 0] + sum(r * steps[c, j] for j, r in enumerate(ramps)) for c in (0, 1)))
 
 
 def column(field: Field | None, t_s) -> Column | None:
