@@ -116,8 +116,13 @@ def test_coherence_between_two_heights_is_the_target(kind):
     target = np.asarray(T.coherence(kind, f, 10.0, U, 2.0, 60.0))
     band = (f >= 4 / (nper * dt)) & (target > 0.05)
     assert band.sum() >= 5
-    np.testing.assert_allclose(gamma.real[band], target[band], atol=0.06)
-    assert np.all(np.abs(gamma.imag[band]) < 0.06)
+    # each bin averages n_avg independent segments: sd of the coherency's real part ~ (1 - g^2) / sqrt(2 n_avg)
+    n_avg = (values.shape[1] // nper) * values.shape[0]
+    sd = (1 - target[band] ** 2) / np.sqrt(2 * n_avg)
+    err = gamma.real[band] - target[band]
+    assert np.all(np.abs(err) < 4 * sd), np.max(np.abs(err) / sd)
+    assert abs(np.mean(err / sd)) < 4 / np.sqrt(band.sum())  # and no bias over the band
+    assert np.all(np.abs(gamma.imag[band]) < 4 / np.sqrt(2 * n_avg))
 
 
 def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
@@ -129,7 +134,7 @@ def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
     np.testing.assert_array_equal(again, single)
     batch = _fields(w, seeds=8)  # batched products round differently: the same series to ~1e-15 m/s
     np.testing.assert_allclose(batch[5], single, rtol=0, atol=1e-13)
-    np.testing.assert_array_equal(batch[5], _fields(w, seeds=6)[5])
+    np.testing.assert_allclose(_fields(w, seeds=6)[5], single, rtol=0, atol=1e-13)  # and in another batch
     key = jax.random.key(5)  # the draws themselves are bitwise the same in a batch
     one = T._normal(key, (3, 7))
     many = jax.vmap(lambda s: T._normal(jax.random.key(s), (3, 7)))(jnp.arange(8, dtype=jnp.uint32))
@@ -141,18 +146,27 @@ def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
     assert np.all(np.abs(rho) < 5 / np.sqrt(n_eff))
 
 
-def test_synthesis_is_plain_array_operations_with_lapack_and_fft_results():
+def test_synthesis_is_plain_array_operations_with_cholesky_and_fft_results():
     """A batched LAPACK Cholesky or an XLA FFT inside the sweep's program deadlocked a sweep split over
     two CPU devices (each waits on work queued to the pool both devices' programs occupy). The
-    hand-written pieces give LAPACK's and the FFT's results, and the compiled program calls neither."""
+    hand-written pieces give LAPACK's and the FFT's results, and the compiled program calls neither.
+    The height recursion stands in for a Cholesky factor because both coherence forms are exp(-c dz)
+    (one spacing's coherence to the power of the lag): a form without that property fails here."""
     rng = np.random.default_rng(0)
-    m = rng.normal(size=(6, 11, 11))
-    spd = m @ m.transpose(0, 2, 1) + 11 * np.eye(11)
-    np.testing.assert_allclose(T._cholesky(jnp.asarray(spd)), np.linalg.cholesky(spd), rtol=0, atol=1e-13)
-    n = 64
-    coef = rng.normal(size=(n // 2 + 1, 3)) + 1j * rng.normal(size=(n // 2 + 1, 3))
-    expected = np.real(np.fft.ifft(np.concatenate([coef, np.zeros((n - coef.shape[0], 3))]), axis=0) * n)
-    np.testing.assert_allclose(T._real_synthesis(jnp.asarray(coef), n), expected, rtol=0, atol=1e-12)
+    f, dz = np.array([0.0, 0.01, 0.1, 1.0, 4.9]), 37.0
+    for kind in ("davenport", "iec"):
+        q = np.asarray(T.coherence(kind, f, dz, U, 12.0, 340.2))
+        for lag in (2, 5, 10):
+            np.testing.assert_allclose(T.coherence(kind, f, lag * dz, U, 12.0, 340.2), q**lag, rtol=1e-13)
+    q = np.array([0.0, 0.3, 0.9, 0.999])
+    factor = np.stack([T._markov_in_height(jnp.asarray(q), jnp.broadcast_to(e, (4, 11))) for e in np.eye(11)], -1)
+    lags = np.abs(np.arange(11)[:, None] - np.arange(11)[None, :])
+    np.testing.assert_allclose(factor, np.linalg.cholesky(q[:, None, None] ** lags), atol=1e-13)
+    for n in (64, T.grid_times(30.0, 0.1)):  # a power of two, and 304 = 16 x 19 (a grid's own length)
+        coef = rng.normal(size=(n // 2 + 1, 3)) + 1j * rng.normal(size=(n // 2 + 1, 3))
+        expected = np.real(np.fft.ifft(np.concatenate([coef, np.zeros((n - coef.shape[0], 3))]), axis=0) * n)
+        np.testing.assert_allclose(T._real_synthesis(jnp.asarray(coef), n), expected, rtol=0, atol=1e-12)
+    assert T.grid_times(30.0, 0.1) == 304 and T._factors(304) == (16, 19)
     hlo = (
         jax.jit(jax.vmap(lambda q: T.synthesize(q, 60.0).values))
         .lower(jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (2,)), _wind(coherence="iec")))

@@ -111,8 +111,20 @@ def _stored(series, n_heights: int):
 
 def grid_times(duration_s: float, dt_s: float) -> int:
     """Samples of a field covering [0, duration_s] with one sample before and two after (the cubic's
-    stencil), rounded up to a power of two (the FFT's length; the series is periodic beyond it)."""
-    return 2 ** math.ceil(math.log2(math.ceil(duration_s / dt_s) + 4))
+    stencil), rounded up to a multiple a b of a = 2^floor(log2(needed) / 2) (the inverse DFT's two
+    factors, :func:`_real_synthesis`; less than 1 / b longer than needed, where a power of two
+    could be 2x; the series is periodic beyond it)."""
+    needed = math.ceil(duration_s / dt_s) + 4
+    a = 2 ** (int(math.log2(needed)) // 2)
+    return a * -(-needed // a)
+
+
+def _factors(n: int) -> tuple[int, int]:
+    """n = a b with a the largest power of two that divides n and is at most sqrt(n)."""
+    a = 1
+    while n % (2 * a) == 0 and (2 * a) ** 2 <= n:
+        a *= 2
+    return a, n // a
 
 
 def grid_heights(w) -> int:
@@ -140,12 +152,11 @@ def _cis(angle_rad):
 
 
 def _real_synthesis(coef, n: int):
-    """x_k = Re sum_j coef_j e^(2 pi i j k / n), k < n, for coef (n/2 + 1, m): an inverse DFT by the
-    four-step method (n = a b; two small DFT matrix products and a twiddle). Not jnp.fft: XLA's CPU
-    FFT hands its work to the thread pool it runs on and waits for it, which deadlocks when every
-    worker runs one (a sweep split over CPU devices does)."""
-    a = 2 ** (int(math.log2(n)) // 2)
-    b = n // a
+    """x_k = Re sum_j coef_j e^(2 pi i j k / n), k < n, for coef (n/2 + 1, m), n even: an inverse DFT
+    by the four-step method (n = a b, :func:`_factors`; two small DFT matrix products and a twiddle).
+    Not jnp.fft: XLA's CPU FFT hands its work to the thread pool it runs on and waits for it, which
+    deadlocks when every worker runs one (a sweep split over CPU devices does)."""
+    a, b = _factors(n)
     rows = -(-coef.shape[0] // a)  # the rows j2 of c that hold coefficients (the rest are zero): ~b/2
     full = jnp.concatenate([coef, jnp.zeros((rows * a - coef.shape[0], coef.shape[1]), coef.dtype)])
     c = full.reshape(rows, a, -1)  # c[j2, j1] = coef[j1 + a j2]
@@ -161,21 +172,18 @@ def _real_synthesis(coef, n: int):
     return z.reshape(n, -1)
 
 
-def _cholesky(a):
-    """Lower Cholesky factor of the symmetric positive definite matrices ``a`` (..., n, n), column
-    by column in elementwise array operations (n is the number of field heights, ~11). Not
-    jnp.linalg.cholesky: batched, LAPACK's kernel splits the batch over the thread pool it runs on
-    and waits, which deadlocks when every worker runs one (a sweep split over CPU devices does).
-    Nor batched matrix products for the updates: XLA:CPU runs tiny batched products slowly, and
-    these rank-1 updates are elementwise, which it vectorises."""
-    n = a.shape[-1]
-    cols = []  # cols[k] = L[..., :, k]
-    for j in range(n):
-        rest = a[..., :, j]
-        for k in range(j):
-            rest = rest - cols[k] * cols[k][..., j : j + 1]
-        cols.append(jnp.where(jnp.arange(n) >= j, rest / jnp.sqrt(rest[..., j : j + 1]), 0.0))
-    return jnp.stack(cols, axis=-1)
+def _markov_in_height(q, xi):
+    """C xi for C the lower Cholesky factor of the coherence matrix q^|i - k| of evenly spaced heights
+    (heights along the last axis of xi (n_f, n_h); q (n_f,) in [0, 1), one spacing's coherence):
+    the AR(1) recursion x_0 = xi_0, x_i = q x_{i-1} + sqrt(1 - q^2) xi_i, O(n_h) per frequency
+    instead of a factorisation's O(n_h^3) and a product's O(n_h^2). Elementwise: no LAPACK call
+    (batched, its kernel splits the batch over the thread pool it runs on and waits, which
+    deadlocks when every worker runs one, as a sweep split over CPU devices does)."""
+    gain = jnp.sqrt(1.0 - q * q)
+    rows = [xi[:, 0]]
+    for i in range(1, xi.shape[1]):
+        rows.append(q * rows[-1] + gain * xi[:, i])
+    return jnp.stack(rows, axis=-1)
 
 
 def synthesize(w, duration_s: float) -> Field:
@@ -184,7 +192,9 @@ def synthesize(w, duration_s: float) -> Field:
     For each frequency f_j = j / (n_t dt) the Fourier coefficients of the n_h heights are
     sqrt(S(f_j) df) C_j xi, with C_j the Cholesky factor of the coherence matrix and xi complex
     standard normal (independent for u and w): each height has the target PSD, each pair the target
-    coherence (Veers 1988). Traceable; the key is ``jax.random.key(turbulence_seed)``.
+    coherence (Veers 1988). Both coherence forms are exp(-c dz) with c independent of dz, so on
+    evenly spaced heights the matrix is q_j^|i - k| (q_j that of one spacing) and C_j xi a recursion
+    over the heights (:func:`_markov_in_height`). Traceable; the key is ``jax.random.key(turbulence_seed)``.
     """
     n_t, n_h, dt = grid_times(duration_s, w.turbulence_dt_s), grid_heights(w), w.turbulence_dt_s
     f = jnp.arange(n_t // 2 + 1, dtype=jnp.float64) / (n_t * dt)
@@ -193,19 +203,15 @@ def synthesize(w, duration_s: float) -> Field:
     sig_u = w.turbulence_intensity * w.speed_m_s
     sig_w = w.vertical_intensity * w.speed_m_s
     resolved = (f > 0) & (jnp.arange(f.shape[0]) < n_t // 2)  # no mean, no Nyquist term
-    # evenly spaced heights: the coherence of heights i, j is that of lag |i - j| (n_h values, not n_h^2)
-    lag_m = jnp.arange(n_h, dtype=jnp.float64) * w.turbulence_top_m / max(n_h - 1, 1)
-    coh = coherence(w.coherence, f[:, None], lag_m[None, :], speed, w.coherence_decay, w.coherence_length_m)
-    coh = jnp.where(resolved[:, None] | (jnp.arange(n_h) == 0)[None, :], coh, 0.0)  # f = 0 (all ones): singular, unused
-    lags = abs(jnp.arange(n_h)[:, None] - jnp.arange(n_h)[None, :])
-    chol = _cholesky(coh[:, lags] + 1e-12 * jnp.eye(n_h)[None])
+    spacing_m = w.turbulence_top_m / max(n_h - 1, 1)
+    q = coherence(w.coherence, f, spacing_m, speed, w.coherence_decay, w.coherence_length_m)
+    q = jnp.where(resolved, q, 0.0)  # no coefficient there; f = 0 would give q = 1 (davenport)
     key = jax.random.key(jnp.asarray(w.turbulence_seed).astype(jnp.uint32))
     series = []
     for component, sigma, length, k in (("u", sig_u, w.length_u_m, 0), ("w", sig_w, w.length_w_m, 1)):
         s = jnp.where(resolved, psd(w.turbulence, component, f, sigma, length, speed), 0.0)
         xi = _normal(jax.random.fold_in(key, k), (2, f.shape[0], n_h))
-        # coefficients sqrt(S df) C xi, real and imaginary parts (C is real), as rank-1 updates
-        re, im = (sum(chol[:, :, j] * x[:, j : j + 1] for j in range(n_h)) for x in xi)
+        re, im = (_markov_in_height(q, x) for x in xi)  # C xi, real and imaginary parts (C is real)
         amp = jnp.sqrt(s * df)[:, None]
         coef = jax.lax.complex(amp * re, amp * im)
         series.append(_real_synthesis(coef, n_t))
