@@ -321,7 +321,7 @@ def test_a_tabulated_wind_passes_through_its_samples_and_is_c1():
     x = rng.normal(size=(12, 2))
     field = turbulence.tabulated(x, 0.5, lead=1)
     for k in range(12):  # sample k at (lead + k) dt
-        np.testing.assert_allclose(np.asarray(turbulence.at_time(field, (1 + k) * 0.5).value[0]), x[k], atol=1e-14)
+        np.testing.assert_allclose(np.asarray(turbulence.at_time(field, (1 + k) * 0.5).value[:, 0]), x[k], atol=1e-14)
     at = [turbulence.at_time(field, t) for t in (2.0 - 1e-9, 2.0 + 1e-9)]  # across a grid time
     np.testing.assert_allclose(*(np.asarray(c.value) for c in at), atol=1e-8)
     np.testing.assert_allclose(*(np.asarray(c.rate) for c in at), atol=1e-7)
