@@ -157,6 +157,21 @@ def test_design_area_preset_runs_on_its_two_dims():
     assert cfg.sweep.dims == ("balloon_ref_area_m2", "speed_m_s")
 
 
+def test_long_runs_get_chunks_wide_enough_to_vectorise():
+    """A chunk of 5 s would hold 18 of sweeps/turbulence.toml's 600 s scenarios per device, a batch that
+    costs 1.4x more per scenario-step than 64: the chunk is widened to 64 per device, as far as a chunk
+    of MAX_CHUNK_S allows, never past the memory budget or the grid."""
+    spec = api.load(ROOT / "sweeps" / "turbulence.toml").sweep
+    per_s = sweep.estimate(spec, 1, 1)[1] / spec.n_scenarios
+    assert sweep.TARGET_CHUNK_S / per_s < sweep.EFFICIENT_PER_DEVICE  # the time target alone: narrow
+    assert sweep.chunk_size(spec, 2) == 2 * sweep.EFFICIENT_PER_DEVICE
+    longer = dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, duration_s=6000.0))  # 64 would take > 30 s
+    per_s = sweep.estimate(longer, 1, 1)[1] / longer.n_scenarios
+    assert sweep.chunk_size(longer, 2) == 2 * int(sweep.MAX_CHUNK_S / per_s) < 2 * sweep.EFFICIENT_PER_DEVICE
+    tight = dataclasses.replace(spec, memory_budget_mb=100 * sweep.bytes_per_scenario(spec) / 2**20)
+    assert sweep.chunk_size(tight, 2) == 100
+
+
 def test_estimate_before_compiling(cfg):
     # memory per chunk grows linearly with the chunk; time with scenarios x steps x segments
     m1, t1 = sweep.estimate(cfg, 1)

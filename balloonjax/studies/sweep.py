@@ -253,7 +253,7 @@ def bytes_per_scenario(spec: SweepSpec) -> int:
 NOMINAL_US_PER_SCENARIO_STEP = (
     0.11  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md, Xeon 2.6 GHz)
 )
-TURBULENCE_COST_FACTOR = 2.0  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
+TURBULENCE_COST_FACTOR = 1.6  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
 MAX_AUTO_CHUNK = (
     512  # for progress and checkpoints: the cost per scenario is flat in the chunk (devices.BLOCK_PER_DEVICE)
 )
@@ -275,19 +275,24 @@ def estimate(spec: SweepSpec, size: int, n_devices: int = 1) -> tuple[float, flo
 
 
 TARGET_CHUNK_S = 5.0  # default chunks run about this long: Ctrl-C waits at most that, then saves
+EFFICIENT_PER_DEVICE = 64  # narrower vmapped batches cost more per scenario-step (benchmarks/README.md)
+MAX_CHUNK_S = 30.0  # ... but a chunk widened to EFFICIENT_PER_DEVICE runs no longer than this
 
 
 def chunk_size(spec: SweepSpec, n_devices: int = 1) -> int:
     """Scenarios per compiled call: the override, else what runs in about TARGET_CHUNK_S on
-    ``n_devices`` (by :func:`estimate`; at least one scenario per device) within the memory budget, at
-    most MAX_AUTO_CHUNK. Several chunks give progress updates, resumable checkpoints and an interrupt
-    that stops within seconds; the cost per scenario does not grow as chunks shrink."""
+    ``n_devices`` (by :func:`estimate`; at least one scenario per device), widened to
+    EFFICIENT_PER_DEVICE per device where such a chunk runs within MAX_CHUNK_S, within the memory
+    budget, at most MAX_AUTO_CHUNK. Several chunks give progress updates, resumable checkpoints and
+    an interrupt that stops within seconds; a batch of 18 scenarios per device costs 1.4x more per
+    scenario-step than one of 64 (sweeps/turbulence.toml: 175 s against 128 s end to end)."""
     if spec.chunk_size is not None:
         return min(spec.chunk_size, spec.n_scenarios)
     fit = int(spec.memory_budget_mb * 2**20 // bytes_per_scenario(spec))
-    per_scenario_s = estimate(spec, 1, 1)[1] / spec.n_scenarios
-    quick = n_devices * max(1, int(TARGET_CHUNK_S / max(per_scenario_s, 1e-9)))
-    return max(1, min(spec.n_scenarios, fit, quick, MAX_AUTO_CHUNK))
+    per_scenario_s = max(estimate(spec, 1, 1)[1] / spec.n_scenarios, 1e-9)
+    quick = n_devices * max(1, int(TARGET_CHUNK_S / per_scenario_s))
+    efficient = n_devices * min(EFFICIENT_PER_DEVICE, int(MAX_CHUNK_S / per_scenario_s))
+    return max(1, min(spec.n_scenarios, fit, max(quick, efficient), MAX_AUTO_CHUNK))
 
 
 class SweepInterrupted(Exception):
