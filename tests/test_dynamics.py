@@ -161,7 +161,7 @@ def test_ghost_segments_change_nothing(monkeypatch, n):
         )(1.1)
         return jax.tree_util.tree_leaves(out), grad
 
-    assert -n % kernels.ROW_MULTIPLE != 0  # these n do get ghosts
+    assert kernels.padded_length(n) != n  # these n do get ghosts
     padded, g_padded = evaluate()
     monkeypatch.setattr(kernels, "ROW_MULTIPLE", 1)
     plain, g_plain = evaluate()

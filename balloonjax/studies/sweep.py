@@ -254,9 +254,7 @@ NOMINAL_US_PER_SCENARIO_STEP = (
     0.11  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md, Xeon 2.6 GHz)
 )
 TURBULENCE_COST_FACTOR = 1.6  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
-MAX_AUTO_CHUNK = (
-    512  # for progress and checkpoints: the cost per scenario is flat in the chunk (devices.BLOCK_PER_DEVICE)
-)
+MAX_AUTO_CHUNK = 512  # for progress and checkpoints: past EFFICIENT_PER_DEVICE per device the cost per scenario is flat
 
 
 # compile phase of a sweep's runner on 2 CPU cores (benchmarks/FIRST_RUN.md, the quick sweep, n = 10):
