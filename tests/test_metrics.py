@@ -199,14 +199,17 @@ def test_slack_and_snap_counts_agree_with_every_step_of_the_history(short):
     assert float(s.min_segment_tension_n) == 0.0
 
 
-@pytest.mark.slow  # two 300 s runs at n = 20 and 40 (~1 min)
+@pytest.mark.slow  # 300 s at n = 20 and 40, four runs each (~2 min)
 def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_classifies_it():
     """The demo grid's harshest cell (8 m/s with a 6 m/s downdraft over 2 s): slack half the run,
-    snapped taut ~26 times at 3.5x net lift (benchmarks/SNAP_STUDY.md). Between n = 20 and 40 (each at
-    a third of its step limit) the snap count must agree, the time slack to 1 % and the peak and
-    largest snap load to 10 % (the study's scatter over steps is ~4 %; one run of this test gave 48.7
-    against 51.9 kN, 6 %: the peak of a near-impulsive load moves with the floating-point path)."""
-    wind = {"speed_m_s": 8.0, "vertical_m_s": -6.0, "start_s": 10.0, "ramp_s": 2.0}
+    snapped taut ~26 times at 3.5x net lift (benchmarks/SNAP_STUDY.md). Its peak loads are not
+    converged below their round-off scatter: runs whose wind differs by 1e-13 spread the largest snap
+    load with a standard deviation of 2.9 % (49.5-56.6 kN over 32 runs, benchmarks/SNAP_SCATTER.md),
+    so each n runs four such nudges. Between n = 20 and 40 (each at a third of its step limit) every
+    run must count the same snaps, the mean time slack agree to 1 % and the mean peak and largest
+    snap load to 8 % (~4 standard errors of the difference of two means of four)."""
+    wind = {"speed_m_s": [8.0 * (1.0 + k * 1e-13) for k in range(4)], "vertical_m_s": -6.0}
+    wind.update(start_s=10.0, ramp_s=2.0)
     runs = {}
     for n in (20, 40):
         limit = cable_model.max_stable_dt_s(config.P.full_system(n).cable)
@@ -219,11 +222,13 @@ def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_class
         }
         runs[n] = _sweep(table)[1].squeeze()
     a, b = runs[20], runs[40]
-    assert float(a["snap_events"]) == float(b["snap_events"]) >= 10
-    assert float(a["slack_time_s"]) == pytest.approx(float(b["slack_time_s"]), rel=0.01)
+    snaps = np.concatenate([np.asarray(a["snap_events"]), np.asarray(b["snap_events"])])
+    assert np.all(snaps == snaps[0]) and snaps[0] >= 10
+    assert float(a["slack_time_s"].mean()) == pytest.approx(float(b["slack_time_s"].mean()), rel=0.01)
     for k in ("peak_main_tension_n", "max_snap_tension_n"):
-        assert float(a[k]) == pytest.approx(float(b[k]), rel=0.10)
+        assert float(a[k].mean()) == pytest.approx(float(b[k].mean()), rel=0.08)
     lift = float(config.P.net_lift_n(config.P.full_system(20).balloon))
-    assert float(b["max_snap_tension_n"]) > 3 * lift
+    assert float(b["max_snap_tension_n"].min()) > 3 * lift
     for ds in (a, b):  # tension, offset and pitch allow it: slack alone makes it unsafe
-        assert int(ds["risk_class"]) == risk.UNSAFE and risk.LIMITS[int(ds["driving_limit"])] == "slack"
+        assert np.all(ds["risk_class"] == risk.UNSAFE)
+        assert {risk.LIMITS[int(i)] for i in np.asarray(ds["driving_limit"])} == {"slack"}

@@ -1,0 +1,70 @@
+"""How much of a snap load's spread is round-off? The snap case rerun with its wind nudged by a few ulp.
+
+    python benchmarks/snap_scatter.py [--out benchmarks/SNAP_SCATTER.md]
+
+The demo grid's harshest cell of snap_study.py (8 m/s horizontal with a 6 m/s downdraft over 2 s
+from 10 s, 300 s) at n = 20, dt = limit / 3, run 32 times in one sweep with the horizontal speed
+8 (1 + k 1e-13), k = 0..31: the same physics to 13 digits. Whatever the slack and snap metrics spread
+over these runs is the floating-point path's, and no refinement of n or dt can converge it below that.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from dt_study import step_dividing  # benchmarks/ is on the path of a script run from it
+
+import balloonjax as bj
+from balloonjax.io import config
+from balloonjax.model import cable
+from balloonjax.solve import devices
+from balloonjax.studies import sweep
+
+SEGMENTS, FRACTION, RUNS, NUDGE = 20, 1 / 3, 32, 1e-13
+METRICS = {
+    "peak_main_tension_n": ("peak main tension [kN]", 1e-3),
+    "max_snap_tension_n": ("largest snap load [kN]", 1e-3),
+    "snap_events": ("snap events", 1.0),
+    "slack_episodes": ("slack episodes", 1.0),
+    "slack_time_s": ("time slack [s]", 1.0),
+}
+
+
+def main() -> int:
+    devices.use_cpu_cores()
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_name("SNAP_SCATTER.md"))
+    args = ap.parse_args()
+    dt = step_dividing(cable.max_stable_dt_s(bj.full_system(SEGMENTS).cable), FRACTION, 1.0)
+    speeds = [8.0 * (1.0 + k * NUDGE) for k in range(RUNS)]
+    table = {
+        "system": {"preset": "full", "segments": SEGMENTS},
+        "integration": {"dt_s": dt, "duration_s": 300.0, "output_dt_s": 1.0},
+        "wind": {"speed_m_s": speeds, "vertical_m_s": -6.0, "start_s": 10.0, "ramp_s": 2.0},
+    }
+    spec = config.parse(table, "snap_scatter.toml").sweep
+    ds = sweep.to_dataset(spec, sweep.compute(spec))
+    lines = [
+        "# Round-off scatter of a snap case",
+        "",
+        "`python benchmarks/snap_scatter.py`: " + __doc__.split("\n\n")[2].replace("\n", " "),
+        "",
+        f"n = {SEGMENTS}, dt = {dt * 1e3:.3f} ms.",
+        "",
+        "| metric | mean | standard deviation | min | max | (max - min) / mean |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, (label, scale) in METRICS.items():
+        v = np.asarray(ds[key]).ravel() * scale
+        spread = f"{(v.max() - v.min()) / v.mean():.1%}"
+        lines.append(f"| {label} | {v.mean():.4g} | {v.std(ddof=1):.3g} | {v.min():.4g} | {v.max():.4g} | {spread} |")
+    text = "\n".join(lines) + "\n"
+    args.out.write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
