@@ -5,8 +5,10 @@ in clean ramps, side by side in one process.
 
 The full system at n = 10, dt = 5 ms, 120 s, 128 scenarios (8 mean speeds x 16 seeds; the ramp sweep
 runs 128 clean ramps of 4-18 m/s), through the sweep's own compiled runner on every CPU
-device. Each variant is compiled once, then timed alternately, best of 5. The turbulent run draws its
-field (Veers synthesis, 11 heights, 0.1 s grid) inside the same call, so its cost is included.
+device. Each variant's runner is built twice (two copies: the same code in other memory runs a few
+percent apart), then all four are timed alternately, best of 5 each; the ratio is of the best
+turbulent to the best ramp copy, with the range over the four pairs of copies. The turbulent run
+draws its field (Veers synthesis, 11 heights, 0.1 s grid) inside the same call, so its cost is included.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ TABLE = {
     "integration": {"dt_s": 5e-3, "duration_s": 120.0, "output_dt_s": 1.0},
     "wind": {"speed_m_s": [4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0], "ramp_s": 10.0, "start_s": 10.0},
 }
-SEEDS, REPEATS = 16, 5
+SEEDS, REPEATS, COPIES = 16, 5, 2
 
 
 def _variant(turbulent: bool):
@@ -51,13 +53,14 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("TURBULENCE_COST.md"))
     args = ap.parse_args()
-    variants = {name: _variant(name == "turbulence") for name in ("ramp", "turbulence")}
-    best = dict.fromkeys(variants, np.inf)
+    names = ("ramp", "turbulence")
+    copies = {(name, c): _variant(name == "turbulence") for name in names for c in range(COPIES)}
+    best = dict.fromkeys(copies, np.inf)
     for _ in range(REPEATS):
-        for name, (_, runner, cols, _) in variants.items():
+        for key, (_, runner, cols, _) in copies.items():
             t0 = time.perf_counter()
             jax.block_until_ready(runner(*cols))
-            best[name] = min(best[name], time.perf_counter() - t0)
+            best[key] = min(best[key], time.perf_counter() - t0)
     lines = [
         "# Cost of turbulence",
         "",
@@ -65,13 +68,21 @@ def main() -> int:
         "",
         f"{len(jax.devices())} {jax.devices()[0].platform} device(s).",
         "",
-        "| wind | scenarios | first call (compile + run) [s] | run, best of 5 [s] | us per scenario-step |",
-        "|---|---|---|---|---|",
+        "| wind | copy | scenarios | first call (compile + run) [s] | run, best of 5 [s] | us per scenario-step |",
+        "|---|---|---|---|---|---|",
     ]
-    for name, (spec, _, cols, first) in variants.items():
+    for (name, c), (spec, _, cols, first) in copies.items():
         steps = len(cols[0]) * spec.sim.n_steps
-        lines.append(f"| {name} | {len(cols[0])} | {first:.1f} | {best[name]:.2f} | {best[name] / steps * 1e6:.3f} |")
-    lines += ["", f"Turbulent / ramp run time: **{best['turbulence'] / best['ramp']:.2f}x**."]
+        lines.append(
+            f"| {name} | {c + 1} | {len(cols[0])} | {first:.1f} | {best[name, c]:.2f} | {best[name, c] / steps * 1e6:.3f} |"
+        )
+    fastest = {name: min(best[name, c] for c in range(COPIES)) for name in names}
+    pairs = [best["turbulence", i] / best["ramp", j] for i in range(COPIES) for j in range(COPIES)]
+    lines += [
+        "",
+        f"Turbulent / ramp run time: **{fastest['turbulence'] / fastest['ramp']:.2f}x** "
+        f"({min(pairs):.2f}-{max(pairs):.2f}x over the pairs of copies).",
+    ]
     text = "\n".join(lines) + "\n"
     args.out.write_text(text)
     print(text)
