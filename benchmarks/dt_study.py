@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import study_report  # benchmarks/ is on the path of a script run from it
 
 import balloonjax as bj
 from balloonjax.model import cable
@@ -44,10 +45,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("DT_STUDY.md"))
     args = ap.parse_args()
     lines = [
-        "# RK4 step against the axial-mode limit",
-        "",
-        "`python benchmarks/dt_study.py`: " + __doc__.split("\n\n")[2].replace("\n", " "),
-        "",
+        *study_report.preamble("RK4 step against the axial-mode limit", __file__, __doc__),
         "| n | ramp | limit [ms] | dt [ms] | dt / limit | tension history err | peak tension err | knot x err [m] | wall [s] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]

@@ -15,6 +15,8 @@ import argparse
 import tomllib
 from pathlib import Path
 
+import study_report  # benchmarks/ is on the path of a script run from it
+
 from balloonjax.io import config
 from balloonjax.studies import sweep
 
@@ -46,10 +48,7 @@ def main() -> int:
     durations = [float(d) for d in g["gust_duration_s"].values]
     head = ["amplitude [m/s]", "quantity", "ramp (held)"] + [f"gust {d:g} s" for d in durations]
     lines = [
-        "# 1-cosine vertical gusts against the paper's ramps",
-        "",
-        "`python benchmarks/gust_vs_ramp.py`: " + __doc__.split("\n\n")[2].replace("\n", " "),
-        "",
+        *study_report.preamble("1-cosine vertical gusts against the paper's ramps", __file__, __doc__),
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
     ]
@@ -61,10 +60,7 @@ def main() -> int:
                 cell = g.sel(gust_vertical_m_s=a, gust_duration_s=d, gust_speed_m_s=0.0).squeeze()
                 row.append(fmt.format(float(cell[name]) * scale))
             lines.append("| " + " | ".join(row) + " |")
-    text = "\n".join(lines) + "\n"
-    args.out.write_text(text)
-    print(text)
-    return 0
+    return study_report.publish(args.out, lines)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+import study_report  # benchmarks/ is on the path of a script run from it
 from dt_study import step_dividing  # benchmarks/ is on the path of a script run from it
 
 import balloonjax as bj
@@ -47,10 +48,7 @@ def main() -> int:
     spec = config.parse(table, "snap_scatter.toml").sweep
     ds = sweep.to_dataset(spec, sweep.compute(spec))
     lines = [
-        "# Round-off scatter of a snap case",
-        "",
-        "`python benchmarks/snap_scatter.py`: " + __doc__.split("\n\n")[2].replace("\n", " "),
-        "",
+        *study_report.preamble("Round-off scatter of a snap case", __file__, __doc__),
         f"n = {SEGMENTS}, dt = {dt * 1e3:.3f} ms.",
         "",
         "| metric | mean | standard deviation | min | max | (max - min) / mean |",
@@ -60,10 +58,7 @@ def main() -> int:
         v = np.asarray(ds[key]).ravel() * scale
         spread = f"{(v.max() - v.min()) / v.mean():.1%}"
         lines.append(f"| {label} | {v.mean():.4g} | {v.std(ddof=1):.3g} | {v.min():.4g} | {v.max():.4g} | {spread} |")
-    text = "\n".join(lines) + "\n"
-    args.out.write_text(text)
-    print(text)
-    return 0
+    return study_report.publish(args.out, lines)
 
 
 if __name__ == "__main__":

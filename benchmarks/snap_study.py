@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import study_report  # benchmarks/ is on the path of a script run from it
 from dt_study import step_dividing  # benchmarks/ is on the path of a script run from it
 
 import balloonjax as bj
@@ -31,10 +32,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("SNAP_STUDY.md"))
     args = ap.parse_args()
     lines = [
-        "# Snap loads against segments and step",
-        "",
-        "`python benchmarks/snap_study.py`: " + __doc__.split("\n\n")[2].replace("\n", " "),
-        "",
+        *study_report.preamble("Snap loads against segments and step", __file__, __doc__),
         "| n | dt [ms] | dt / limit | peak main tension [kN] | largest snap load [kN] | snap events | slack episodes "
         "| time slack [s] |",
         "|---|---|---|---|---|---|---|---|",

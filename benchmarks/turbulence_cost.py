@@ -19,6 +19,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+import study_report  # benchmarks/ is on the path of a script run from it
 
 from balloonjax.io import config
 from balloonjax.solve import devices
@@ -62,20 +63,15 @@ def main() -> int:
             jax.block_until_ready(runner(*cols))
             best[key] = min(best[key], time.perf_counter() - t0)
     lines = [
-        "# Cost of turbulence",
-        "",
-        "`python benchmarks/turbulence_cost.py`: " + __doc__.split("\n\n")[2].replace("\n", " "),
-        "",
+        *study_report.preamble("Cost of turbulence", __file__, __doc__),
         f"{len(jax.devices())} {jax.devices()[0].platform} device(s).",
         "",
         "| wind | copy | scenarios | first call (compile + run) [s] | run, best of 5 [s] | us per scenario-step |",
         "|---|---|---|---|---|---|",
     ]
     for (name, c), (spec, _, cols, first) in copies.items():
-        steps = len(cols[0]) * spec.sim.n_steps
-        lines.append(
-            f"| {name} | {c + 1} | {len(cols[0])} | {first:.1f} | {best[name, c]:.2f} | {best[name, c] / steps * 1e6:.3f} |"
-        )
+        run_s, steps = best[name, c], len(cols[0]) * spec.sim.n_steps
+        lines.append(f"| {name} | {c + 1} | {len(cols[0])} | {first:.1f} | {run_s:.2f} | {run_s / steps * 1e6:.3f} |")
     fastest = {name: min(best[name, c] for c in range(COPIES)) for name in names}
     pairs = [best["turbulence", i] / best["ramp", j] for i in range(COPIES) for j in range(COPIES)]
     lines += [
@@ -83,10 +79,7 @@ def main() -> int:
         f"Turbulent / ramp run time: **{fastest['turbulence'] / fastest['ramp']:.2f}x** "
         f"({min(pairs):.2f}-{max(pairs):.2f}x over the pairs of copies).",
     ]
-    text = "\n".join(lines) + "\n"
-    args.out.write_text(text)
-    print(text)
-    return 0
+    return study_report.publish(args.out, lines)
 
 
 if __name__ == "__main__":
