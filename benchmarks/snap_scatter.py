@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import study_report  # benchmarks/ is on the path of a script run from it
 from dt_study import step_dividing  # benchmarks/ is on the path of a script run from it
+from snap_study import DURATION_S, FRACTIONS, OUTPUT_DT_S, WIND
 
 import balloonjax as bj
 from balloonjax.io import config
@@ -23,7 +24,7 @@ from balloonjax.model import cable
 from balloonjax.solve import devices
 from balloonjax.studies import sweep
 
-SEGMENTS, FRACTION, RUNS, NUDGE = 20, 1 / 3, 32, 1e-13
+SEGMENTS, FRACTION, RUNS, NUDGE = 20, FRACTIONS[0], 32, 1e-13  # snap_study's case at its coarsest step
 METRICS = {
     "peak_main_tension_n": ("peak main tension [kN]", 1e-3),
     "max_snap_tension_n": ("largest snap load [kN]", 1e-3),
@@ -38,12 +39,13 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("SNAP_SCATTER.md"))
     args = ap.parse_args()
-    dt = step_dividing(cable.max_stable_dt_s(bj.full_system(SEGMENTS).cable), FRACTION, 1.0)
-    speeds = [8.0 * (1.0 + k * NUDGE) for k in range(RUNS)]
+    dt = step_dividing(cable.max_stable_dt_s(bj.full_system(SEGMENTS).cable), FRACTION, OUTPUT_DT_S)
+    speeds = [WIND.speed_m_s * (1.0 + k * NUDGE) for k in range(RUNS)]
+    wind = {"speed_m_s": speeds, "vertical_m_s": WIND.vertical_m_s, "start_s": WIND.start_s, "ramp_s": WIND.ramp_s}
     table = {
         "system": {"preset": "full", "segments": SEGMENTS},
-        "integration": {"dt_s": dt, "duration_s": 300.0, "output_dt_s": 1.0},
-        "wind": {"speed_m_s": speeds, "vertical_m_s": -6.0, "start_s": 10.0, "ramp_s": 2.0},
+        "integration": {"dt_s": dt, "duration_s": DURATION_S, "output_dt_s": OUTPUT_DT_S},
+        "wind": wind,
     }
     spec = config.parse(table, "snap_scatter.toml").sweep
     ds = sweep.to_dataset(spec, sweep.compute(spec))

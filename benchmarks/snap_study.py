@@ -22,6 +22,7 @@ from balloonjax.model import cable
 from balloonjax.solve import simulate as sm
 
 OUTPUT_DT_S = 1.0
+DURATION_S = 300.0
 SEGMENTS = (10, 20, 40)
 FRACTIONS = (1 / 3, 1 / 6, 1 / 12)  # of the stability limit
 WIND = bj.WindParams(speed_m_s=8.0, vertical_m_s=-6.0, start_s=10.0, ramp_s=2.0)
@@ -42,7 +43,7 @@ def main() -> int:
         limit = cable.max_stable_dt_s(p.cable)
         for f in FRACTIONS:
             dt = step_dividing(limit, f, OUTPUT_DT_S)
-            h = sm.run(p, sm.SimConfig(dt_s=dt, duration_s=300.0, output_dt_s=OUTPUT_DT_S))
+            h = sm.run(p, sm.SimConfig(dt_s=dt, duration_s=DURATION_S, output_dt_s=OUTPUT_DT_S))
             row = (
                 f"| {n} | {dt * 1e3:.3f} | {dt / limit:.2f} | {h['summary_max_main_tension_n'] / 1e3:.2f} | "
                 f"{h['summary_max_snap_tension_n'] / 1e3:.2f} | {h['summary_snap_events']:.0f} | "
