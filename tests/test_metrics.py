@@ -199,7 +199,7 @@ def test_slack_and_snap_counts_agree_with_every_step_of_the_history(short):
     assert float(s.min_segment_tension_n) == 0.0
 
 
-@pytest.mark.slow  # 300 s at n = 20 and 40, four runs each (~2 min)
+@pytest.mark.slow  # 300 s at n = 20 and 40, four runs each (~40 s)
 def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_classifies_it():
     """The demo grid's harshest cell (8 m/s with a 6 m/s downdraft over 2 s): slack half the run,
     snapped taut ~26 times at 3.5x net lift (benchmarks/SNAP_STUDY.md). Its peak loads are not
@@ -208,8 +208,12 @@ def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_class
     so each n runs four such nudges. Between n = 20 and 40 (each at a third of its step limit) every
     run must count the same snaps, the mean time slack agree to 1 % and the mean peak and largest
     snap load to 8 % (~4 standard errors of the difference of two means of four)."""
-    wind = {"speed_m_s": [8.0 * (1.0 + k * 1e-13) for k in range(4)], "vertical_m_s": -6.0}
-    wind.update(start_s=10.0, ramp_s=2.0)
+    wind = {
+        "speed_m_s": [8.0 * (1.0 + k * 1e-13) for k in range(4)],
+        "vertical_m_s": -6.0,
+        "start_s": 10.0,
+        "ramp_s": 2.0,
+    }
     runs = {}
     for n in (20, 40):
         limit = cable_model.max_stable_dt_s(config.P.full_system(n).cable)
