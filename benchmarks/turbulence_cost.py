@@ -8,7 +8,8 @@ runs 128 clean ramps of 4-18 m/s), through the sweep's own compiled runner on ev
 device. Each variant's runner is built twice (two copies: the same code in other memory runs a few
 percent apart), then all four are timed alternately, best of 5 each; the ratio is of the best
 turbulent to the best ramp copy, with the range over the four pairs of copies. The turbulent run
-draws its field (Veers synthesis, 11 heights, 0.1 s grid) inside the same call, so its cost is included.
+draws its field (Veers synthesis, one series for each of the 10 segments and the hull, 0.1 s grid)
+inside the same call, so its cost is included.
 """
 
 from __future__ import annotations

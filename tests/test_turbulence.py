@@ -37,11 +37,16 @@ def _wind(**kw):
     return bj.WindParams(**{**base, **kw})
 
 
-def _fields(w, seeds=SEEDS):
-    """Fields of ``seeds`` seeds of ``w`` (one vmapped call): values (seeds, n_t, 2, n_c)."""
+def _fields(w, seeds=SEEDS, heights_m=(0.0,)):
+    """Fields of ``seeds`` seeds of ``w`` at points ``heights_m`` (one vmapped call): values (seeds, n_t, 2, n_c)."""
     batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (seeds,)), w)
     batch = dataclasses.replace(batch, turbulence_seed=jnp.arange(seeds, dtype=float))
-    return np.asarray(jax.jit(jax.vmap(lambda q: T.synthesize(q, DURATION_S).values))(batch))
+    heights = jnp.asarray(heights_m)
+    return np.asarray(jax.jit(jax.vmap(lambda q: T.synthesize(q, DURATION_S, heights).values))(batch))
+
+
+def _field(w, duration_s, heights_m=(0.0,)):
+    return jax.jit(T.synthesize, static_argnums=1)(w, duration_s, jnp.asarray(heights_m))
 
 
 @pytest.mark.parametrize("spectrum", T.SPECTRA)
@@ -103,12 +108,15 @@ def test_generated_fields_have_the_target_psd_and_variance():
 
 
 @pytest.mark.parametrize("kind", ["davenport", "iec"])
-def test_coherence_between_two_heights_is_the_target(kind):
-    w = _wind(coherence=kind, turbulence_heights=2, turbulence_top_m=10.0, coherence_decay=2.0, coherence_length_m=60.0)
-    values = _fields(w)
+@pytest.mark.parametrize("heights_m", [(0.0, 10.0), (0.0, 3.0, 10.0)])
+def test_coherence_between_two_heights_is_the_target(kind, heights_m):
+    """Two points 10 m apart, next to each other or with a third between them (unequal gaps: the
+    recursion's product of the gaps' coherences is the coherence across both)."""
+    w = _wind(coherence=kind, coherence_decay=2.0, coherence_length_m=60.0)
+    values = _fields(w, heights_m=heights_m)
     dt = w.turbulence_dt_s
     nper = 256
-    u_low, u_high = values[:, :, 0, 0], values[:, :, 0, 1]  # u' at heights 0 and 10 m
+    u_low, u_high = values[:, :, 0, 0], values[:, :, 0, len(heights_m) - 1]  # u' at heights 0 and 10 m
     f, s12 = signal.csd(u_low, u_high, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
     _, s11 = signal.welch(u_low, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
     _, s22 = signal.welch(u_high, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
@@ -127,10 +135,8 @@ def test_coherence_between_two_heights_is_the_target(kind):
 
 def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
     w = _wind()
-    single = np.asarray(
-        jax.jit(T.synthesize, static_argnums=1)(dataclasses.replace(w, turbulence_seed=5.0), DURATION_S).values
-    )
-    again = jax.jit(T.synthesize, static_argnums=1)(dataclasses.replace(w, turbulence_seed=5.0), DURATION_S).values
+    single = np.asarray(_field(dataclasses.replace(w, turbulence_seed=5.0), DURATION_S).values)
+    again = _field(dataclasses.replace(w, turbulence_seed=5.0), DURATION_S).values
     np.testing.assert_array_equal(again, single)
     batch = _fields(w, seeds=8)  # batched products round differently: the same series to ~1e-15 m/s
     np.testing.assert_allclose(batch[5], single, rtol=0, atol=1e-13)
@@ -151,24 +157,28 @@ def test_synthesis_is_plain_array_operations_with_cholesky_and_fft_results():
     two CPU devices (each waits on work queued to the pool both devices' programs occupy). The
     hand-written pieces give LAPACK's and the FFT's results, and the compiled program calls neither.
     The height recursion stands in for a Cholesky factor because both coherence forms are exp(-c dz)
-    (one spacing's coherence to the power of the lag): a form without that property fails here."""
+    (the coherence across a span is the product of its parts'): a form without that property fails here."""
     rng = np.random.default_rng(0)
     f, dz = np.array([0.0, 0.01, 0.1, 1.0, 4.9]), 37.0
     for kind in ("davenport", "iec"):
         q = np.asarray(T.coherence(kind, f, dz, U, 12.0, 340.2))
         for lag in (2, 5, 10):
             np.testing.assert_allclose(T.coherence(kind, f, lag * dz, U, 12.0, 340.2), q**lag, rtol=1e-13)
-    q = np.array([0.0, 0.3, 0.9, 0.999])
+        parts = T.coherence(kind, f, 0.3 * dz, U, 12.0, 340.2) * T.coherence(kind, f, 0.7 * dz, U, 12.0, 340.2)
+        np.testing.assert_allclose(parts, q, rtol=1e-13)
+    heights = np.cumsum(rng.uniform(1.0, 60.0, size=11))  # unequal gaps
+    decay = np.array([1e-4, 0.005, 0.05, 50.0])[:, None]  # per metre: coherence exp(-c dz) of each gap
+    q = np.exp(-decay * np.diff(heights)[None, :])
     factor = np.stack([T._markov_in_height(jnp.asarray(q), jnp.broadcast_to(e, (4, 11))) for e in np.eye(11)], -1)
-    lags = np.abs(np.arange(11)[:, None] - np.arange(11)[None, :])
-    np.testing.assert_allclose(factor, np.linalg.cholesky(q[:, None, None] ** lags), atol=1e-13)
+    target = np.exp(-decay[:, :, None] * np.abs(heights[:, None] - heights[None, :]))
+    np.testing.assert_allclose(factor, np.linalg.cholesky(target), atol=1e-13)
     for n in (64, T.grid_times(30.0, 0.1)):  # a power of two, and 304 = 16 x 19 (a grid's own length)
         coef = rng.normal(size=(n // 2 + 1, 3)) + 1j * rng.normal(size=(n // 2 + 1, 3))
         expected = np.real(np.fft.ifft(np.concatenate([coef, np.zeros((n - coef.shape[0], 3))]), axis=0) * n)
         np.testing.assert_allclose(T._real_synthesis(jnp.asarray(coef), n), expected, rtol=0, atol=1e-12)
     assert T.grid_times(30.0, 0.1) == 304 and T._factors(304) == (16, 19)
     hlo = (
-        jax.jit(jax.vmap(lambda q: T.synthesize(q, 60.0).values))
+        jax.jit(jax.vmap(lambda q: T.synthesize(q, 60.0, jnp.array([0.0, 40.0, 90.0])).values))
         .lower(jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (2,)), _wind(coherence="iec")))
         .as_text()
     )
@@ -176,9 +186,7 @@ def test_synthesis_is_plain_array_operations_with_cholesky_and_fft_results():
 
 
 def test_the_field_is_c1_in_time_and_interpolates_its_samples():
-    field = jax.jit(T.synthesize, static_argnums=1)(
-        _wind(coherence="iec", turbulence_heights=4, turbulence_top_m=90.0), 60.0
-    )
+    field = _field(_wind(coherence="iec"), 60.0, (0.0, 30.0, 60.0, 90.0))
     dt = field.dt_s
     at = jax.jit(T.at_time)
     for k in (3, 17, 101):
@@ -190,44 +198,80 @@ def test_the_field_is_c1_in_time_and_interpolates_its_samples():
         t = node + 0.37 * dt  # inside a piece: the rate is the derivative of the value
         fd = (at(field, t + 1e-6).value - at(field, t - 1e-6).value) / 2e-6
         np.testing.assert_allclose(at(field, t).rate, fd, atol=1e-6)
-    col = at(field, 5.0)
-    mid = T.at_heights(col, 15.0)  # halfway between grid heights 0 and 30 m: the mean of the two
-    np.testing.assert_allclose(mid, 0.5 * (col.value[:, 0] + col.value[:, 1]), atol=1e-14)
-    np.testing.assert_allclose(T.at_heights(col, 500.0), col.value[:, 3], atol=1e-14)  # above the top: clamped
 
 
-def test_heights_interpolate_linearly_and_never_read_the_padding():
-    """One height (the hull) and many (the cable's rows) are np.interp of the grid values over the grid
-    heights, clamped below 0 and above the top, values and rates; the padding columns beyond the top
-    height (5 heights stored as 8) are never read: NaN there changes nothing."""
-    field = jax.jit(T.synthesize, static_argnums=1)(
-        _wind(coherence="iec", turbulence_heights=5, turbulence_top_m=80.0), 30.0
-    )
-    assert field.values.shape[1:] == (2, 8) and T.columns(5) == 8
-    field = dataclasses.replace(field, values=field.values.at[:, :, 5:].set(jnp.nan))
+def test_each_point_reads_its_own_column_and_a_frozen_field_its_one_series():
+    """Point k of a field drawn for n points is its column k, values and rates; counts past n read the
+    padding columns (5 points stored as 8: the cable's ghost rows), which repeat the last point."""
+    field = _field(_wind(coherence="iec"), 30.0, (5.0, 20.0, 33.0, 60.0, 80.0))
+    assert field.values.shape[1:] == (2, 8) and T.columns(5) == 8 and field.n_heights == 5
     col = T.at_time(field, 7.3)
-    ys = jnp.array([-5.0, 0.0, 7.0, 20.0, 33.3, 60.0, 79.99, 80.0, 95.0])
-    grid_m = np.linspace(0.0, 80.0, 5)
     for rate in (False, True):
-        grid = np.asarray(col.rate if rate else col.value)[:, :5]
-        expected = np.stack([np.interp(ys, grid_m, grid[c]) for c in (0, 1)], -1)
-        rows = np.stack(T.at_heights(col, ys, rate=rate), -1)
-        one = np.stack([np.stack(T.at_heights(col, y, rate=rate)) for y in ys])
-        np.testing.assert_allclose(rows, expected, rtol=0, atol=1e-13)
-        np.testing.assert_allclose(one, expected, rtol=0, atol=1e-13)
+        a = np.asarray(col.rate if rate else col.value)
+        np.testing.assert_array_equal(np.stack(T.at_points(col, 8, rate=rate)), a)
+        np.testing.assert_array_equal(a[:, 5:], np.repeat(a[:, 4:5], 3, axis=1))
+        for k in range(5):
+            np.testing.assert_array_equal(np.stack(T.at_point(col, k, rate=rate)), a[:, k])
+    frozen = T.at_time(_field(_wind(), 30.0, (5.0, 20.0, 33.0)), 7.3)
+    assert frozen.value.shape == (2, 1)
+    np.testing.assert_array_equal(np.stack(T.at_points(frozen, 6)), np.repeat(frozen.value, 6, axis=1))
+    np.testing.assert_array_equal(np.stack(T.at_point(frozen, 4, rate=True)), frozen.rate[:, 0])
 
 
 def test_wind_adds_the_ramped_field_and_its_rate():
-    w = _wind(coherence="iec", turbulence_heights=3, turbulence_top_m=100.0, start_s=2.0, ramp_s=4.0)
-    field = jax.jit(T.synthesize, static_argnums=1)(w, 30.0)
+    w = _wind(coherence="iec", start_s=2.0, ramp_s=4.0)
+    field = _field(w, 30.0, (10.0, 60.0))
     y = jnp.array([10.0, 60.0])
-    for t in (1.0, 3.3, 12.0):
+
+    def wind_at(t, rate=False):
         col = T.at_time(field, t)
+        return np.stack(wind.components(w, t, y, rate=rate, gusts=(T.at_points(col, 2), T.at_points(col, 2, True))))
+
+    for t in (1.03, 3.33, 12.04):  # inside the field's cubic pieces (at a grid time its slope is C1 only)
         r, _ = wind.ramp(w, t)
-        u, v = T.at_heights(col, y)
-        np.testing.assert_allclose(wind.velocity(w, t, y, field), np.stack([-U * r - r * u, r * v], -1), atol=1e-12)
-        fd = (wind.velocity(w, t + 1e-6, y, field) - wind.velocity(w, t - 1e-6, y, field)) / 2e-6
-        np.testing.assert_allclose(wind.acceleration(w, t, y, field), fd, atol=1e-5)
+        u, v = T.at_points(T.at_time(field, t), 2)
+        np.testing.assert_allclose(wind_at(t), np.stack([-U * r - r * u, r * v]), atol=1e-12)
+        fd = (wind_at(t + 1e-6) - wind_at(t - 1e-6)) / 2e-6
+        np.testing.assert_allclose(wind_at(t, rate=True), fd, atol=1e-5)
+
+
+def test_the_hull_and_every_segment_see_the_target_variance():
+    """Each point that samples the field has its own series, drawn at its windless height (the n
+    segments' midpoints, then the hull): every one carries the target variance, and the RHS's wind
+    at the hull is the hull's series. The grid this replaced (11 heights on [0, knot + hull length],
+    linear between them) gave a point between two heights w0^2 + w1^2 + 2 w0 w1 rho of it, rho the
+    gap's variance-weighted coherence: the full system's hull, at 1012 m, 0.71-0.81 (docs/model.md §15);
+    this test's bound is 4 standard errors, ~0.04 of the target."""
+    from balloonjax.model import dynamics
+    from balloonjax.solve import equilibrium, simulate
+
+    n = 4
+    w = _wind(coherence="iec", start_s=0.0, ramp_s=1.0)
+    p = bj.full_system(n).replace(wind=w)
+    heights = np.asarray(equilibrium.turbulence_heights_m(p))
+    y = equilibrium.windless_state(p)
+    nodes = np.concatenate([[0.0], np.asarray(y.node_pos_m[1]), [np.asarray(equilibrium.windless_heights_m(p))[-1]]])
+    np.testing.assert_allclose(heights, np.append(0.5 * (nodes[1:] + nodes[:-1]), y.pos_m[1]), rtol=1e-15)
+    assert np.all(np.diff(heights) > 0) and heights[-1] > nodes[-1]  # ascending: the hull above the knot
+    batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (SEEDS,)), w)
+    batch = dataclasses.replace(batch, turbulence_seed=jnp.arange(SEEDS, dtype=float))
+    values = np.asarray(jax.jit(jax.vmap(lambda q: simulate.field_for(p.replace(wind=q), DURATION_S).values))(batch))[
+        :, :, :, : n + 1
+    ]
+    nyquist, df = 0.5 / w.turbulence_dt_s, 1.0 / (values.shape[1] * w.turbulence_dt_s)
+    for c, (component, sigma, length) in enumerate((("u", 1.0, L_U), ("w", 0.8, L_W))):
+        target = sigma**2 * float(
+            T.dryden_cdf(component, nyquist, length, U) - T.dryden_cdf(component, 0.5 * df, length, U)
+        )
+        per_seed = (values[:, :, c, :] ** 2).mean(axis=1)  # (seeds, points)
+        se = per_seed.std(axis=0, ddof=1) / np.sqrt(SEEDS)
+        assert np.all(np.abs(per_seed.mean(axis=0) - target) < 4 * se), (per_seed.mean(axis=0) / target, se / target)
+    field = simulate.field_for(p, 60.0)
+    rhs = jax.jit(dynamics.rhs_with_aux)
+    for t in (5.0, 17.3, 42.0):
+        got = np.asarray(rhs(t, y, dynamics.prepare(p, field))[1].wind_m_s)
+        hull = np.asarray(T.at_point(T.at_time(field, t), n))
+        np.testing.assert_allclose(got, [-U - hull[0], hull[1]], rtol=1e-14)
 
 
 @pytest.mark.parametrize("shape", ["1-cosine", "iec-eog"])
@@ -266,7 +310,7 @@ def _config(**wind_tables):
         ({"kind": ["ramp", "hurricane"]}, "wind.kind[1]"),
         ({"turbulence": {"intensity": -0.1}}, "wind.turbulence.intensity"),
         ({"turbulence": {"intensity": 0.1, "length_u_m": 0.0}}, "wind.turbulence.length_u_m"),
-        ({"turbulence": {"intensity": 0.1, "top_m": 500.0}}, "wind.turbulence.top_m"),
+        ({"turbulence": {"intensity": 0.1, "heights": 11}}, "wind.turbulence.heights"),
         ({"turbulence": {"intensity": 0.1, "dt_s": 0.0123}}, "wind.turbulence.dt_s"),
         ({"turbulence": {"intensity": 0.1, "spectrum": "kaimal"}}, "wind.turbulence.spectrum"),
         ({"kind": "ramp"}, "wind.turbulence"),
@@ -278,6 +322,44 @@ def test_bad_wind_kinds_are_refused_naming_the_key(change, key):
         config.parse(_config(**change), "t.toml")
     msg = str(e.value)
     assert msg.startswith(f"t.toml: {key} = ") and "\n" not in msg, msg
+
+
+def test_each_series_drives_its_own_segment_or_the_hull_only():
+    """A gust added to point k's series alone moves only what segment k touches: its two end nodes
+    (the knot's segment also the balloon); the hull's series (point n) moves the balloon and no node,
+    though the cable's ghost rows read that column too (their segments have no length)."""
+    from balloonjax.model import dynamics
+    from balloonjax.solve import equilibrium, simulate
+
+    n = 5
+    p = bj.full_system(n).replace(wind=_wind(coherence="iec", start_s=0.0, ramp_s=1.0))
+    y = equilibrium.windless_state(p)
+    field = simulate.field_for(p, 30.0)
+    rhs = jax.jit(dynamics.rhs)
+    base = rhs(12.3, y, dynamics.prepare(p, field))
+    for k in range(n + 1):
+        bumped = dataclasses.replace(field, values=field.values.at[:, 0, k].add(2.0))
+        d = rhs(12.3, y, dynamics.prepare(p, bumped))
+        nodes = np.any(np.asarray(d.node_vel_m_s) != np.asarray(base.node_vel_m_s), axis=0)  # free nodes 1..n-1
+        hull = bool(np.any(np.asarray(d.vel_body_m_s) != np.asarray(base.vel_body_m_s)))
+        ends = {k, k + 1} & set(range(1, n)) if k < n else set()
+        assert set(np.flatnonzero(nodes) + 1) == ends, (k, nodes)
+        assert hull == (k >= n - 1), k
+
+
+def test_a_field_drawn_for_another_cable_is_refused_in_one_line():
+    """The field covers the cable by construction (a series per segment and the hull); one drawn for
+    another cable, handed to the Python API, is refused naming it rather than read past its columns."""
+    from balloonjax.model import dynamics
+    from balloonjax.solve import simulate
+
+    p = bj.full_system(5).replace(wind=_wind(coherence="iec"))
+    other = simulate.field_for(bj.full_system(3).replace(wind=p.wind), 10.0)
+    with pytest.raises(bj.ParameterError) as e:
+        dynamics.prepare(p, other)
+    assert str(e.value).startswith("field: drawn for 4 points, but a cable of 5 segments") and "\n" not in str(e.value)
+    dynamics.prepare(p, simulate.field_for(p, 10.0))  # its own: 6 points
+    dynamics.prepare(p, simulate.field_for(bj.full_system(3).replace(wind=_wind()), 10.0))  # frozen: one series
 
 
 def test_turbulence_defaults_follow_mil_hdbk_1797_at_the_knot_and_seeds_are_an_axis():
@@ -294,12 +376,12 @@ def test_a_zero_field_changes_no_rhs_value():
     from balloonjax.solve import equilibrium
 
     p = bj.full_system(5).replace(wind=bj.WindParams(speed_m_s=12.0, vertical_m_s=-2.0, start_s=2.0, ramp_s=6.0))
-    q = p.replace(wind=dataclasses.replace(p.wind, turbulence="dryden", coherence="iec", turbulence_top_m=1100.0))
+    q = p.replace(wind=dataclasses.replace(p.wind, turbulence="dryden", coherence="iec"))
     y = equilibrium.windless_state(p)
     rhs = jax.jit(dynamics.rhs_with_aux)
     for t in (1.0, 4.5, 20.0):
         a = rhs(t, y, dynamics.prepare(p))
-        b = rhs(t, y, dynamics.prepare(q, T.synthesize(q.wind, 30.0)))
+        b = rhs(t, y, dynamics.prepare(q, T.synthesize(q.wind, 30.0, equilibrium.turbulence_heights_m(q))))
         for u, v in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
             np.testing.assert_allclose(v, u, rtol=1e-15, atol=1e-15)
 
@@ -313,7 +395,7 @@ def test_zero_intensity_reproduces_the_ramp():
     p = bj.full_system(5)
     cfg = sm.SimConfig(dt_s=5e-3, duration_s=30.0, output_dt_s=0.5)
     ramp = bj.WindParams(speed_m_s=12.0, vertical_m_s=-2.0, start_s=2.0, ramp_s=6.0)
-    calm = dataclasses.replace(ramp, turbulence="von-karman", coherence="iec", turbulence_top_m=1100.0)
+    calm = dataclasses.replace(ramp, turbulence="von-karman", coherence="iec")
     run = jax.jit(lambda q: sm.simulate(q, cfg)[1:])
     (s0, f0), (s1, f1) = (run(p.replace(wind=w)) for w in (ramp, calm))
     for a, b in zip(jax.tree_util.tree_leaves((s0, f0)), jax.tree_util.tree_leaves((s1, f1)), strict=True):

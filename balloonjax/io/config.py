@@ -278,11 +278,10 @@ _TURBULENCE_KEYS = {  # [wind.turbulence] numeric key -> (WindParams field, lowe
     "length_w_m": ("length_w_m", 0.0, True),
     "coherence_decay": ("coherence_decay", 0.0, True),
     "coherence_length_m": ("coherence_length_m", 0.0, True),
-    "top_m": ("turbulence_top_m", 0.0, True),
     "seed": ("turbulence_seed", 0.0, False),
 }
 _GUST_FIELDS = {v[0] for v in _GUST_KEYS.values()}
-_TURBULENCE_FIELDS = {v[0] for v in _TURBULENCE_KEYS.values()} - {"turbulence_top_m"}
+_TURBULENCE_FIELDS = {v[0] for v in _TURBULENCE_KEYS.values()}
 SEED_PATH = "wind.turbulence_seed"
 
 
@@ -327,17 +326,16 @@ def _wind_kinds(src: _Src, w: dict, p: P.Params, sim: SimConfig, knot_m: float) 
     if "turbulence" not in kinds:
         return out, None
     t = w.get("turbulence", {})
-    _check_keys(src, t, {*_TURBULENCE_KEYS, "spectrum", "coherence", "heights", "dt_s", "seeds"}, "wind.turbulence.")
+    _check_keys(src, t, {*_TURBULENCE_KEYS, "spectrum", "coherence", "dt_s", "seeds"}, "wind.turbulence.")
     spectrum = _choice(src, "wind.turbulence.spectrum", t.get("spectrum", "dryden"), turbulence.SPECTRA)
     out["turbulence"] = spectrum
     out["coherence"] = _choice(src, "wind.turbulence.coherence", t.get("coherence", "iec"), turbulence.COHERENCES)
-    out["turbulence_heights"] = _integer(src, "wind.turbulence.heights", t.get("heights", 11), 2)
     grid = _number(src, "wind.turbulence.dt_s", t.get("dt_s", P.WindParams.turbulence_dt_s), minimum=0, strict=True)
     out["turbulence_dt_s"] = grid
     if "intensity" not in t:
         src.fail("wind.turbulence.intensity", None, "missing: sigma_u / mean speed (e.g. 0.1)")
     length_u, length_w, ratio = turbulence.mil_hdbk_1797(knot_m, spectrum)  # defaults at the knot height
-    defaults = {"length_u_m": length_u, "length_w_m": length_w, "top_m": knot_m + p.balloon.length_m}
+    defaults = {"length_u_m": length_u, "length_w_m": length_w}
     for key, (field, lo, strict) in _TURBULENCE_KEYS.items():
         if key in t:
             out[field] = _number(src, f"wind.turbulence.{key}", t[key], minimum=lo, strict=strict)
@@ -347,12 +345,6 @@ def _wind_kinds(src: _Src, w: dict, p: P.Params, sim: SimConfig, knot_m: float) 
         if key in t:
             _number(src, f"wind.turbulence.{key}", t[key], maximum=1.0)
     out.setdefault("vertical_intensity", ratio * out["turbulence_intensity"])
-    if out["turbulence_top_m"] < knot_m:
-        src.fail(
-            "wind.turbulence.top_m",
-            out["turbulence_top_m"],
-            f"the field's heights must cover the cable: must be >= the windless knot height {knot_m:.1f} m",
-        )
     problem = turbulence.step_problem(P.WindParams(**{k: out[k] for k in ("turbulence", "turbulence_dt_s")}), sim.dt_s)
     if problem:
         src.fail("wind.turbulence.dt_s", grid, problem)

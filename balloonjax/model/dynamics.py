@@ -10,6 +10,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from balloonjax.errors import ParameterError
 from balloonjax.model import aero, balloon, cable, kernels, turbulence, wind
 from balloonjax.model.constants import G_M_S2
 from balloonjax.model.params import Params, buoyancy_n
@@ -69,7 +70,14 @@ class Model:
 
 def prepare(p: Params, field: turbulence.Field | None = None) -> Model:
     """Compute the constant mass properties once (traceable: gradients flow through it); ``field``:
-    the scenario's sampled turbulence (:func:`turbulence.realize`), None for the mean wind."""
+    the scenario's sampled turbulence (:func:`turbulence.realize`: one series for all, or one per
+    segment and the hull, n + 1), None for the mean wind."""
+    n = p.cable.n_segments
+    if field is not None and field.n_heights not in (1, n + 1):
+        raise ParameterError(
+            f"field: drawn for {field.n_heights} points, but a cable of {n} segments samples it at {n + 1} "
+            "(its segments and the hull: simulate.field_for) or at one (a frozen field)"
+        )
     return Model(params=p, mass=balloon.mass_properties(p.balloon, p.cable, p.options), field=field)
 
 
@@ -101,13 +109,16 @@ def _knot_kinematics(p: Params, y: State, rot: balloon.Rotation):
 def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: balloon.Rotation, gusts=None):
     """Body-axis (du/dt, dv/dt, domega/dt) from the docs/model.md §2 mass-matrix form of eq 30.
 
-    f_cable: inertial (x, y) cable force at the knot; knot_body: (K_x, K_y). Also returns the
+    f_cable: inertial (x, y) cable force at the knot; knot_body: (K_x, K_y); gusts: the turbulence at
+    t (a :class:`turbulence.Column`: the hull is point n, after the n segments). Also returns the
     inertial wind at the balloon (x, y).
     """
     p, mp = m.params, m.mass
     b, w = p.balloon, p.wind
-    wx, wy = wind.components(w, t, y.pos_m[1], gusts=gusts)
-    awx, awy = wind.components(w, t, y.pos_m[1], rate=True, gusts=gusts)
+    n = p.cable.n_segments
+    hull = None if gusts is None else tuple(turbulence.at_point(gusts, n, rate=r) for r in (False, True))
+    wx, wy = wind.components(w, t, y.pos_m[1], gusts=hull)
+    awx, awy = wind.components(w, t, y.pos_m[1], rate=True, gusts=hull)
     wbx, wby = rot.to_body(wx, wy)
     awbx, awby = rot.to_body(awx, awy)
     u, v, om = y.vel_body_m_s[0], y.vel_body_m_s[1], y.rate_rad_s
@@ -132,12 +143,15 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
 
 def _cable_loads(p: Params, t, pos, vel, gusts=None):
     """Tension [N], pull T e and aero force (x, y) per segment [N] for nodes pos, vel ((x, y), one row
-    each: winch, free nodes, knot, ghost nodes)."""
+    each: winch, free nodes, knot, ghost nodes); gusts: the turbulence at t (a :class:`turbulence.Column`:
+    segment j is point j, the ghosts read the columns past the segments)."""
     c = p.cable
     length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
     ex, ey = kernels.materialize(ex, ey)  # the square root is a kernel of its own already (XLA keeps it apart)
     tension = kernels.materialize(cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension))
-    wx, wy = wind.components(p.wind, t, 0.5 * (pos[1][1:] + pos[1][:-1]), gusts=gusts)
+    mid_y = 0.5 * (pos[1][1:] + pos[1][:-1])
+    rows = None if gusts is None else (turbulence.at_points(gusts, mid_y.shape[0]), None)
+    wx, wy = wind.components(p.wind, t, mid_y, gusts=rows)
     f_aero = kernels.materialize(*cable.segment_aero(p.aero, c, p.balloon.rho_air_kg_m3, *vel, wx, wy, length, ex, ey))
     return tension, (tension * ex, tension * ey), f_aero
 

@@ -45,8 +45,8 @@ RHS therefore pads the segment rows to a multiple of 4 with zero-length "ghost" 
 the knot (all their nodes at the knot): a ghost is slack (T = 0, pull exactly 0), its aero force
 only reaches ghost nodes, whose accelerations are dropped, so the result is unchanged bit for
 bit (tests/test_dynamics.py) and n = 10 runs 1.7x faster (benchmarks/README.md). A turbulence
-field's heights are padded the same way (the top height repeated, never read by the
-interpolation): its time cubic on 11 heights costs 2.3x that on 12 (benchmarks/README.md).
+field's series (one per segment and the hull) are padded the same way (the last one repeated,
+read only by ghost rows): its time cubic on 11 series costs 2.3x that on 12 (benchmarks/README.md).
 
 """
 

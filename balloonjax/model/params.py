@@ -215,7 +215,7 @@ COHERENCES = ("frozen", "davenport", "iec")
 SHEARS = ("power", "log")  # mean-wind profiles over height (docs/model.md §10)
 
 
-@pytree(meta=("smooth_ramp", "shear", "gust", "turbulence", "coherence", "turbulence_heights", "turbulence_dt_s"))
+@pytree(meta=("smooth_ramp", "shear", "gust", "turbulence", "coherence", "turbulence_dt_s"))
 class WindParams:
     """One wind scenario (docs/model.md §10, §15): a mean wind ramped in, a discrete gust and
     turbulence on top; x upwind, so the mean is W(t) = (-speed r(t) s(y), vertical r(t)).
@@ -228,8 +228,8 @@ class WindParams:
     times its shape over [gust_start_s, + duration], the duration gust_length_m / speed when that is
     > 0, else gust_duration_s; uniform in height. ``turbulence`` ("dryden" or "von-karman") adds a
     field of intensities sigma_u / speed, sigma_w / speed and length scales length_u_m, length_w_m,
-    drawn from ``turbulence_seed``, coherent over ``turbulence_heights`` heights up to
-    turbulence_top_m by ``coherence`` (coherence_decay, coherence_length_m), on a time grid of
+    drawn from ``turbulence_seed`` at each cable segment's and the hull's windless height, coherent
+    between them by ``coherence`` (coherence_decay, coherence_length_m), on a time grid of
     ``turbulence_dt_s``; it ramps in with r(t).
     """
 
@@ -250,7 +250,6 @@ class WindParams:
     length_u_m: ArrayLike = 533.4  # MIL-HDBK-1797 Dryden from 2000 ft: 1750 ft
     length_w_m: ArrayLike = 533.4
     turbulence_seed: ArrayLike = 0.0
-    turbulence_top_m: ArrayLike = 1200.0
     coherence_decay: ArrayLike = 12.0  # IEC 61400-1: a = 12
     coherence_length_m: ArrayLike = 340.2  # IEC 61400-1: L_c = 8.1 x 42 m
     smooth_ramp: bool = False
@@ -258,7 +257,6 @@ class WindParams:
     gust: str = "none"
     turbulence: str = "none"
     coherence: str = "iec"
-    turbulence_heights: int = 11
     turbulence_dt_s: float = 0.1
 
     def __post_init__(self):
@@ -272,7 +270,7 @@ class WindParams:
             _check(n, f, getattr(self, f), _nonneg, ">= 0")
         for f in ("turbulence_intensity", "vertical_intensity"):
             _check(n, f, getattr(self, f), lambda x: (x >= 0) & (x <= 1), "in [0, 1] (sigma / mean speed)")
-        for f in ("ramp_s", "ref_height_m", "gust_duration_s", "length_u_m", "length_w_m", "turbulence_top_m"):
+        for f in ("ramp_s", "ref_height_m", "gust_duration_s", "length_u_m", "length_w_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
         for f in ("coherence_decay", "coherence_length_m", "roughness_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
@@ -280,9 +278,6 @@ class WindParams:
         for f, allowed in (("shear", SHEARS), ("gust", GUSTS), ("turbulence", TURBULENCE), ("coherence", COHERENCES)):
             if getattr(self, f) not in allowed:
                 raise ParameterError(f"{n}.{f} = {getattr(self, f)!r}: must be one of {', '.join(allowed)}")
-        h = self.turbulence_heights
-        if isinstance(h, bool) or not isinstance(h, int) or h < 2:
-            raise ParameterError(f"{n}.turbulence_heights = {h!r}: must be an integer >= 2")
         dt = self.turbulence_dt_s
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
             raise ParameterError(f"{n}.turbulence_dt_s = {dt!r}: must be a number > 0 [s]")

@@ -1,6 +1,7 @@
 """Turbulence on a mean wind (docs/model.md §15): the Dryden and von Kármán spectra, MIL-HDBK-1797's
 altitude rules for their scales, coherence over height, and the spectral synthesis of one scenario's
-field on a time x height grid (the Veers method TurbSim uses), sampled C1 in time by the RHS.
+field at the heights of the points that sample it (the cable's segments and the hull; the Veers method
+TurbSim uses), sampled C1 in time by the RHS.
 
 Taylor's frozen turbulence turns the spatial spectra into time spectra at the mean speed U at the
 reference height. A field is drawn from an explicit PRNG key (the scenario's seed): the same seed
@@ -88,23 +89,23 @@ def coherence(kind: str, f_hz, dz_m, speed_m_s, decay, length_m):
 @pytree(meta=("dt_s", "n_heights"))
 class Field:
     """One scenario's turbulence: values (n_t, 2, n_c) of (u' downwind, w' up) [m/s] at times
-    (k - 1) dt_s, k = 0..n_t-1, and heights linspace(0, top_m, n_heights) (n_heights = 1: the same at
-    every height). Heights run along the last axis, padded to n_c = :func:`columns` by repeating the
-    top one (kernels.ROW_MULTIPLE: the time cubic then vectorises over them)."""
+    (k - 1) dt_s, k = 0..n_t-1, one column per point that samples it (n_heights of them, at the heights
+    :func:`synthesize` drew them for; n_heights = 1: the same series everywhere). Columns are padded
+    to n_c = :func:`columns` by repeating the last one (kernels.ROW_MULTIPLE: the time cubic then
+    vectorises over them)."""
 
     values: jax.Array
-    top_m: jax.Array
     dt_s: float
     n_heights: int
 
 
 def columns(n_heights: int) -> int:
-    """A field's stored height columns: n_heights padded to a multiple of kernels.ROW_MULTIPLE (1 stays 1)."""
+    """A field's stored columns: its n_heights series padded to a multiple of kernels.ROW_MULTIPLE (1 stays 1)."""
     return 1 if n_heights == 1 else kernels.padded_length(n_heights)
 
 
 def _stored(series, n_heights: int):
-    """(n_t, 2, n_heights) series padded to the stored columns by repeating the top height."""
+    """(n_t, 2, n_heights) series padded to the stored columns by repeating the last (the highest point's)."""
     pad = columns(n_heights) - n_heights
     return jnp.concatenate([series, jnp.repeat(series[:, :, -1:], pad, axis=2)], axis=2)
 
@@ -127,15 +128,17 @@ def _factors(n: int) -> tuple[int, int]:
     return a, n // a
 
 
-def grid_heights(w) -> int:
-    return 1 if w.coherence == "frozen" else w.turbulence_heights
+def drawn_heights(w, n_points: int) -> int:
+    """Series a field of ``n_points`` points draws: one each, or one for all when frozen."""
+    return 1 if w.coherence == "frozen" else n_points
 
 
-def field_bytes(w, duration_s: float) -> int:
-    """Memory of one scenario's field [bytes] (for the chunk-size budget; 0 without turbulence)."""
+def field_bytes(w, duration_s: float, n_points: int) -> int:
+    """Memory of one scenario's field for ``n_points`` points [bytes] (for the chunk-size budget; 0
+    without turbulence)."""
     if w.turbulence == "none":
         return 0
-    return 8 * 2 * grid_times(duration_s, w.turbulence_dt_s) * columns(grid_heights(w))
+    return 8 * 2 * grid_times(duration_s, w.turbulence_dt_s) * columns(drawn_heights(w, n_points))
 
 
 def _normal(key, shape):
@@ -173,39 +176,42 @@ def _real_synthesis(coef, n: int):
 
 
 def _markov_in_height(q, xi):
-    """C xi for C the lower Cholesky factor of the coherence matrix q^|i - k| of evenly spaced heights
-    (heights along the last axis of xi (n_f, n_h); q (n_f,) in [0, 1), one spacing's coherence):
-    the AR(1) recursion x_0 = xi_0, x_i = q x_{i-1} + sqrt(1 - q^2) xi_i, O(n_h) per frequency
-    instead of a factorisation's O(n_h^3) and a product's O(n_h^2). Elementwise: no LAPACK call
+    """C xi for C the lower Cholesky factor of the coherence matrix prod_{i < l <= k} q_l (i <= k) of
+    heights in ascending order (along the last axis of xi (n_f, n_h); q (n_f, n_h - 1) in [0, 1), the
+    coherence across each gap): the AR(1) recursion x_0 = xi_0, x_i = q_i x_{i-1} + sqrt(1 - q_i^2) xi_i,
+    O(n_h) per frequency instead of a factorisation's O(n_h^3) and a product's O(n_h^2). Elementwise: no LAPACK call
     (batched, its kernel splits the batch over the thread pool it runs on and waits, which
     deadlocks when every worker runs one, as a sweep split over CPU devices does)."""
     gain = jnp.sqrt(1.0 - q * q)
     rows = [xi[:, 0]]
     for i in range(1, xi.shape[1]):
-        rows.append(q * rows[-1] + gain * xi[:, i])
+        rows.append(q[:, i - 1] * rows[-1] + gain[:, i - 1] * xi[:, i])
     return jnp.stack(rows, axis=-1)
 
 
-def synthesize(w, duration_s: float) -> Field:
-    """The field of wind ``w`` (a WindParams with ``turbulence`` on) for a run of ``duration_s``.
+def synthesize(w, duration_s: float, heights_m) -> Field:
+    """The field of wind ``w`` (a WindParams with ``turbulence`` on) for a run of ``duration_s``, one
+    series per point at ``heights_m`` (n_p,) [m], in ascending order (frozen: one for all).
 
-    For each frequency f_j = j / (n_t dt) the Fourier coefficients of the n_h heights are
+    For each frequency f_j = j / (n_t dt) the Fourier coefficients of the points are
     sqrt(S(f_j) df) C_j xi, with C_j the Cholesky factor of the coherence matrix and xi complex
-    standard normal (independent for u and w): each height has the target PSD, each pair the target
-    coherence (Veers 1988). Both coherence forms are exp(-c dz) with c independent of dz, so on
-    evenly spaced heights the matrix is q_j^|i - k| (q_j that of one spacing) and C_j xi a recursion
-    over the heights (:func:`_markov_in_height`). Traceable; the key is ``jax.random.key(turbulence_seed)``.
+    standard normal (independent for u and w): each point has the target PSD, each pair the target
+    coherence (Veers 1988). Both coherence forms are exp(-c dz) with c independent of dz, so the
+    coherence of two points is the product of those across the gaps between them, and C_j xi is a
+    recursion over the points (:func:`_markov_in_height`). Traceable (heights too); the key is
+    ``jax.random.key(turbulence_seed)``.
     """
-    n_t, n_h, dt = grid_times(duration_s, w.turbulence_dt_s), grid_heights(w), w.turbulence_dt_s
+    heights = jnp.asarray(heights_m, dtype=jnp.float64)
+    n_t, n_h, dt = grid_times(duration_s, w.turbulence_dt_s), drawn_heights(w, heights.shape[0]), w.turbulence_dt_s
     f = jnp.arange(n_t // 2 + 1, dtype=jnp.float64) / (n_t * dt)
     df = 1.0 / (n_t * dt)
     speed = jnp.maximum(w.speed_m_s, MIN_TAYLOR_SPEED_M_S)
     sig_u = w.turbulence_intensity * w.speed_m_s
     sig_w = w.vertical_intensity * w.speed_m_s
     resolved = (f > 0) & (jnp.arange(f.shape[0]) < n_t // 2)  # no mean, no Nyquist term
-    spacing_m = w.turbulence_top_m / max(n_h - 1, 1)
-    q = coherence(w.coherence, f, spacing_m, speed, w.coherence_decay, w.coherence_length_m)
-    q = jnp.where(resolved, q, 0.0)  # no coefficient there; f = 0 would give q = 1 (davenport)
+    gaps_m = jnp.diff(heights)[None, :] if n_h > 1 else jnp.zeros((1, 0))
+    q = coherence(w.coherence, f[:, None], gaps_m, speed, w.coherence_decay, w.coherence_length_m)
+    q = jnp.where(resolved[:, None], q, 0.0)  # no coefficient there; f = 0 would give q = 1 (davenport)
     key = jax.random.key(jnp.asarray(w.turbulence_seed).astype(jnp.uint32))
     series = []
     for component, sigma, length, k in (("u", sig_u, w.length_u_m, 0), ("w", sig_w, w.length_w_m, 1)):
@@ -216,7 +222,7 @@ def synthesize(w, duration_s: float) -> Field:
         coef = jax.lax.complex(amp * re, amp * im)
         series.append(_real_synthesis(coef, n_t))
     values = _stored(jnp.stack(series, axis=1), n_h)
-    return Field(values=values, top_m=jnp.asarray(w.turbulence_top_m), dt_s=dt, n_heights=n_h)
+    return Field(values=values, dt_s=dt, n_heights=n_h)
 
 
 def tabulated(series_m_s, dt_s: float, lead: int = 0) -> Field:
@@ -225,17 +231,16 @@ def tabulated(series_m_s, dt_s: float, lead: int = 0) -> Field:
     samples before the first and the two after the last repeat the end values (the cubic's stencil)."""
     x = jnp.asarray(series_m_s, dtype=jnp.float64)
     padded = jnp.concatenate([jnp.repeat(x[:1], lead + 1, axis=0), x, x[-1:], x[-1:]])
-    return Field(values=padded[:, :, None], top_m=jnp.asarray(1.0), dt_s=float(dt_s), n_heights=1)
+    return Field(values=padded[:, :, None], dt_s=float(dt_s), n_heights=1)
 
 
 @pytree(meta=("n_heights",))
 class Column:
-    """A field at one time: (u', w') and their time derivatives at each grid height, (2, n_c) each
-    (the field's stored columns, padding included)."""
+    """A field at one time: (u', w') and their time derivatives at each point, (2, n_c) each (the
+    field's stored columns, padding included)."""
 
     value: jax.Array
     rate: jax.Array
-    top_m: jax.Array
     n_heights: int
 
 
@@ -264,25 +269,24 @@ def at_time(field: Field, t_s) -> Column:
     value = sum(w * q for w, q in zip(w_value, p, strict=True))
     rate = sum(w * q for w, q in zip(w_slope, p, strict=True)) / dt
     value, rate = kernels.materialize(value, rate)  # computed once, not fused into each height's use
-    return Column(value=value, rate=rate, top_m=field.top_m, n_heights=field.n_heights)
+    return Column(value=value, rate=rate, n_heights=field.n_heights)
 
 
-def at_heights(col: Column, y_m, rate: bool = False) -> tuple:
-    """(u', w') at height(s) y [m/s] (or their rates [m/s^2]), linear between the grid heights and
-    clamped to [0, top_m]; each shaped like y. One height (n_heights = 1): the same everywhere.
-
-    The linear interpolant as a sum of ramps, a_0 + sum_j clip(z - j, 0, 1) (a_{j+1} - a_j) at grid
-    position z: elementwise over the heights and the batch, which XLA:CPU vectorises (a gather of
-    each height's cell is not vectorised: the cable's rows cost ~1.6x; benchmarks/README.md)."""
+def at_points(col: Column, count: int, rate: bool = False) -> tuple:
+    """(u', w') [m/s] (or their rates [m/s^2]) of the first ``count`` points, (count,) each: their
+    own columns (padding columns past the field's points, for the cable's ghost rows), or the one
+    series of a frozen field."""
     a = col.rate if rate else col.value
-    y_m = jnp.asarray(y_m)
-    n_h = col.n_heights
-    if n_h == 1:
-        return tuple(jnp.broadcast_to(a[c, 0], jnp.shape(y_m)) for c in (0, 1))
-    z = jnp.clip(y_m / col.top_m, 0.0, 1.0) * (n_h - 1)  # evenly spaced heights: the position by division
-    ramps = [jnp.clip(z - j, 0.0, 1.0) for j in range(n_h - 1)]
-    steps = a[:, 1:n_h] - a[:, : n_h - 1]
-    return kernels.materialize(*(a[c, 0] + sum(r * steps[c, j] for j, r in enumerate(ramps)) for c in (0, 1)))
+    if col.n_heights == 1:
+        return tuple(jnp.broadcast_to(a[c, 0], (count,)) for c in (0, 1))
+    return a[0, :count], a[1, :count]
+
+
+def at_point(col: Column, k: int, rate: bool = False) -> tuple:
+    """(u', w') [m/s] (or their rates) of point ``k``: its column, or a frozen field's one series."""
+    a = col.rate if rate else col.value
+    k = 0 if col.n_heights == 1 else k
+    return a[0, k], a[1, k]
 
 
 def column(field: Field | None, t_s) -> Column | None:
@@ -290,9 +294,10 @@ def column(field: Field | None, t_s) -> Column | None:
     return None if field is None else at_time(field, t_s)
 
 
-def realize(w, duration_s: float) -> Field | None:
-    """The field a run of ``duration_s`` with wind ``w`` needs: None without turbulence."""
-    return None if w.turbulence == "none" else synthesize(w, duration_s)
+def realize(w, duration_s: float, heights_m) -> Field | None:
+    """The field a run of ``duration_s`` with wind ``w`` needs at points ``heights_m``: None without
+    turbulence."""
+    return None if w.turbulence == "none" else synthesize(w, duration_s, heights_m)
 
 
 def step_problem(w, dt_s: float) -> str | None:

@@ -59,10 +59,11 @@ def _shear(w: WindParams, y_m):
     return jnp.where(w.shear_exponent == 0.0, 1.0, ratio**w.shear_exponent)
 
 
-def components(w: WindParams, t_s, y_m, rate: bool = False, gusts: turbulence.Column | None = None) -> tuple:
+def components(w: WindParams, t_s, y_m, rate: bool = False, gusts: tuple | None = None) -> tuple:
     """(W_x, W_y) at time t and height(s) y [m/s], or with ``rate`` the local acceleration dW/dt at
-    fixed height [m/s^2] (needed by added mass, §2); each shaped like y. ``gusts``: the scenario's
-    turbulence at t (:func:`turbulence.column`; None: the mean wind and gust only, as steady solves use)."""
+    fixed height [m/s^2] (needed by added mass, §2); each shaped like y. ``gusts``: the turbulence at
+    those points at t, ((u', w'), (du'/dt, dw'/dt)) shaped like y (:func:`turbulence.at_points`; the
+    rates are read only with ``rate``); None: the mean wind and gust only, as steady solves use."""
     r, dr = ramp(w, t_s)
     f = dr if rate else r
     y_m = jnp.asarray(y_m)
@@ -72,24 +73,23 @@ def components(w: WindParams, t_s, y_m, rate: bool = False, gusts: turbulence.Co
         g = gust(w, t_s)[1 if rate else 0]
         wx, wy = wx - w.gust_speed_m_s * g, wy + w.gust_vertical_m_s * g
     if gusts is not None:
-        u, v = turbulence.at_heights(gusts, y_m)
+        (u, v), rates = gusts
         if rate:  # d(r u')/dt at fixed height
-            du, dv = turbulence.at_heights(gusts, y_m, rate=True)
-            u, v = dr * u + r * du, dr * v + r * dv
+            u, v = dr * u + r * rates[0], dr * v + r * rates[1]
         else:
             u, v = r * u, r * v
         wx, wy = wx - u, wy + v
     return wx, wy
 
 
-def velocity(w: WindParams, t_s, y_m, field: turbulence.Field | None = None) -> jnp.ndarray:
-    """Wind velocity (inertial) at time t and height(s) y: shape y.shape + (2,) [m/s]."""
-    return jnp.stack(components(w, t_s, y_m, gusts=turbulence.column(field, t_s)), axis=-1)
+def velocity(w: WindParams, t_s, y_m) -> jnp.ndarray:
+    """The mean wind and gust at time t and height(s) y: shape y.shape + (2,) [m/s]."""
+    return jnp.stack(components(w, t_s, y_m), axis=-1)
 
 
-def acceleration(w: WindParams, t_s, y_m, field: turbulence.Field | None = None) -> jnp.ndarray:
-    """Local wind acceleration dW/dt at fixed height(s) y [m/s^2], shape y.shape + (2,)."""
-    return jnp.stack(components(w, t_s, y_m, rate=True, gusts=turbulence.column(field, t_s)), axis=-1)
+def acceleration(w: WindParams, t_s, y_m) -> jnp.ndarray:
+    """Their local acceleration dW/dt at fixed height(s) y [m/s^2], shape y.shape + (2,)."""
+    return jnp.stack(components(w, t_s, y_m, rate=True), axis=-1)
 
 
 def steady_time_s(w: WindParams):

@@ -279,7 +279,7 @@ def simulate(
     the whole run's turbulence ``field`` (default: drawn for [0, t0 + duration]).
     """
     if field is None:
-        field = turbulence.realize(p.wind, t0 + cfg.duration_s)
+        field = field_for(p, t0 + cfg.duration_s)
     model = dynamics.prepare(p, field)
     if y0 is None:
         y0 = equilibrium.polished_windless_state(p)
@@ -340,7 +340,7 @@ def run(
     part = dataclasses.replace(cfg, duration_s=cfg.n_saves // n * cfg.save_every * cfg.dt_s)
     span_s = part.n_steps * cfg.dt_s
     t_begin = time.perf_counter()
-    field = _realize_jit(p.wind, cfg.duration_s)  # one field for the whole run, every segment samples it
+    field = _field_jit(p, cfg.duration_s)  # one field for the whole run, every segment samples it
     step = _segment_jit.lower(p, part, start, _initial_summary(), 0.0, start, field).compile()
     if on_compiled is not None:
         on_compiled(time.perf_counter() - t_begin)
@@ -380,7 +380,13 @@ def _segment(p, cfg, y, acc, t0, reference, field):
     return simulate(p, cfg, y, t0=t0, acc0=acc, reference=reference, field=field)
 
 
-_realize_jit = jax.jit(turbulence.realize, static_argnums=(1,))
+def field_for(p: Params, duration_s: float) -> turbulence.Field | None:
+    """The turbulence a run of ``duration_s`` needs (None without): one series per segment and the
+    hull, drawn at their windless heights (docs/model.md §15)."""
+    return turbulence.realize(p.wind, duration_s, equilibrium.turbulence_heights_m(p))
+
+
+_field_jit = jax.jit(field_for, static_argnums=(1,))
 
 
 _segment_jit = jax.jit(_segment, static_argnums=(1,))

@@ -246,14 +246,15 @@ def bytes_per_scenario(spec: SweepSpec) -> int:
     RK4 stages and temporaries (x 64) and a turbulence field with its synthesis (§15)."""
     frames = (spec.sim.n_saves + 1) * (16 + len(HISTORY_FIELDS))
     state = 6 + 4 * spec.params.cable.n_segments
-    field = turbulence.field_bytes(spec.params.wind, spec.sim.duration_s)  # its synthesis needs ~4x
+    n = spec.params.cable.n_segments
+    field = turbulence.field_bytes(spec.params.wind, spec.sim.duration_s, n + 1)  # its synthesis needs ~4x
     return 8 * (frames + 64 * state) + 4 * field
 
 
 NOMINAL_US_PER_SCENARIO_STEP = (
     0.11  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md, Xeon 2.6 GHz)
 )
-TURBULENCE_COST_FACTOR = 1.6  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
+TURBULENCE_COST_FACTOR = 1.35  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
 MAX_AUTO_CHUNK = 512  # for progress and checkpoints: past EFFICIENT_PER_DEVICE per device the cost per scenario is flat
 
 
