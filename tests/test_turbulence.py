@@ -108,29 +108,32 @@ def test_generated_fields_have_the_target_psd_and_variance():
 
 
 @pytest.mark.parametrize("kind", ["davenport", "iec"])
-@pytest.mark.parametrize("heights_m", [(0.0, 10.0), (0.0, 3.0, 10.0)])
+@pytest.mark.parametrize("heights_m", [(0.0, 10.0), (0.0, 3.0, 10.0), (10.0, 0.0, 3.0)])
 def test_coherence_between_two_heights_is_the_target(kind, heights_m):
-    """Two points 10 m apart, next to each other or with a third between them (unequal gaps: the
-    recursion's product of the gaps' coherences is the coherence across both)."""
+    """Every pair of points has the target coherence at its separation: two points 10 m apart, and
+    three on unequal gaps (3 and 7 m), also given out of height order (the recursion runs over the
+    sorted heights, the columns keep the points' order)."""
     w = _wind(coherence=kind, coherence_decay=2.0, coherence_length_m=60.0)
     values = _fields(w, heights_m=heights_m)
     dt = w.turbulence_dt_s
     nper = 256
-    u_low, u_high = values[:, :, 0, 0], values[:, :, 0, len(heights_m) - 1]  # u' at heights 0 and 10 m
-    f, s12 = signal.csd(u_low, u_high, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
-    _, s11 = signal.welch(u_low, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
-    _, s22 = signal.welch(u_high, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
-    gamma = s12.mean(0) / np.sqrt(s11.mean(0) * s22.mean(0))  # coherency: real, as Veers builds it
-    target = np.asarray(T.coherence(kind, f, 10.0, U, 2.0, 60.0))
-    band = (f >= 4 / (nper * dt)) & (target > 0.05)
-    assert band.sum() >= 5
-    # each bin averages n_avg independent segments: sd of the coherency's real part ~ (1 - g^2) / sqrt(2 n_avg)
-    n_avg = (values.shape[1] // nper) * values.shape[0]
-    sd = (1 - target[band] ** 2) / np.sqrt(2 * n_avg)
-    err = gamma.real[band] - target[band]
-    assert np.all(np.abs(err) < 4 * sd), np.max(np.abs(err) / sd)
-    assert abs(np.mean(err / sd)) < 4 / np.sqrt(band.sum())  # and no bias over the band
-    assert np.all(np.abs(gamma.imag[band]) < 4 / np.sqrt(2 * n_avg))
+    n_avg = (values.shape[1] // nper) * values.shape[0]  # independent segments each bin averages
+    for i in range(len(heights_m)):
+        for k in range(i + 1, len(heights_m)):
+            u_i, u_k = values[:, :, 0, i], values[:, :, 0, k]
+            f, s12 = signal.csd(u_i, u_k, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+            _, s11 = signal.welch(u_i, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+            _, s22 = signal.welch(u_k, fs=1 / dt, nperseg=nper, noverlap=0, axis=-1)
+            gamma = s12.mean(0) / np.sqrt(s11.mean(0) * s22.mean(0))  # coherency: real, as Veers builds it
+            target = np.asarray(T.coherence(kind, f, abs(heights_m[k] - heights_m[i]), U, 2.0, 60.0))
+            band = (f >= 4 / (nper * dt)) & (target > 0.05)
+            assert band.sum() >= 5
+            # sd of the coherency's real part in a bin ~ (1 - g^2) / sqrt(2 n_avg)
+            sd = (1 - target[band] ** 2) / np.sqrt(2 * n_avg)
+            err = gamma.real[band] - target[band]
+            assert np.all(np.abs(err) < 4 * sd), ((i, k), np.max(np.abs(err) / sd))
+            assert abs(np.mean(err / sd)) < 4 / np.sqrt(band.sum())  # and no bias over the band
+            assert np.all(np.abs(gamma.imag[band]) < 4 / np.sqrt(2 * n_avg))
 
 
 def test_same_seed_same_series_in_any_batch_and_different_seeds_uncorrelated():
@@ -310,7 +313,8 @@ def _config(**wind_tables):
         ({"kind": ["ramp", "hurricane"]}, "wind.kind[1]"),
         ({"turbulence": {"intensity": -0.1}}, "wind.turbulence.intensity"),
         ({"turbulence": {"intensity": 0.1, "length_u_m": 0.0}}, "wind.turbulence.length_u_m"),
-        ({"turbulence": {"intensity": 0.1, "heights": 11}}, "wind.turbulence.heights"),
+        ({"turbulence": {"intensity": 0.1, "heights": 11}}, "wind.turbulence.heights"),  # no grid: a series per point
+        ({"turbulence": {"intensity": 0.1, "top_m": 1100.0}}, "wind.turbulence.top_m"),
         ({"turbulence": {"intensity": 0.1, "dt_s": 0.0123}}, "wind.turbulence.dt_s"),
         ({"turbulence": {"intensity": 0.1, "spectrum": "kaimal"}}, "wind.turbulence.spectrum"),
         ({"kind": "ramp"}, "wind.turbulence"),
@@ -325,26 +329,33 @@ def test_bad_wind_kinds_are_refused_naming_the_key(change, key):
 
 
 def test_each_series_drives_its_own_segment_or_the_hull_only():
-    """A gust added to point k's series alone moves only what segment k touches: its two end nodes
+    """A gust added to point k's u' or w' alone moves only what segment k touches: its two end nodes
     (the knot's segment also the balloon); the hull's series (point n) moves the balloon and no node,
-    though the cable's ghost rows read that column too (their segments have no length)."""
+    though the cable's ghost rows read that column too (their segments have no length). A gust that
+    is zero at t but rising (only the rate changes) moves the balloon, through added mass, only when
+    it is the hull's: the segments read no rate."""
     from balloonjax.model import dynamics
     from balloonjax.solve import equilibrium, simulate
 
-    n = 5
+    n, t = 5, 12.3
     p = bj.full_system(n).replace(wind=_wind(coherence="iec", start_s=0.0, ramp_s=1.0))
     y = equilibrium.windless_state(p)
     field = simulate.field_for(p, 30.0)
+    sample_t = (jnp.arange(field.values.shape[0], dtype=jnp.float64) - 1.0) * field.dt_s
     rhs = jax.jit(dynamics.rhs)
-    base = rhs(12.3, y, dynamics.prepare(p, field))
-    for k in range(n + 1):
-        bumped = dataclasses.replace(field, values=field.values.at[:, 0, k].add(2.0))
-        d = rhs(12.3, y, dynamics.prepare(p, bumped))
-        nodes = np.any(np.asarray(d.node_vel_m_s) != np.asarray(base.node_vel_m_s), axis=0)  # free nodes 1..n-1
-        hull = bool(np.any(np.asarray(d.vel_body_m_s) != np.asarray(base.vel_body_m_s)))
-        ends = {k, k + 1} & set(range(1, n)) if k < n else set()
-        assert set(np.flatnonzero(nodes) + 1) == ends, (k, nodes)
-        assert hull == (k >= n - 1), k
+    base = rhs(t, y, dynamics.prepare(p, field))
+
+    def moved(bump, c, k):  # (free nodes 1..n-1 that moved, did the balloon move)
+        d = rhs(t, y, dynamics.prepare(p, dataclasses.replace(field, values=field.values.at[:, c, k].add(bump))))
+        dn = np.abs(np.asarray(d.node_vel_m_s) - np.asarray(base.node_vel_m_s)).max(axis=0)
+        db = np.abs(np.asarray(d.vel_body_m_s) - np.asarray(base.vel_body_m_s)).max()
+        return set(np.flatnonzero(dn > 1e-9 * np.abs(np.asarray(base.node_vel_m_s)).max()) + 1), bool(db > 1e-12)
+
+    for c in (0, 1):
+        for k in range(n + 1):
+            ends = {k, k + 1} & set(range(1, n)) if k < n else set()
+            assert moved(2.0, c, k) == (ends, k >= n - 1), (c, k)
+            assert moved(2.0 * (sample_t - t), c, k) == (set(), k == n), (c, k)  # the cubic is exact on a line
 
 
 def test_a_field_drawn_for_another_cable_is_refused_in_one_line():
@@ -354,10 +365,12 @@ def test_a_field_drawn_for_another_cable_is_refused_in_one_line():
     from balloonjax.solve import simulate
 
     p = bj.full_system(5).replace(wind=_wind(coherence="iec"))
-    other = simulate.field_for(bj.full_system(3).replace(wind=p.wind), 10.0)
-    with pytest.raises(bj.ParameterError) as e:
-        dynamics.prepare(p, other)
-    assert str(e.value).startswith("field: drawn for 4 points, but a cable of 5 segments") and "\n" not in str(e.value)
+    for other_n in (3, 6):  # 6: its 7 series are stored in 8 columns, as this cable's 6 are
+        other = simulate.field_for(bj.full_system(other_n).replace(wind=p.wind), 10.0)
+        with pytest.raises(bj.ParameterError) as e:
+            dynamics.prepare(p, other)
+        msg = str(e.value)
+        assert msg.startswith(f"field: drawn for {other_n + 1} points, but a cable of 5 segments") and "\n" not in msg
     dynamics.prepare(p, simulate.field_for(p, 10.0))  # its own: 6 points
     dynamics.prepare(p, simulate.field_for(bj.full_system(3).replace(wind=_wind()), 10.0))  # frozen: one series
 

@@ -46,7 +46,8 @@ the knot (all their nodes at the knot): a ghost is slack (T = 0, pull exactly 0)
 only reaches ghost nodes, whose accelerations are dropped, so the result is unchanged bit for
 bit (tests/test_dynamics.py) and n = 10 runs 1.7x faster (benchmarks/README.md). A turbulence
 field's series (one per segment and the hull) are padded the same way (the last one repeated,
-read only by ghost rows): its time cubic on 11 series costs 2.3x that on 12 (benchmarks/README.md).
+read only by ghost rows): its time cubic on 11 unpadded columns costs 2.3x that on 12
+(benchmarks/README.md).
 
 """
 

@@ -105,7 +105,7 @@ def columns(n_heights: int) -> int:
 
 
 def _stored(series, n_heights: int):
-    """(n_t, 2, n_heights) series padded to the stored columns by repeating the last (the highest point's)."""
+    """(n_t, 2, n_heights) series padded to the stored columns by repeating the last point's."""
     pad = columns(n_heights) - n_heights
     return jnp.concatenate([series, jnp.repeat(series[:, :, -1:], pad, axis=2)], axis=2)
 
@@ -191,17 +191,19 @@ def _markov_in_height(q, xi):
 
 def synthesize(w, duration_s: float, heights_m) -> Field:
     """The field of wind ``w`` (a WindParams with ``turbulence`` on) for a run of ``duration_s``, one
-    series per point at ``heights_m`` (n_p,) [m], in ascending order (frozen: one for all).
+    series per point at ``heights_m`` (n_p,) [m], in any order (frozen: one for all).
 
     For each frequency f_j = j / (n_t dt) the Fourier coefficients of the points are
     sqrt(S(f_j) df) C_j xi, with C_j the Cholesky factor of the coherence matrix and xi complex
     standard normal (independent for u and w): each point has the target PSD, each pair the target
     coherence (Veers 1988). Both coherence forms are exp(-c dz) with c independent of dz, so the
     coherence of two points is the product of those across the gaps between them, and C_j xi is a
-    recursion over the points (:func:`_markov_in_height`). Traceable (heights too); the key is
-    ``jax.random.key(turbulence_seed)``.
+    recursion over the points sorted by height (:func:`_markov_in_height`). Traceable (heights too);
+    the key is ``jax.random.key(turbulence_seed)``.
     """
     heights = jnp.asarray(heights_m, dtype=jnp.float64)
+    order = jnp.argsort(heights)  # the recursion runs up the sorted heights; columns keep the points' order
+    heights = heights[order]
     n_t, n_h, dt = grid_times(duration_s, w.turbulence_dt_s), drawn_heights(w, heights.shape[0]), w.turbulence_dt_s
     f = jnp.arange(n_t // 2 + 1, dtype=jnp.float64) / (n_t * dt)
     df = 1.0 / (n_t * dt)
@@ -221,8 +223,10 @@ def synthesize(w, duration_s: float, heights_m) -> Field:
         amp = jnp.sqrt(s * df)[:, None]
         coef = jax.lax.complex(amp * re, amp * im)
         series.append(_real_synthesis(coef, n_t))
-    values = _stored(jnp.stack(series, axis=1), n_h)
-    return Field(values=values, dt_s=dt, n_heights=n_h)
+    values = jnp.stack(series, axis=1)
+    if n_h > 1:
+        values = values[:, :, jnp.argsort(order)]  # back to the points' order
+    return Field(values=_stored(values, n_h), dt_s=dt, n_heights=n_h)
 
 
 def tabulated(series_m_s, dt_s: float, lead: int = 0) -> Field:

@@ -340,7 +340,7 @@ def run(
     part = dataclasses.replace(cfg, duration_s=cfg.n_saves // n * cfg.save_every * cfg.dt_s)
     span_s = part.n_steps * cfg.dt_s
     t_begin = time.perf_counter()
-    field = _field_jit(p, cfg.duration_s)  # one field for the whole run, every segment samples it
+    field = _field_jit(p, cfg.duration_s)  # one field for the whole run: every part of the run samples it
     step = _segment_jit.lower(p, part, start, _initial_summary(), 0.0, start, field).compile()
     if on_compiled is not None:
         on_compiled(time.perf_counter() - t_begin)
