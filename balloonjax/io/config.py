@@ -293,7 +293,7 @@ def _choice(src: _Src, key: str, v: Any, allowed: tuple[str, ...]) -> str:
     return v
 
 
-def _wind_kinds(src: _Src, w: dict, p: P.Params, sim: SimConfig, knot_m: float) -> tuple[dict, Axis | None]:
+def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict, Axis | None]:
     """[wind] kind (combinable: "ramp" always, one gust shape, "turbulence") and the [wind.gust] and
     [wind.turbulence] tables (docs/model.md §15) -> WindParams fields, and the seed axis when
     [wind.turbulence] seeds = N (seeds 0..N-1, the last dimension)."""
@@ -513,7 +513,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if wind["start_s"] >= duration:
         src.fail("wind.start_s", wind["start_s"], f"must be < integration.duration_s = {duration:g}")
     h0 = float(windless_heights_m(p)[-1])
-    kinds, seed_axis = _wind_kinds(src, w, p, sim, h0)
+    kinds, seed_axis = _wind_kinds(src, w, sim, h0)
     wind.update(kinds)
     if "axes" in data:
         axes, fixed = _grid_axes(src, data["axes"], w, p)

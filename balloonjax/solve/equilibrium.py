@@ -71,9 +71,8 @@ def windless_state(p: Params) -> dynamics.State:
 def turbulence_heights_m(p: Params) -> jnp.ndarray:
     """Heights [m] of the points that sample a turbulent field (docs/model.md §15): the n segments'
     midpoints, then the hull's origin O, in the windless equilibrium: (n + 1,)."""
-    y = windless_state(p)
-    nodes = jnp.concatenate([jnp.zeros(1), y.node_pos_m[1], windless_heights_m(p)[-1:]])
-    return jnp.concatenate([0.5 * (nodes[1:] + nodes[:-1]), y.pos_m[1:2]])
+    nodes = jnp.concatenate([jnp.zeros(1), windless_heights_m(p)])  # winch, free nodes, knot
+    return jnp.concatenate([0.5 * (nodes[1:] + nodes[:-1]), windless_state(p).pos_m[1:2]])
 
 
 def pack(y: dynamics.State) -> jnp.ndarray:
