@@ -1,7 +1,7 @@
 """Statistics over turbulence seeds (balloonjax.studies.seeds).
 
 The Gumbel fit against samples of a known Gumbel, its quantile against the CDF it inverts, the
-Clopper-Pearson interval for its exact coverage (summed over the binomial, no sampling), and the
+Clopper-Pearson interval for its exact coverage (summed over the binomial) and in a simulation, and the
 per-condition table against numpy on a synthetic classified sweep whose answers are known by
 construction.
 """
@@ -49,6 +49,21 @@ def test_clopper_pearson_covers_at_least_its_confidence(n):
         assert stats.binom.pmf(k, n, p)[covered].sum() >= seeds.CONFIDENCE - 1e-12
 
 
+@pytest.mark.parametrize("p", [0.05, 0.3, 0.8])
+def test_exceedance_interval_covers_the_truth_at_its_rate_in_a_simulation(p):
+    """4000 studies of 20 seeds whose true exceedance probability is p: the share whose interval holds
+    p is the exact coverage (to 4 binomial sd of 4000 trials) and at least CONFIDENCE (to the same)."""
+    n, trials = 20, 4000
+    k = np.random.default_rng(7).binomial(n, p, size=trials)
+    _, lo, hi = seeds.exceedance_interval(k, n)
+    share = np.mean((lo <= p) & (p <= hi))
+    _, lo_k, hi_k = seeds.exceedance_interval(np.arange(n + 1), n)
+    exact = stats.binom.pmf(np.arange(n + 1), n, p)[(lo_k <= p) & (p <= hi_k)].sum()
+    sd = math.sqrt(exact * (1 - exact) / trials)
+    assert abs(share - exact) <= 4 * sd + 1e-12
+    assert share >= seeds.CONFIDENCE - 4 * math.sqrt(seeds.CONFIDENCE * (1 - seeds.CONFIDENCE) / trials)
+
+
 def _sweep(peaks, status=None):
     """A classified sweep: speed (2) x seed (n); ``peaks`` (2, n) main tensions [N], offsets = tension /
     300 m/N, the knot 1000 m windless and 2 m lower per kN."""
@@ -67,6 +82,8 @@ def _sweep(peaks, status=None):
             "history_knot_y_m": (dims + ("time_s",), np.full(peaks.shape + (1,), 1000.0)),
             "history_anchor_tension_n": (dims + ("time_s",), np.full(peaks.shape + (1,), 1e4)),
             "min_segment_tension_n": (dims, np.full_like(peaks, 9.5e3)),  # slack utilisation 0.05
+            "max_snap_tension_n": (dims, np.where(peaks > 2e4, 1.5 * peaks, 0.0), {"units": "N"}),  # 0: no snap
+            "slack_time_s": (dims, np.where(peaks > 2e4, peaks / 1e3, 0.0), {"units": "s"}),
             "status": (dims, np.full(peaks.shape, Status.OK, np.int8) if status is None else status),
             "ground_contact": (dims, np.zeros(peaks.shape, np.int8)),
         },
@@ -87,6 +104,10 @@ def test_per_condition_statistics_match_numpy_and_the_class_uses_the_quantile():
     np.testing.assert_allclose(st[f"{t}_p90"], np.sort(peaks, axis=1)[:, 18])
     # the lowest knot height's bad tail is its low end: P90 of the minimum = its 2nd smallest of 20
     np.testing.assert_allclose(st["min_knot_height_m_p90"], np.sort(1000 - 2e-3 * peaks, axis=1)[:, 1])
+    slack = np.where(peaks > 2e4, peaks / 1e3, 0.0)  # zero in most seeds of the calm condition
+    np.testing.assert_allclose(st["slack_time_s_mean"], slack.mean(1))
+    np.testing.assert_allclose(st["slack_time_s_p90"], np.sort(slack, axis=1)[:, 18])
+    assert st["max_snap_tension_n_p50"].attrs["units"] == "N" and "max_snap_tension_n_gumbel_mode" not in st
     _, beta = stats.gumbel_r.fit_loc_scale(peaks[1])  # moments with the n-divided variance
     beta *= math.sqrt(20 / 19)  # gumbel_fit uses the unbiased one
     mu = peaks[1].mean() - beta * stats.gumbel_r.mean()

@@ -18,6 +18,7 @@ from balloonjax.errors import ConfigError
 from balloonjax.io import config
 from balloonjax.model import turbulence as T
 from balloonjax.model import wind
+from balloonjax.studies import sweep
 
 U = 10.0  # mean speed [m/s] of the generated-field tests
 L_U, L_W = 40.0, 25.0  # length scales [m]: corners at U / (2 pi L) ~ 0.04-0.06 Hz, well inside the band
@@ -283,11 +284,13 @@ def test_discrete_gust_peaks_at_its_amplitude_mid_window_and_is_zero_outside(sha
         speed_m_s=8.0, gust=shape, gust_speed_m_s=5.0, gust_vertical_m_s=-2.0, gust_start_s=30.0, gust_duration_s=8.0
     )
     peak = 1.0 if shape == "1-cosine" else 0.74  # IEC's EOG rises 0.74 V_gust above the mean
+    dip = 0.0 if shape == "1-cosine" else -0.26806  # and dips 0.268 V_gust below it (tau = 0.234, 0.766)
     t = np.linspace(20.0, 45.0, 25_001)
     v = np.asarray(jax.vmap(lambda s: wind.velocity(w, s, 500.0))(t))
     gx, gy = -v[:, 0] - 8.0, v[:, 1]  # the gust's part (the ramp is complete by 20 s)
     assert t[np.argmax(gx)] == pytest.approx(34.0, abs=1e-3)
     np.testing.assert_allclose([gx.max(), gy.min()], [5.0 * peak, -2.0 * peak], rtol=1e-9)
+    assert gx.min() == pytest.approx(5.0 * dip, abs=1e-4)
     outside = (t <= 30.0) | (t >= 38.0)
     assert np.all(gx[outside] == 0) and np.all(gy[outside] == 0)
     fd = (wind.velocity(w, 33.1 + 1e-6, 500.0) - wind.velocity(w, 33.1 - 1e-6, 500.0)) / 2e-6
@@ -307,6 +310,9 @@ def _config(**wind_tables):
     return base
 
 
+RATIO = "wind.turbulence.vertical_ratio"
+
+
 @pytest.mark.parametrize(
     ("change", "key"),
     [
@@ -316,6 +322,12 @@ def _config(**wind_tables):
         ({"turbulence": {"intensity": 0.1, "heights": 11}}, "wind.turbulence.heights"),  # no grid: a series per point
         ({"turbulence": {"intensity": 0.1, "top_m": 1100.0}}, "wind.turbulence.top_m"),
         ({"turbulence": {"intensity": 0.1, "dt_s": 0.0123}}, "wind.turbulence.dt_s"),
+        ({"turbulence": {"intensity": 0.1, "seed": 1.5}}, "wind.turbulence.seed"),  # 1.5 would draw seed 1's field
+        (
+            {"turbulence": {"intensity": 0.1, "vertical_ratio": 0.5, "vertical_intensity": 0.05}},
+            "wind.turbulence.vertical_ratio",
+        ),
+        ({"turbulence": {"intensity": 0.1, "vertical_ratio": -0.5}}, RATIO),
         ({"turbulence": {"intensity": 0.1, "spectrum": "kaimal"}}, "wind.turbulence.spectrum"),
         ({"kind": "ramp"}, "wind.turbulence"),
         ({"gust": {"speed_m_s": 3.0}}, "wind.gust"),
@@ -380,8 +392,21 @@ def test_turbulence_defaults_follow_mil_hdbk_1797_at_the_knot_and_seeds_are_an_a
     w = cfg.sweep.params.wind
     lu, lw, ratio = T.mil_hdbk_1797(1000.0, "dryden")
     assert (w.length_u_m, w.length_w_m) == pytest.approx((lu, lw), rel=2e-3)  # the knot is ~1000 m up
-    assert w.vertical_intensity == pytest.approx(0.1 * ratio)
+    assert (w.vertical_intensity, w.vertical_ratio) == pytest.approx((0.0, ratio), rel=2e-3)
     assert cfg.sweep.axes[-1].path == "wind.turbulence_seed" and cfg.sweep.axes[-1].values == (0.0, 1.0, 2.0)
+
+
+def test_an_intensity_axis_carries_the_vertical_intensity_unless_that_is_given():
+    """sigma_w follows an [axes] intensity by MIL-HDBK-1797's ratio (a sigma_w / U fixed from the base
+    intensity would keep w' turbulence at intensity 0); a given vertical_intensity stays as given."""
+    ratio = T.mil_hdbk_1797(1000.0, "dryden")[2]
+    for table, sigma_w_over_u in (({}, lambda i: ratio * i), ({"vertical_intensity": 0.05}, lambda i: 0.05)):
+        data = _config(speed_m_s=10.0, turbulence={"intensity": 0.1, **table})
+        cfg = config.parse({**data, "axes": {"wind.turbulence_intensity": [0.0, 0.2]}}, "t.toml")
+        assert [a.path for a in cfg.sweep.axes] == ["wind.turbulence_intensity"]
+        for i in (0.0, 0.2):
+            w = sweep.scenario_params(cfg.sweep, jnp.asarray([i])).wind
+            np.testing.assert_allclose(T.sigmas_m_s(w), (10.0 * i, 10.0 * sigma_w_over_u(i)), rtol=2e-3, atol=1e-15)
 
 
 def test_a_zero_field_changes_no_rhs_value():

@@ -274,11 +274,12 @@ _GUST_KEYS = {  # [wind.gust] key -> (WindParams field, lower bound, strict)
 _TURBULENCE_KEYS = {  # [wind.turbulence] numeric key -> (WindParams field, lower bound, strict)
     "intensity": ("turbulence_intensity", 0.0, False),
     "vertical_intensity": ("vertical_intensity", 0.0, False),
+    "vertical_ratio": ("vertical_ratio", 0.0, False),
     "length_u_m": ("length_u_m", 0.0, True),
     "length_w_m": ("length_w_m", 0.0, True),
     "coherence_decay": ("coherence_decay", 0.0, True),
     "coherence_length_m": ("coherence_length_m", 0.0, True),
-    "seed": ("turbulence_seed", 0.0, False),
+    "seed": ("turbulence_seed", 0.0, False),  # and a whole number (below)
 }
 _GUST_FIELDS = {v[0] for v in _GUST_KEYS.values()}
 _TURBULENCE_FIELDS = {v[0] for v in _TURBULENCE_KEYS.values()}
@@ -334,8 +335,14 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
     out["turbulence_dt_s"] = grid
     if "intensity" not in t:
         src.fail("wind.turbulence.intensity", None, "missing: sigma_u / mean speed (e.g. 0.1)")
+    if "vertical_intensity" in t and "vertical_ratio" in t:
+        src.fail(
+            "wind.turbulence.vertical_ratio", t["vertical_ratio"], "give vertical_intensity or vertical_ratio, not both"
+        )
     length_u, length_w, ratio = turbulence.mil_hdbk_1797(knot_m, spectrum)  # defaults at the knot height
     defaults = {"length_u_m": length_u, "length_w_m": length_w}
+    if "vertical_intensity" not in t:  # sigma_w / sigma_u: it follows an axis over the intensity
+        defaults["vertical_ratio"] = ratio
     for key, (field, lo, strict) in _TURBULENCE_KEYS.items():
         if key in t:
             out[field] = _number(src, f"wind.turbulence.{key}", t[key], minimum=lo, strict=strict)
@@ -344,7 +351,8 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
     for key in ("intensity", "vertical_intensity"):
         if key in t:
             _number(src, f"wind.turbulence.{key}", t[key], maximum=1.0)
-    out.setdefault("vertical_intensity", ratio * out["turbulence_intensity"])
+    if "seed" in t:
+        _integer(src, "wind.turbulence.seed", t["seed"], 0)
     problem = turbulence.step_problem(P.WindParams(**{k: out[k] for k in ("turbulence", "turbulence_dt_s")}), sim.dt_s)
     if problem:
         src.fail("wind.turbulence.dt_s", grid, problem)

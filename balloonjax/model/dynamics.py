@@ -71,7 +71,9 @@ class Model:
 def prepare(p: Params, field: turbulence.Field | None = None) -> Model:
     """Compute the constant mass properties once (traceable: gradients flow through it); ``field``:
     the scenario's sampled turbulence (:func:`turbulence.realize`: one series for all, or one per
-    segment and the hull, n + 1), None for the mean wind."""
+    segment and the hull, n + 1), None for the mean wind. Only the count of its series is checked:
+    the heights it was drawn at are the caller's choice (simulate.field_for: the windless ones; a
+    sweep draws each scenario's own inside the compiled call)."""
     n = p.cable.n_segments
     if field is not None and field.n_heights not in (1, n + 1):
         raise ParameterError(

@@ -71,6 +71,10 @@ def _check(cls_name: str, name: str, value: Any, ok, allowed: str) -> None:
         raise ParameterError(f"{cls_name}.{name} = {_fmt(value)}: must be {allowed}")
 
 
+def _seed(x):
+    return (x >= 0) & (x < 2.0**32) & (x == np.floor(x))
+
+
 def _fmt(value: Any) -> str:
     arr = np.asarray(value)
     return repr(float(arr)) if arr.ndim == 0 else np.array2string(arr, precision=6)
@@ -227,7 +231,9 @@ class WindParams:
     ``gust`` ("1-cosine" or IEC's "iec-eog") adds gust_speed_m_s (downwind) and gust_vertical_m_s (up)
     times its shape over [gust_start_s, + duration], the duration gust_length_m / speed when that is
     > 0, else gust_duration_s; uniform in height. ``turbulence`` ("dryden" or "von-karman") adds a
-    field of intensities sigma_u / speed, sigma_w / speed and length scales length_u_m, length_w_m,
+    field of intensities sigma_u / speed = turbulence_intensity and sigma_w / speed = vertical_intensity
+    + vertical_ratio turbulence_intensity (give one of the two: a ratio follows an intensity axis) and
+    length scales length_u_m, length_w_m,
     drawn from ``turbulence_seed`` at each cable segment's and the hull's windless height, coherent
     between them by ``coherence`` (coherence_decay, coherence_length_m), on a time grid of
     ``turbulence_dt_s``; it ramps in with r(t).
@@ -247,6 +253,7 @@ class WindParams:
     gust_length_m: ArrayLike = 0.0
     turbulence_intensity: ArrayLike = 0.0
     vertical_intensity: ArrayLike = 0.0
+    vertical_ratio: ArrayLike = 0.0  # sigma_w / sigma_u, added to vertical_intensity (config: MIL-HDBK-1797's)
     length_u_m: ArrayLike = 533.4  # MIL-HDBK-1797 Dryden from 2000 ft: 1750 ft
     length_w_m: ArrayLike = 533.4
     turbulence_seed: ArrayLike = 0.0
@@ -266,10 +273,18 @@ class WindParams:
         _check(n, "speed_m_s", self.speed_m_s, lambda x: x <= MAX_WIND_M_S, top)
         for f in ("vertical_m_s", "gust_speed_m_s", "gust_vertical_m_s"):
             _check(n, f, getattr(self, f), lambda x: np.abs(x) <= MAX_WIND_M_S, f"in magnitude {top}")
-        for f in ("start_s", "shear_exponent", "gust_start_s", "gust_length_m", "turbulence_seed"):
+        for f in ("start_s", "shear_exponent", "gust_start_s", "gust_length_m"):
             _check(n, f, getattr(self, f), _nonneg, ">= 0")
+        _check(n, "turbulence_seed", self.turbulence_seed, _seed, "a whole number in [0, 2^32) (a PRNG key)")
         for f in ("turbulence_intensity", "vertical_intensity"):
             _check(n, f, getattr(self, f), lambda x: (x >= 0) & (x <= 1), "in [0, 1] (sigma / mean speed)")
+        _check(n, "vertical_ratio", self.vertical_ratio, _nonneg, ">= 0 (sigma_w / sigma_u)")
+        sigma_w = (self.vertical_intensity, self.vertical_ratio, self.turbulence_intensity)
+        if all(_is_concrete(x) for x in sigma_w) and not np.all(sigma_w[0] + sigma_w[1] * sigma_w[2] <= 1):
+            raise ParameterError(
+                f"{n}.vertical_ratio = {_fmt(sigma_w[1])}: vertical_intensity + vertical_ratio * turbulence_intensity"
+                f" = {_fmt(sigma_w[0] + sigma_w[1] * sigma_w[2])}: must be <= 1 (sigma_w / mean speed)"
+            )
         for f in ("ramp_s", "ref_height_m", "gust_duration_s", "length_u_m", "length_w_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
         for f in ("coherence_decay", "coherence_length_m", "roughness_m"):

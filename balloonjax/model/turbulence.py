@@ -189,6 +189,13 @@ def _markov_in_height(q, xi):
     return jnp.stack(rows, axis=-1)
 
 
+def sigmas_m_s(w):
+    """(sigma_u, sigma_w) [m/s] of wind ``w``: turbulence_intensity U and (vertical_intensity +
+    vertical_ratio turbulence_intensity) U, U the mean speed at the reference height."""
+    sig_u = w.turbulence_intensity * w.speed_m_s
+    return sig_u, w.vertical_intensity * w.speed_m_s + w.vertical_ratio * sig_u
+
+
 def synthesize(w, duration_s: float, heights_m) -> Field:
     """The field of wind ``w`` (a WindParams with ``turbulence`` on) for a run of ``duration_s``, one
     series per point at ``heights_m`` (n_p,) [m], in any order (frozen: one for all).
@@ -208,8 +215,7 @@ def synthesize(w, duration_s: float, heights_m) -> Field:
     f = jnp.arange(n_t // 2 + 1, dtype=jnp.float64) / (n_t * dt)
     df = 1.0 / (n_t * dt)
     speed = jnp.maximum(w.speed_m_s, MIN_TAYLOR_SPEED_M_S)
-    sig_u = w.turbulence_intensity * w.speed_m_s
-    sig_w = w.vertical_intensity * w.speed_m_s
+    sig_u, sig_w = sigmas_m_s(w)
     resolved = (f > 0) & (jnp.arange(f.shape[0]) < n_t // 2)  # no mean, no Nyquist term
     gaps_m = jnp.diff(heights)[None, :] if n_h > 1 else jnp.zeros((1, 0))
     q = coherence(w.coherence, f[:, None], gaps_m, speed, w.coherence_decay, w.coherence_length_m)

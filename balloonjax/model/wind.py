@@ -36,7 +36,8 @@ def gust_duration_s(w: WindParams):
 def gust(w: WindParams, t_s) -> tuple:
     """Gust shape g(t) and dg/dt [1/s], zero outside [t_g, t_g + T] and C1 at its ends (tau = (t - t_g)/T):
     "1-cosine" g = (1 - cos 2 pi tau) / 2 (peak 1 at tau = 1/2); "iec-eog" (IEC 61400-1 extreme operating
-    gust) g = -0.37 sin(3 pi tau)(1 - cos 2 pi tau) (dips of -0.37 x 0.5 around a peak of 0.74 at 1/2)."""
+    gust) g = -0.37 sin(3 pi tau)(1 - cos 2 pi tau) (dips of -0.268 at tau = 0.234 and 0.766 around a
+    peak of 0.74 at 1/2)."""
     big_t = gust_duration_s(w)
     tau = (t_s - w.gust_start_s) / big_t
     inside = (tau >= 0.0) & (tau < 1.0)

@@ -30,6 +30,9 @@ PEAKS = (
     ("max_pitch_excursion_deg", True),
     ("min_knot_height_m", False),
 )
+# slack metrics: mean and percentiles only (no Gumbel: in most conditions some seeds never go slack,
+# and a mixture of zeros and extremes is no Gumbel sample)
+SLACK = ("max_snap_tension_n", "slack_time_s")
 
 
 def gumbel_fit(x: np.ndarray, axis: int = -1) -> tuple[np.ndarray, np.ndarray]:
@@ -70,8 +73,8 @@ def exceedance_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarra
 
 
 def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -> xr.Dataset:
-    """Per condition: ``<metric>_mean``, ``_p50`` / ``_p90`` / ``_p99``, ``_gumbel_mode`` and
-    ``_gumbel_p90`` (of the per-seed maxima, or minima for a height); ``exceed_<limit>`` with
+    """Per condition: ``<metric>_mean``, ``_p50`` / ``_p90`` / ``_p99`` (PEAKS and SLACK), ``_gumbel_mode``
+    and ``_gumbel_p90`` (PEAKS: of the per-seed maxima, or minima for a height); ``exceed_<limit>`` with
     ``_lo`` / ``_hi``; ``risk_class`` from the ``quantile`` of the seeds' largest utilisation.
     ``ds`` is a classified sweep (:func:`risk.classify`) with a seed dimension."""
     if SEED_DIM not in ds.dims:
@@ -81,13 +84,15 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
     n_ok = ok.sum(SEED_DIM)
     out = xr.Dataset(coords={d: ds[d] for d in ds["risk_class"].dims if d != SEED_DIM})
     out["seeds_ok"] = n_ok.assign_attrs(units="1", description="seeds whose run is ok (the statistics' sample)")
-    for name, high_is_bad in PEAKS:
+    for name, high_is_bad in (*PEAKS, *((m, True) for m in SLACK)):
         x = ds[name].where(ok).transpose(..., SEED_DIM)
         attrs = dict(ds[name].attrs)
         sign = 1.0 if high_is_bad else -1.0
         out[f"{name}_mean"] = x.mean(SEED_DIM).assign_attrs(attrs)
         for pct in PERCENTILES:  # the bad tail: the P90 of a minimum is its low end
             out[f"{name}_p{pct}"] = (sign * seed_quantile(sign * x, pct / 100)).assign_attrs(attrs)
+        if name in SLACK:
+            continue
         mu, beta = gumbel_fit(sign * x.values, axis=-1)
         dims = x.dims[:-1]
         out[f"{name}_gumbel_mode"] = (dims, sign * mu, {**attrs, "description": "most probable extreme (Gumbel fit)"})

@@ -284,7 +284,8 @@ def chunk_size(spec: SweepSpec, n_devices: int = 1) -> int:
     EFFICIENT_PER_DEVICE per device where such a chunk runs within MAX_CHUNK_S, within the memory
     budget, at most MAX_AUTO_CHUNK. Several chunks give progress updates, resumable checkpoints and
     an interrupt that stops within seconds; a batch of 18 scenarios per device costs 1.4x more per
-    scenario-step than one of 64 (sweeps/turbulence.toml: 175 s against 128 s end to end)."""
+    scenario-step than one of 64 (sweeps/turbulence_vertical.toml on the height-grid field: 175 s
+    against 128 s end to end)."""
     if spec.chunk_size is not None:
         return min(spec.chunk_size, spec.n_scenarios)
     fit = int(spec.memory_budget_mb * 2**20 // bytes_per_scenario(spec))
