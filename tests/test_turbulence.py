@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import signal
+from scipy import integrate, signal
 
 import balloonjax as bj
 from balloonjax.errors import ConfigError
@@ -99,13 +99,18 @@ def test_generated_fields_have_the_target_psd_and_variance():
                 ratio.min(),
                 ratio.max(),
             )
-            if spectrum == "dryden":  # variance of the resolved band (f_1 .. Nyquist), by the closed form
-                resolved = sigma**2 * float(
-                    T.dryden_cdf(component, nyquist, length, U) - T.dryden_cdf(component, 0.5 * df, length, U)
-                )
-                per_seed = (x**2).mean(axis=1)  # the series' mean is exactly 0 (no f = 0 term)
-                assert abs(per_seed.mean() - resolved) < 4 * per_seed.std(ddof=1) / np.sqrt(len(per_seed))
-                assert resolved > 0.9 * sigma**2  # the band holds most of the variance
+            # variance of the resolved band (f_1 .. Nyquist): Dryden's closed form, von Karman's by quadrature
+            if spectrum == "dryden":
+                cdf = T.dryden_cdf
+                resolved = sigma**2 * float(cdf(component, nyquist, length, U) - cdf(component, 0.5 * df, length, U))
+            else:
+                args = (spectrum, component)
+                resolved = integrate.quad(
+                    lambda f, a=args, s=sigma, n=length: float(T.psd(*a, f, s, n, U)), 0.5 * df, nyquist, limit=200
+                )[0]
+            per_seed = (x**2).mean(axis=1)  # the series' mean is exactly 0 (no f = 0 term)
+            assert abs(per_seed.mean() - resolved) < 4 * per_seed.std(ddof=1) / np.sqrt(len(per_seed))
+            assert resolved > 0.9 * sigma**2  # the band holds most of the variance
 
 
 @pytest.mark.parametrize("kind", ["davenport", "iec"])
