@@ -51,9 +51,10 @@ def test_clopper_pearson_covers_at_least_its_confidence(n):
 
 @pytest.mark.parametrize("p", [0.05, 0.3, 0.8])
 def test_exceedance_interval_covers_the_truth_at_its_rate_in_a_simulation(p):
-    """4000 studies of 20 seeds whose true exceedance probability is p: the share whose interval holds
-    p is the exact coverage (to 4 binomial sd of 4000 trials) and at least CONFIDENCE (to the same)."""
-    n, trials = 20, 4000
+    """20000 studies of 20 seeds whose true exceedance probability is p: the share whose interval holds
+    p is the exact coverage (to 4 binomial sd of 20000 trials) and at least CONFIDENCE (to the same,
+    0.006: the normal approximation's interval covers 0.64 at p = 0.05, 0.92 at p = 0.8)."""
+    n, trials = 20, 20_000
     k = np.random.default_rng(7).binomial(n, p, size=trials)
     _, lo, hi = seeds.exceedance_interval(k, n)
     share = np.mean((lo <= p) & (p <= hi))

@@ -401,17 +401,49 @@ def test_turbulence_defaults_follow_mil_hdbk_1797_at_the_knot_and_seeds_are_an_a
     assert cfg.sweep.axes[-1].path == "wind.turbulence_seed" and cfg.sweep.axes[-1].values == (0.0, 1.0, 2.0)
 
 
+def _sigma_w_sweep(axes, **turbulence):
+    """A parsed sweep over ``axes`` with the knot at 200 m (656 ft: MIL-HDBK-1797's sigma_w / sigma_u
+    is 0.875 there, not the isotropic 1 of 1 km) and a 10 m/s mean wind."""
+    data = _config(speed_m_s=10.0, turbulence={"intensity": 0.1, **turbulence})
+    data["system"] = {**data["system"], "knot_height_m": 200.0}
+    data["risk"] = {"min_clearance_m": 100.0}  # below the knot
+    return config.parse({**data, "axes": axes}, "t.toml").sweep
+
+
 def test_an_intensity_axis_carries_the_vertical_intensity_unless_that_is_given():
     """sigma_w follows an [axes] intensity by MIL-HDBK-1797's ratio (a sigma_w / U fixed from the base
-    intensity would keep w' turbulence at intensity 0); a given vertical_intensity stays as given."""
-    ratio = T.mil_hdbk_1797(1000.0, "dryden")[2]
-    for table, sigma_w_over_u in (({}, lambda i: ratio * i), ({"vertical_intensity": 0.05}, lambda i: 0.05)):
-        data = _config(speed_m_s=10.0, turbulence={"intensity": 0.1, **table})
-        cfg = config.parse({**data, "axes": {"wind.turbulence_intensity": [0.0, 0.2]}}, "t.toml")
-        assert [a.path for a in cfg.sweep.axes] == ["wind.turbulence_intensity"]
-        for i in (0.0, 0.2):
-            w = sweep.scenario_params(cfg.sweep, jnp.asarray([i])).wind
-            np.testing.assert_allclose(T.sigmas_m_s(w), (10.0 * i, 10.0 * sigma_w_over_u(i)), rtol=2e-3, atol=1e-15)
+    intensity would keep w' turbulence at intensity 0); a given or swept vertical_intensity is sigma_w / U
+    alone (no ratio on top of it)."""
+    ratio = T.mil_hdbk_1797(200.0, "dryden")[2]
+    assert 0.8 < ratio < 0.95
+    cases = [
+        ({"wind.turbulence_intensity": [0.0, 0.2]}, {}, lambda v: (v, ratio * v)),
+        ({"wind.turbulence_intensity": [0.0, 0.2]}, {"vertical_intensity": 0.05}, lambda v: (v, 0.05)),
+        ({"wind.turbulence_intensity": [0.0, 0.2]}, {"vertical_ratio": 0.5}, lambda v: (v, 0.5 * v)),
+        ({"wind.vertical_intensity": [0.0, 0.2]}, {}, lambda v: (0.1, v)),
+    ]
+    for axes, table, intensities in cases:
+        spec = _sigma_w_sweep(axes, **table)
+        assert [a.path for a in spec.axes] == list(axes)
+        for v in (0.0, 0.2):
+            w = sweep.scenario_params(spec, jnp.asarray([v])).wind
+            np.testing.assert_allclose(T.sigmas_m_s(w), 10.0 * np.array(intensities(v)), rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("axes", "table", "key"),
+    [
+        ({"wind.vertical_intensity": [0.1]}, {"vertical_ratio": 0.5}, RATIO),
+        ({"wind.vertical_ratio": [0.5]}, {"vertical_intensity": 0.1}, 'axes."wind.vertical_ratio"'),
+        ({"wind.vertical_ratio": [0.5, 9.0], "wind.turbulence_intensity": [0.05, 0.2]}, {}, "axes"),  # 1.8 at (9, 0.2)
+        ({"wind.turbulence_intensity": [0.1]}, {"seed": 2**32}, "wind.turbulence.seed"),
+    ],
+)
+def test_sigma_w_given_twice_or_above_the_mean_wind_is_refused_naming_the_key(axes, table, key):
+    with pytest.raises(ConfigError) as e:
+        _sigma_w_sweep(axes, **table)
+    msg = str(e.value)
+    assert msg.startswith(f"t.toml: {key} = ") and "\n" not in msg, msg
 
 
 def test_a_zero_field_changes_no_rhs_value():

@@ -335,13 +335,9 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
     out["turbulence_dt_s"] = grid
     if "intensity" not in t:
         src.fail("wind.turbulence.intensity", None, "missing: sigma_u / mean speed (e.g. 0.1)")
-    if "vertical_intensity" in t and "vertical_ratio" in t:
-        src.fail(
-            "wind.turbulence.vertical_ratio", t["vertical_ratio"], "give vertical_intensity or vertical_ratio, not both"
-        )
     length_u, length_w, ratio = turbulence.mil_hdbk_1797(knot_m, spectrum)  # defaults at the knot height
     defaults = {"length_u_m": length_u, "length_w_m": length_w}
-    if "vertical_intensity" not in t:  # sigma_w / sigma_u: it follows an axis over the intensity
+    if "vertical_intensity" not in t:  # sigma_w / sigma_u: it follows an axis over the intensity (_sigma_w)
         defaults["vertical_ratio"] = ratio
     for key, (field, lo, strict) in _TURBULENCE_KEYS.items():
         if key in t:
@@ -351,8 +347,8 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
     for key in ("intensity", "vertical_intensity"):
         if key in t:
             _number(src, f"wind.turbulence.{key}", t[key], maximum=1.0)
-    if "seed" in t:
-        _integer(src, "wind.turbulence.seed", t["seed"], 0)
+    if "seed" in t and _integer(src, "wind.turbulence.seed", t["seed"], 0) >= 2**32:
+        src.fail("wind.turbulence.seed", t["seed"], "must be < 2^32 (a PRNG key)")
     problem = turbulence.step_problem(P.WindParams(**{k: out[k] for k in ("turbulence", "turbulence_dt_s")}), sim.dt_s)
     if problem:
         src.fail("wind.turbulence.dt_s", grid, problem)
@@ -363,6 +359,35 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
         n = _integer(src, "wind.turbulence.seeds", t["seeds"], 2)  # statistics over seeds need two; seed = k for one
         seed_axis = Axis(SEED_PATH, tuple(float(k) for k in range(n)))
     return out, seed_axis
+
+
+def _sigma_w(src: _Src, t: dict, axes: tuple[Axis, ...], wind: dict) -> None:
+    """sigma_w given one way (docs/model.md §15): vertical_intensity (sigma_w / U) or vertical_ratio
+    (sigma_w / sigma_u), fixed in [wind.turbulence] or as an axis, MIL-HDBK-1797's ratio when neither
+    is; and sigma_w / U <= 1 in every combination of the axes (``wind`` updated in place)."""
+    swept = {a.path[5:]: a.values for a in axes if a.path.startswith("wind.")}
+    keys = ("vertical_intensity", "vertical_ratio")
+    where = {k: f'axes."wind.{k}"' if k in swept else f"wind.turbulence.{k}" for k in keys}
+    given = [k for k in keys if k in t or k in swept]
+    if len(given) == 2:
+        value = list(swept.get("vertical_ratio", ())) or t.get("vertical_ratio")
+        src.fail(
+            where["vertical_ratio"], value, "give vertical_intensity or vertical_ratio (fixed or an axis), not both"
+        )
+    if "vertical_intensity" in swept:
+        wind["vertical_ratio"] = 0.0  # no MIL-HDBK-1797 ratio on top of a swept sigma_w / U
+
+    def largest(k):
+        return max(swept.get(k, (wind.get(k, getattr(P.WindParams, k)),)))
+
+    vi, r, i = (largest(k) for k in (*keys, "turbulence_intensity"))
+    if vi + r * i > 1.0:
+        key = "axes" if {*keys, "turbulence_intensity"} & set(swept) else where[given[0]]
+        src.fail(
+            key,
+            f"vertical_intensity {vi:g} + vertical_ratio {r:g} x turbulence_intensity {i:g} = {vi + r * i:g}",
+            "must be <= 1 (sigma_w / mean speed)",
+        )
 
 
 # the [wind] keys that were the grid before [axes] existed: (key, path, lower bound, strict)
@@ -537,6 +562,8 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         )
         if a.path.startswith("wind.") and off:
             src.fail(f'axes."{a.path}"', list(a.values), "sweeps a gust or turbulence field: add its kind to wind.kind")
+    if "turbulence" in wind:
+        _sigma_w(src, w.get("turbulence", {}), axes, wind)
     if seed_axis is not None:
         if SEED_PATH in {a.path for a in axes}:
             src.fail("wind.turbulence.seeds", seed_axis.values[-1] + 1, f'also given as the axis "{SEED_PATH}"')

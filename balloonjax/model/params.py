@@ -280,11 +280,13 @@ class WindParams:
             _check(n, f, getattr(self, f), lambda x: (x >= 0) & (x <= 1), "in [0, 1] (sigma / mean speed)")
         _check(n, "vertical_ratio", self.vertical_ratio, _nonneg, ">= 0 (sigma_w / sigma_u)")
         sigma_w = (self.vertical_intensity, self.vertical_ratio, self.turbulence_intensity)
-        if all(_is_concrete(x) for x in sigma_w) and not np.all(sigma_w[0] + sigma_w[1] * sigma_w[2] <= 1):
-            raise ParameterError(
-                f"{n}.vertical_ratio = {_fmt(sigma_w[1])}: vertical_intensity + vertical_ratio * turbulence_intensity"
-                f" = {_fmt(sigma_w[0] + sigma_w[1] * sigma_w[2])}: must be <= 1 (sigma_w / mean speed)"
-            )
+        if all(_is_concrete(x) for x in sigma_w):
+            vi, r, i = (np.asarray(x, dtype=float) for x in sigma_w)
+            if not np.all(vi + r * i <= 1):
+                raise ParameterError(
+                    f"{n}.vertical_ratio = {_fmt(r)}: vertical_intensity + vertical_ratio * turbulence_intensity"
+                    f" = {_fmt(vi + r * i)}: must be <= 1 (sigma_w / mean speed)"
+                )
         for f in ("ramp_s", "ref_height_m", "gust_duration_s", "length_u_m", "length_w_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
         for f in ("coherence_decay", "coherence_length_m", "roughness_m"):
