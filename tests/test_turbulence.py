@@ -382,14 +382,22 @@ def test_a_field_drawn_for_another_cable_is_refused_in_one_line():
     from balloonjax.solve import simulate
 
     p = bj.full_system(5).replace(wind=_wind(coherence="iec"))
+    own = simulate.field_for(p, 10.0)
+    assert own.n_heights == 6  # its 5 segments and the hull
+
+    def drawn_for(n_points):  # a field of another cable's shape (what field_for gives it)
+        return T.Field(
+            values=jnp.zeros((own.values.shape[0], 2, T.columns(n_points))), dt_s=own.dt_s, n_heights=n_points
+        )
+
     for other_n in (3, 6):  # 6: its 7 series are stored in 8 columns, as this cable's 6 are
-        other = simulate.field_for(bj.full_system(other_n).replace(wind=p.wind), 10.0)
         with pytest.raises(bj.ParameterError) as e:
-            dynamics.prepare(p, other)
+            dynamics.prepare(p, drawn_for(other_n + 1))
         msg = str(e.value)
         assert msg.startswith(f"field: drawn for {other_n + 1} points, but a cable of 5 segments") and "\n" not in msg
-    dynamics.prepare(p, simulate.field_for(p, 10.0))  # its own: 6 points
-    dynamics.prepare(p, simulate.field_for(bj.full_system(3).replace(wind=_wind()), 10.0))  # frozen: one series
+    assert T.columns(7) == own.values.shape[2]  # the equal padded width the count check must see past
+    dynamics.prepare(p, own)
+    dynamics.prepare(p, drawn_for(1))  # frozen: one series
 
 
 def test_turbulence_defaults_follow_mil_hdbk_1797_at_the_knot_and_seeds_are_an_axis():
