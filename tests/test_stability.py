@@ -249,12 +249,27 @@ def test_rk4_step_limit_from_the_eigenvalues(linearise):
 
 
 @pytest.mark.slow
-def test_a_steady_state_that_fails_is_reported_not_linearised():
-    # a hull with its lift reversed (cl_scale = -2) trims at 10 m/s but has no steady state at 30 m/s
+def test_a_steady_state_that_fails_is_reported_not_linearised(monkeypatch):
+    # The steady solve fails at 30 m/s by construction: it hands back the windless state there (as a
+    # Newton run that stops short does) with that state's true residual. A physical case is no sure
+    # failure: a hull with its lift reversed (cl_scale = -2) found no steady state at 30 m/s on one
+    # machine and one with residual 1e-13 on another, by the Newton path's rounding.
     from balloonjax.io import config
+    from balloonjax.solve import equilibrium
 
-    src = {"system": {"preset": "full", "segments": 6, "aero": {"cl_scale": -2.0}}, "wind": {"speed_m_s": [10.0, 30.0]}}
+    solve = equilibrium.steady_state
+
+    def fails_above_20_m_s(p, **kw):
+        y, _ = solve(p, **kw)
+        bad = p.wind.speed_m_s > 20.0
+        y = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), equilibrium.windless_state(p), y)
+        return y, equilibrium.relative_residual(p, y)
+
+    monkeypatch.setattr(equilibrium, "steady_state", fails_above_20_m_s)
+    jax.clear_caches()  # no compiled linearisation traced before the patch
+    src = {"system": {"preset": "full", "segments": 6}, "wind": {"speed_m_s": [10.0, 30.0]}}
     ds = stability.stability_dataset(config.parse(src, "<t>").sweep, stability.StabilityConfig(params=())).squeeze()
+    jax.clear_caches()
     good, bad = ds.sel(speed_m_s=10.0), ds.sel(speed_m_s=30.0)
     assert int(good["converged"]) == 1 and np.all(np.isfinite(good["damping_ratio"].values))
     assert int(bad["converged"]) == 0 and float(bad["residual"]) > 1e-6
