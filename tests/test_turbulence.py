@@ -328,10 +328,7 @@ RATIO = "wind.turbulence.vertical_ratio"
         ({"turbulence": {"intensity": 0.1, "top_m": 1100.0}}, "wind.turbulence.top_m"),
         ({"turbulence": {"intensity": 0.1, "dt_s": 0.0123}}, "wind.turbulence.dt_s"),
         ({"turbulence": {"intensity": 0.1, "seed": 1.5}}, "wind.turbulence.seed"),  # 1.5 would draw seed 1's field
-        (
-            {"turbulence": {"intensity": 0.1, "vertical_ratio": 0.5, "vertical_intensity": 0.05}},
-            "wind.turbulence.vertical_ratio",
-        ),
+        ({"turbulence": {"intensity": 0.1, "vertical_ratio": 0.5, "vertical_intensity": 0.05}}, RATIO),
         ({"turbulence": {"intensity": 0.1, "vertical_ratio": -0.5}}, RATIO),
         ({"turbulence": {"intensity": 0.1, "spectrum": "kaimal"}}, "wind.turbulence.spectrum"),
         ({"kind": "ramp"}, "wind.turbulence"),

@@ -347,8 +347,8 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
     for key in ("intensity", "vertical_intensity"):
         if key in t:
             _number(src, f"wind.turbulence.{key}", t[key], maximum=1.0)
-    if "seed" in t and _integer(src, "wind.turbulence.seed", t["seed"], 0) >= 2**32:
-        src.fail("wind.turbulence.seed", t["seed"], "must be < 2^32 (a PRNG key)")
+    if "seed" in t and _integer(src, "wind.turbulence.seed", t["seed"], 0) >= P.SEED_LIMIT:
+        src.fail("wind.turbulence.seed", t["seed"], f"must be < {P.SEED_LIMIT} (a PRNG key)")
     problem = turbulence.step_problem(P.WindParams(**{k: out[k] for k in ("turbulence", "turbulence_dt_s")}), sim.dt_s)
     if problem:
         src.fail("wind.turbulence.dt_s", grid, problem)
@@ -381,11 +381,12 @@ def _sigma_w(src: _Src, t: dict, axes: tuple[Axis, ...], wind: dict) -> None:
         return max(swept.get(k, (wind.get(k, getattr(P.WindParams, k)),)))
 
     vi, r, i = (largest(k) for k in (*keys, "turbulence_intensity"))
-    if vi + r * i > 1.0:
-        key = "axes" if {*keys, "turbulence_intensity"} & set(swept) else where[given[0]]
+    total = P.vertical_turbulence_intensity(vi, r, i)
+    if total > 1.0:
+        key = "axes" if {*keys, "turbulence_intensity"} & set(swept) else where[(given or keys)[0]]
         src.fail(
             key,
-            f"vertical_intensity {vi:g} + vertical_ratio {r:g} x turbulence_intensity {i:g} = {vi + r * i:g}",
+            f"vertical_intensity {vi:g} + vertical_ratio {r:g} x turbulence_intensity {i:g} = {total:g}",
             "must be <= 1 (sigma_w / mean speed)",
         )
 

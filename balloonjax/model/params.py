@@ -71,8 +71,16 @@ def _check(cls_name: str, name: str, value: Any, ok, allowed: str) -> None:
         raise ParameterError(f"{cls_name}.{name} = {_fmt(value)}: must be {allowed}")
 
 
+SEED_LIMIT = 2**32  # turbulence seeds are whole numbers below this (a 32-bit PRNG key)
+
+
 def _seed(x):
-    return (x >= 0) & (x < 2.0**32) & (x == np.floor(x))
+    return (x >= 0) & (x < SEED_LIMIT) & (x == np.floor(x))
+
+
+def vertical_turbulence_intensity(vertical_intensity, vertical_ratio, turbulence_intensity):
+    """sigma_w / U (docs/model.md §15): vertical_intensity + vertical_ratio x turbulence_intensity."""
+    return vertical_intensity + vertical_ratio * turbulence_intensity
 
 
 def _fmt(value: Any) -> str:
@@ -275,17 +283,17 @@ class WindParams:
             _check(n, f, getattr(self, f), lambda x: np.abs(x) <= MAX_WIND_M_S, f"in magnitude {top}")
         for f in ("start_s", "shear_exponent", "gust_start_s", "gust_length_m"):
             _check(n, f, getattr(self, f), _nonneg, ">= 0")
-        _check(n, "turbulence_seed", self.turbulence_seed, _seed, "a whole number in [0, 2^32) (a PRNG key)")
+        _check(n, "turbulence_seed", self.turbulence_seed, _seed, f"a whole number in [0, {SEED_LIMIT}) (a PRNG key)")
         for f in ("turbulence_intensity", "vertical_intensity"):
             _check(n, f, getattr(self, f), lambda x: (x >= 0) & (x <= 1), "in [0, 1] (sigma / mean speed)")
         _check(n, "vertical_ratio", self.vertical_ratio, _nonneg, ">= 0 (sigma_w / sigma_u)")
         sigma_w = (self.vertical_intensity, self.vertical_ratio, self.turbulence_intensity)
         if all(_is_concrete(x) for x in sigma_w):
-            vi, r, i = (np.asarray(x, dtype=float) for x in sigma_w)
-            if not np.all(vi + r * i <= 1):
+            total = vertical_turbulence_intensity(*(np.asarray(x, dtype=float) for x in sigma_w))
+            if not np.all(total <= 1):
                 raise ParameterError(
-                    f"{n}.vertical_ratio = {_fmt(r)}: vertical_intensity + vertical_ratio * turbulence_intensity"
-                    f" = {_fmt(vi + r * i)}: must be <= 1 (sigma_w / mean speed)"
+                    f"{n}.vertical_ratio = {_fmt(self.vertical_ratio)}: vertical_intensity + vertical_ratio *"
+                    f" turbulence_intensity = {_fmt(total)}: must be <= 1 (sigma_w / mean speed)"
                 )
         for f in ("ramp_s", "ref_height_m", "gust_duration_s", "length_u_m", "length_w_m"):
             _check(n, f, getattr(self, f), _positive, "> 0")
