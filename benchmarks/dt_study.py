@@ -27,6 +27,14 @@ FRACTIONS = (0.98, 0.9, 0.5, 1 / 3, 1 / 6)  # of the stability limit
 REFERENCE_FRACTION = 1 / 12
 
 
+def step_scale_s(c) -> float:
+    """The step scale these studies' steps are fractions of: 2.8 / omega_max [s] (the top axial mode's
+    frequency alone, the step check's estimate when they were run; SNAP_STUDY.md, SNAP_SCATTER.md and
+    DT_STUDY.md regenerate with it). The step check's limit, RK4's region on the damped modes, is 5 %
+    above it at the default damping (docs/model.md §12)."""
+    return 2.8 / cable.highest_axial_mode_rad_s(c)
+
+
 def step_dividing(limit_s: float, fraction: float, stride_s: float = OUTPUT_DT_S) -> float:
     """The largest step <= fraction x limit that divides the output stride [s]."""
     return stride_s / math.ceil(stride_s / (limit_s * fraction))
@@ -53,7 +61,7 @@ def main() -> int:
         for smooth in (False, True):
             w = bj.WindParams(speed_m_s=15.0, vertical_m_s=2.0, start_s=5.0, ramp_s=10.0, smooth_ramp=smooth)
             p = bj.full_system(n).replace(wind=w)
-            limit = cable.max_stable_dt_s(p.cable)
+            limit = step_scale_s(p.cable)
             ref, _ = _run(p, step_dividing(limit, REFERENCE_FRACTION))
             for f in FRACTIONS:
                 dt = step_dividing(limit, f)

@@ -190,7 +190,7 @@ def _build(engine: str, b: int, n_seg: int, steps: int):
     from balloonjax.solve import devices, equilibrium, integrate
 
     p = bj.full_system(n_seg).replace(wind=_wind())
-    dt = DT if n_seg == N_SEG else min(DT, cable.max_stable_dt_s(p.cable) / 3)
+    dt = DT if n_seg == N_SEG else min(DT, 2.8 / cable.highest_axial_mode_rad_s(p.cable) / 3)  # as RESULTS.md was run
     y0 = equilibrium.polished_windless_state(p)
     speeds = jnp.asarray(
         _speeds(b) if b <= BATCH[os.environ.get("BJ_BENCH_MODE", "full")] else np.linspace(6.0, 18.0, b)

@@ -15,12 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import study_report  # benchmarks/ is on the path of a script run from it
-from dt_study import step_dividing  # benchmarks/ is on the path of a script run from it
+from dt_study import step_dividing, step_scale_s  # benchmarks/ is on the path of a script run from it
 from snap_study import DURATION_S, FRACTIONS, OUTPUT_DT_S, WIND
 
 import balloonjax as bj
 from balloonjax.io import config
-from balloonjax.model import cable
 from balloonjax.solve import devices
 from balloonjax.studies import sweep
 
@@ -39,7 +38,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("SNAP_SCATTER.md"))
     args = ap.parse_args()
-    dt = step_dividing(cable.max_stable_dt_s(bj.full_system(SEGMENTS).cable), FRACTION, OUTPUT_DT_S)
+    dt = step_dividing(step_scale_s(bj.full_system(SEGMENTS).cable), FRACTION, OUTPUT_DT_S)
     speeds = [WIND.speed_m_s * (1.0 + k * NUDGE) for k in range(RUNS)]
     wind = {"speed_m_s": speeds, "vertical_m_s": WIND.vertical_m_s, "start_s": WIND.start_s, "ramp_s": WIND.ramp_s}
     table = {

@@ -15,10 +15,9 @@ import argparse
 from pathlib import Path
 
 import study_report  # benchmarks/ is on the path of a script run from it
-from dt_study import step_dividing  # benchmarks/ is on the path of a script run from it
+from dt_study import step_dividing, step_scale_s  # benchmarks/ is on the path of a script run from it
 
 import balloonjax as bj
-from balloonjax.model import cable
 from balloonjax.solve import simulate as sm
 
 OUTPUT_DT_S = 1.0
@@ -40,7 +39,7 @@ def main() -> int:
     ]
     for n in SEGMENTS:
         p = bj.full_system(n).replace(wind=WIND)
-        limit = cable.max_stable_dt_s(p.cable)
+        limit = step_scale_s(p.cable)
         for f in FRACTIONS:
             dt = step_dividing(limit, f, OUTPUT_DT_S)
             h = sm.run(p, sm.SimConfig(dt_s=dt, duration_s=DURATION_S, output_dt_s=OUTPUT_DT_S))

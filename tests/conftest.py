@@ -43,7 +43,7 @@ def lossless(p, options=None):
     )
     return p.replace(
         aero=zero_aero,
-        cable=dataclasses.replace(p.cable, damping_ratio=0.0),
+        cable=dataclasses.replace(p.cable, high_mode_damping_ratio=0.0),
         options=bj.Options(added_mass=False) if options is None else options,
         wind=bj.WindParams(),
     )

@@ -222,3 +222,37 @@ def test_sheared_wind_is_applied_at_each_height(full10):
     ax_u, ax_s = np.asarray(d_u.node_vel_m_s[0]), np.asarray(d_s.node_vel_m_s[0])
     np.testing.assert_allclose(ax_s, ax_u * ratio, rtol=1e-12)
     assert np.all(ratio < 1.0) and ratio[0] < 0.6  # low on the cable the wind is much weaker
+
+
+def test_energy_lost_in_a_free_decay_is_the_damping_work(full10):
+    # Kelvin-Voigt damping alone (aero, added mass, wind off): E(0) - E(t) = int sum_j eta eps_dot_j^2 l_u dt,
+    # the work of the damping force eta eps_dot against each segment's stretch rate l_u eps_dot.
+    # The work rides along in the RK4 state (dW/dt = P), so both sides carry the same 4th-order error.
+    y0, _ = jax.jit(equilibrium.steady_state)(full10.replace(wind=bj.WindParams(speed_m_s=8.0)))
+    p = lossless(full10)
+    p = p.replace(cable=dataclasses.replace(p.cable, retardation_time_s=5e-3))
+    m = dynamics.prepare(p)
+    c = p.cable
+    eta, l_u = cable.damping_n_s(c), cable.unstretched_segment_m(c)
+
+    def power(t, y):
+        dy = dynamics.rhs(t, y, m)
+        nodes, node_vel = jax.jvp(lambda s: dynamics.node_positions(p, s), (y,), (dy,))
+        _, _, _, strain, rate = cable.segment_geometry(*nodes.T, *node_vel.T, l_u)
+        return dy, jnp.sum(jnp.where(strain > 0.0, eta * rate * rate * l_u, 0.0))
+
+    def f(t, yw, _):
+        dy, w_dot = power(t, yw[0])
+        return (dy, w_dot), None
+
+    @jax.jit
+    def run(n_steps, dt):
+        def body(k, yw):
+            return integrate.rk4_step(f, k * dt, yw, None, dt)[0]
+
+        return jax.lax.fori_loop(0, n_steps, body, (y0, jnp.zeros(())))
+
+    y, work = run(8000, 2.5e-3)  # 20 s: a quarter of the pendulum swing, many bounce and axial cycles
+    lost = float(dynamics.mechanical_energy_j(m, y0) - dynamics.mechanical_energy_j(m, y))
+    assert float(work) > 1.0  # J: the damping did real work
+    assert lost == pytest.approx(float(work), rel=1e-6)

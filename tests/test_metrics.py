@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from balloonjax.io import config
-from balloonjax.model import cable as cable_model
 from balloonjax.model.constants import G_M_S2
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
@@ -216,7 +215,7 @@ def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_class
     }
     runs = {}
     for n in (20, 40):
-        limit = cable_model.max_stable_dt_s(config.P.full_system(n).cable)
+        limit = sm.max_stable_dt_s(config.P.full_system(n).cable)
         dt = 1.0 / np.ceil(1.0 / (limit / 3))
         table = {
             "system": {"preset": "full", "segments": n},

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax.model import cable
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
 from balloonjax.studies import analysis
@@ -32,7 +31,7 @@ def _swing(length_m, segments, angles_deg, record_s):
     p = bj.scaled_system(length_m, segments)
     # at most 3/4 of the axial step limit, a whole number of steps per 10 ms frame: RK4's error on
     # the < 1 Hz swing is ~(omega dt)^4 ~ 1e-12, far below the FFT's resolution
-    steps = np.ceil(0.01 / (0.75 * cable.max_stable_dt_s(p.cable)))
+    steps = np.ceil(0.01 / (0.75 * sm.max_stable_dt_s(p.cable)))
     cfg = sm.SimConfig(dt_s=0.01 / steps, duration_s=record_s, output_dt_s=0.01)
     sm.check_step(p, cfg)
 

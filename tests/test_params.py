@@ -55,7 +55,7 @@ def test_default_cable_length_puts_knot_at_1km():
         (lambda: bj.full_system(balloon={"volume_m3": float("nan")}), "volume_m3"),
         (lambda: bj.full_system(balloon={"rho_gas_kg_m3": 1.2}), "rho_gas_kg_m3"),
         (lambda: bj.full_system(cable={"diameter_m": 0.0}), "diameter_m"),
-        (lambda: bj.full_system(cable={"damping_ratio": -0.1}), "damping_ratio"),
+        (lambda: bj.full_system(cable={"high_mode_damping_ratio": -0.1}), "high_mode_damping_ratio"),
         (lambda: bj.full_system(cable={"length_m": -5.0}), "length_m"),
         (lambda: bj.WindParams(ramp_s=0.0), "ramp_s"),
         (lambda: bj.WindParams(speed_m_s=-2.0), "speed_m_s"),

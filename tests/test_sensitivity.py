@@ -103,7 +103,7 @@ def test_closed_form_massless_cable_balloon_alone():
     p = bj.full_system(
         4,
         balloon={"r_g_m": np.array([0.0, -0.5]), "r_b_m": np.array([0.0, 0.0]), "r_t_m": np.array([0.0, 0.0])},
-        cable={"mass_per_length_kg_m": 1e-9, "damping_ratio": 0.0},
+        cable={"mass_per_length_kg_m": 1e-9, "high_mode_damping_ratio": 0.0},
         aero={
             "cl": np.array([cl0] + zeros),
             "cd": np.array([cd0] + zeros),

@@ -7,7 +7,6 @@ import pytest
 
 import balloonjax as bj
 from balloonjax.errors import ParameterError, SimulationError
-from balloonjax.model import cable
 from balloonjax.model.params import replace_paths
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
@@ -46,7 +45,7 @@ def test_scenario_is_run_on_the_preset(windy):
 
 
 def test_unstable_step_and_float32_state_are_refused(windy):
-    limit = cable.max_stable_dt_s(windy.cable)
+    limit = sm.max_stable_dt_s(windy.cable)
     with pytest.raises(SimulationError, match="stability limit"):
         sm.run(windy, sm.SimConfig(dt_s=1.01 * limit, duration_s=1.0, output_dt_s=1.01 * limit))
     y0 = equilibrium.windless_state(windy)

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 import balloonjax as bj
-from balloonjax.model import aero, cable, dynamics, wind
+from balloonjax.model import aero, dynamics, wind
 from balloonjax.model.params import net_lift_n, replace_paths
 from balloonjax.solve import integrate
+from balloonjax.solve import simulate as sm
 from balloonjax.studies import stability
 
 REF = json.loads((Path(__file__).parent / "data" / "reference" / "scaled_periods.json").read_text())
@@ -233,9 +234,9 @@ def test_tracking_follows_modes_through_a_crossing():
 @pytest.mark.slow
 def test_rk4_step_limit_from_the_eigenvalues(linearise):
     # RK4's stability region: 2 sqrt(2) on the imaginary axis, 2.785 on the negative real axis
-    assert stability.rk4_dt_limit_s(np.array([100j, -100j])) == pytest.approx(2 * np.sqrt(2) / 100, rel=1e-12)
-    assert stability.rk4_dt_limit_s(np.array([-100.0 + 0j])) == pytest.approx(2.7853 / 100, rel=1e-3)
-    assert stability.rk4_dt_limit_s(np.array([1.0 + 0j])) == np.inf  # a growing mode: no step makes it decay
+    assert integrate.rk4_dt_limit_s(np.array([100j, -100j])) == pytest.approx(2 * np.sqrt(2) / 100, rel=1e-12)
+    assert integrate.rk4_dt_limit_s(np.array([-100.0 + 0j])) == pytest.approx(2.7853 / 100, rel=1e-3)
+    assert integrate.rk4_dt_limit_s(np.array([1.0 + 0j])) == np.inf  # a growing mode: no step makes it decay
     # the fastest mode is the highest axial cable mode; the pre-flight estimate 2c/l_u is within 10 %
     # of it and on the safe side
     for p in (bj.full_system(20), bj.scaled_system(10.0, 5)):
@@ -243,8 +244,8 @@ def test_rk4_step_limit_from_the_eigenvalues(linearise):
         lam, v, _, share = _modes(lin, p)
         k = np.argmax(np.abs(lam))
         assert share[k, stability.SHARES.index("cable_axial")] > 0.9
-        exact = stability.rk4_dt_limit_s(lam)
-        estimate = cable.max_stable_dt_s(p.cable)
+        exact = integrate.rk4_dt_limit_s(lam)
+        estimate = sm.max_stable_dt_s(p.cable)
         assert 0.9 * exact < estimate <= exact
 
 

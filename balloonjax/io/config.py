@@ -19,11 +19,11 @@ import numpy as np
 
 from balloonjax.errors import ConfigError, SimulationError
 from balloonjax.io.records import RecordError, read_record, record_columns
-from balloonjax.model import cable as C
 from balloonjax.model import params as P
 from balloonjax.model import turbulence
 from balloonjax.model.constants import G_M_S2
 from balloonjax.model.tree import meta_fields
+from balloonjax.solve import simulate as S
 from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
 from balloonjax.studies.calibration import MODES, PEAKS, QUANTITIES, SERIES, CalibrationConfig, Free, Series, Target
@@ -487,9 +487,9 @@ def _check_variants(
         problem = _flight_problem(q)
         if problem:
             src.fail("axes", where, problem)
-        limit = C.max_stable_dt_s(q.cable)
-        if sim.dt_s > limit:
-            src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} exceeds this variant's RK4 limit {limit:.4g} s")
+        problem = S.step_limit_problem(q.cable, sim.dt_s)
+        if problem:
+            src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} {problem}")
         variants.append((where, q))
     return variants
 
@@ -513,14 +513,9 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
 
     it = data.get("integration", {})
     dt = _number(src, "integration.dt_s", it.get("dt_s", DEFAULT_DT_S[system]), minimum=0, strict=True)
-    limit = C.max_stable_dt_s(p.cable)
-    if dt > limit:
-        src.fail(
-            "integration.dt_s",
-            dt,
-            f"exceeds the RK4 stability limit {limit:.4g} s of the highest axial "
-            f"cable mode (n_segments = {p.cable.n_segments}); use <= {limit:.4g}",
-        )
+    problem = S.step_limit_problem(p.cable, dt)
+    if problem:
+        src.fail("integration.dt_s", dt, problem)
     duration = _number(src, "integration.duration_s", it.get("duration_s", 300.0), minimum=0, strict=True)
     out_dt = _number(src, "integration.output_dt_s", it.get("output_dt_s", 0.5), minimum=0, strict=True)
     if out_dt < dt:

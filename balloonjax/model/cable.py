@@ -10,13 +10,13 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from balloonjax.model import kernels
 from balloonjax.model.constants import G_M_S2
 from balloonjax.model.params import AeroParams, CableParams
 
 _EPS_V = 1e-8  # [m/s] regularises |V| at zero relative speed (segment_aero)
-RK4_STABILITY = 2.8  # RK4 imaginary-axis limit is 2 sqrt(2) = 2.83; 2.8 keeps a small margin
 
 
 def unstretched_segment_m(c: CableParams):
@@ -29,8 +29,13 @@ def node_mass_kg(c: CableParams):
 
 
 def damping_n_s(c: CableParams):
-    """ASSUMPTION (docs/model.md §8): eta = zeta_h l_u sqrt(EA rho_c) [N s] (strain-rate coefficient)."""
-    return c.damping_ratio * unstretched_segment_m(c) * jnp.sqrt(c.ea_n * c.mass_per_length_kg_m)
+    """ASSUMPTION (docs/model.md §8): eta = EA tau + zeta_h l_u sqrt(EA rho_c) [N s] (strain-rate coefficient).
+
+    EA tau is the tether's Kelvin-Voigt damping (T = EA (eps + tau eps_dot)), the same for every mesh;
+    zeta_h l_u sqrt(EA rho_c) damps the highest discrete axial mode at ratio zeta_h and shrinks with l_u.
+    """
+    numerical = c.high_mode_damping_ratio * unstretched_segment_m(c) * jnp.sqrt(c.ea_n * c.mass_per_length_kg_m)
+    return c.ea_n * c.retardation_time_s + numerical
 
 
 def highest_axial_mode_rad_s(c: CableParams) -> float:
@@ -39,9 +44,23 @@ def highest_axial_mode_rad_s(c: CableParams) -> float:
     return 2.0 * wave / float(unstretched_segment_m(c))
 
 
-def max_stable_dt_s(c: CableParams) -> float:
-    """Largest RK4 step for the highest axial mode: 2.8 / omega_max [s]."""
-    return RK4_STABILITY / highest_axial_mode_rad_s(c)
+AXIAL_MODE_SAMPLES = 64  # modes k taken evenly from 1..n (all of them up to n = 64): the limit is smooth in k
+
+
+def axial_eigenvalues(c: CableParams) -> np.ndarray:
+    """Eigenvalues [1/s] of the discrete axial modes, host complex (2 min(n, 64),) (docs/model.md §12).
+
+    The chain's modes omega_k = omega_max sin(k pi / 2n), k = 1..n (a fixed-fixed chain's, the top
+    one at omega_max: a bound on the coupled system's); the damping is stiffness-proportional, so
+    each mode keeps its shape with zeta_k = omega_k eta / (2 EA): lambda = omega (-zeta +- sqrt(zeta^2 - 1)).
+    Beyond 64 segments, 64 of the modes, the top one included (memory stays bounded at any n).
+    """
+    n = c.n_segments
+    k = np.unique(np.round(np.linspace(1, n, min(n, AXIAL_MODE_SAMPLES))))
+    omega = highest_axial_mode_rad_s(c) * np.sin(k * np.pi / (2 * n))
+    zeta = omega * float(damping_n_s(c)) / (2.0 * float(c.ea_n))
+    root = np.sqrt(zeta.astype(complex) ** 2 - 1.0)
+    return np.concatenate([omega * (-zeta + root), omega * (-zeta - root)])
 
 
 # Layout: every function takes and returns x and y components as separate arrays over segments

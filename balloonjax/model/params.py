@@ -167,15 +167,19 @@ class CableParams:
     mass_per_length_kg_m: ArrayLike
     diameter_m: ArrayLike
     youngs_modulus_pa: ArrayLike
-    # ASSUMPTION (docs/model.md §8): stiffness-proportional damping, ratio on the highest axial mode.
-    damping_ratio: ArrayLike = 0.1
+    # ASSUMPTION (docs/model.md §8): the tether's damping. Kelvin-Voigt T = EA (eps + tau eps_dot) with
+    # the material's retardation time tau [s] (mesh-independent: mode k damped by zeta = omega_k tau / 2),
+    # plus an optional numerical damping of ratio zeta_h on the highest discrete axial mode only.
+    retardation_time_s: ArrayLike = 0.0
+    high_mode_damping_ratio: ArrayLike = 0.1
     n_segments: int = 20
 
     def __post_init__(self):
         n = "CableParams"
         for f in ("length_m", "mass_per_length_kg_m", "diameter_m", "youngs_modulus_pa"):
             _check(n, f, getattr(self, f), _positive, "> 0")
-        _check(n, "damping_ratio", self.damping_ratio, _nonneg, ">= 0")
+        for f in ("retardation_time_s", "high_mode_damping_ratio"):
+            _check(n, f, getattr(self, f), _nonneg, ">= 0")
         seg = self.n_segments
         if not isinstance(seg, (int, np.integer)) or isinstance(seg, bool) or seg < 1:
             raise ParameterError(f"CableParams.n_segments = {seg!r}: must be an integer >= 1")

@@ -7,15 +7,18 @@ observable ``aux`` that ``f`` returns is recorded every ``save_every`` steps, an
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from balloonjax.model import kernels
 
 Pytree = Any
+RK4_RADIUS = 2.0 * math.sqrt(2.0)  # RK4's stability boundary on the imaginary axis
 
 
 def _axpy(a, x, y):
@@ -79,3 +82,21 @@ def rk4_scan(
     (y, acc), frames = jax.lax.scan(block, (y0, acc0), jnp.arange(n_saves) * save_every)
     frames = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), aux0, frames)
     return y, acc, frames
+
+
+def rk4_dt_limit_s(lam: np.ndarray) -> float:
+    """Largest RK4 step for which every decaying eigenvalue lambda dt lies inside RK4's stability
+    region |1 + z + z^2/2 + z^3/6 + z^4/24| <= 1 (growing ones cannot be made stable by any step)."""
+    lam = lam[(np.real(lam) <= 0) & (np.abs(lam) > 0)]
+    if lam.size == 0:
+        return math.inf
+    direction = lam / np.abs(lam)
+    s = np.linspace(1e-3, 3.0, 3000)[:, None]  # |z| along each eigenvalue's ray
+    z = s * direction[None, :]
+    amp = np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+    outside = amp > 1.0 + 1e-12
+    first_out = np.argmax(outside, axis=0)  # the last |z| inside is the sample before (1e-3 resolution)
+    radius = np.where(outside.any(axis=0), s[np.maximum(first_out - 1, 0), 0], 3.0)
+    # on (near) the imaginary axis |R| - 1 ~ -|z|^6/72 is lost in round-off: RK4's exact 2 sqrt(2)
+    radius = np.where(np.abs(np.real(direction)) < 1e-6, RK4_RADIUS, radius)
+    return float(np.min(radius / np.abs(lam)))

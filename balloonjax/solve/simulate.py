@@ -232,23 +232,50 @@ def _monitor(theta0, x0, tension_bound, distance_bound, snap_window_s, snap_tens
     return monitor
 
 
+def max_stable_dt_s(c) -> float:
+    """Largest RK4 step [s] for the cable's damped axial modes (docs/model.md §12), host float."""
+    return integrate.rk4_dt_limit_s(cable.axial_eigenvalues(c))
+
+
+def step_limit_problem(c, dt_s: float) -> str | None:
+    """Why an RK4 step dt_s [s] is unstable for cable params ``c`` ("exceeds ...", naming the remedy), or None.
+
+    Where the tether's damping, not the mode's frequency, sets the limit (a Kelvin-Voigt retardation
+    time makes the highest discrete axial modes overdamped and stiff, §8), it says so.
+    """
+    limit = max_stable_dt_s(c)
+    if dt_s <= limit:
+        return None
+    undamped = integrate.RK4_RADIUS / cable.highest_axial_mode_rad_s(c)
+    zeta = cable.highest_axial_mode_rad_s(c) * float(cable.damping_n_s(c)) / (2.0 * float(c.ea_n))
+    text = (
+        f"exceeds the RK4 stability limit {limit:.4g} s of the cable's axial modes "
+        f"(highest {cable.highest_axial_mode_rad_s(c):.4g} rad/s at n_segments = {c.n_segments}, "
+        f"damping ratio {zeta:.3g} there); use dt_s <= {limit:.4g} (about a third of it is advised)"
+    )
+    if limit < 0.9 * undamped:
+        text += (
+            f"; the tether's damping makes that mode stiff: with cable.retardation_time_s = "
+            f"{float(c.retardation_time_s):g} s, a smaller dt_s or fewer segments is the remedy (the "
+            "retardation time is the material's; cable.high_mode_damping_ratio damps the highest mode "
+            "alone, as a numerical device)"
+        )
+    return text
+
+
 def check_step(p: Params, cfg: SimConfig | float) -> None:
     """Pre-flight: refuse a dt (a SimConfig's or a number [s]) beyond RK4's stability limit for the
-    cable's highest axial mode, or one that does not divide the turbulence grid (§15)."""
+    cable's axial modes, or one that does not divide the turbulence grid (§15)."""
     dt = cfg.dt_s if isinstance(cfg, SimConfig) else float(cfg)
     problem = turbulence.step_problem(p.wind, dt)
     if problem:
         raise SimulationError(f"wind.turbulence_dt_s = {p.wind.turbulence_dt_s:g} s: {problem}")
     try:
-        limit = cable.max_stable_dt_s(p.cable)
+        problem = step_limit_problem(p.cable, dt)
     except TypeError:  # traced cable params: checked by the caller that built them
         return
-    if dt > limit:
-        raise SimulationError(
-            f"dt_s = {dt:g} s exceeds the RK4 stability limit {limit:.4g} s for the highest "
-            f"axial cable mode ({cable.highest_axial_mode_rad_s(p.cable):.4g} rad/s, n_segments = "
-            f"{p.cable.n_segments}); use dt_s <= {limit:.4g} (about a third of it is advised)"
-        )
+    if problem:
+        raise SimulationError(f"dt_s = {dt:g} s {problem}")
 
 
 def check_float64(y: dynamics.State) -> None:

@@ -29,14 +29,14 @@ from balloonjax.errors import ParameterError
 from balloonjax.model import cable, dynamics, wind
 from balloonjax.model.params import Params
 from balloonjax.model.tree import Array
-from balloonjax.solve import equilibrium
+from balloonjax.solve import equilibrium, simulate
+from balloonjax.solve.integrate import rk4_dt_limit_s
 from balloonjax.studies import labels, sensitivity, sweep
 from balloonjax.studies.sweep import SweepSpec
 
 SHARES = ("balloon_translation", "balloon_pitch", "cable_transverse", "cable_axial")  # mode labels, in code order
 ZETA_NEUTRAL = 1e-4  # |zeta| below this at zero wind: neutral (no aero damping at V = 0, §17), not "damped"
 UNDER_RESOLVED_FLIPS = 2 / 3  # sign changes per node pair of a cable mode of wavelength <= 3 segments
-RK4_RADIUS = 2.0 * math.sqrt(2.0)  # RK4's stability boundary on the imaginary axis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -208,24 +208,6 @@ def track(lams: list[np.ndarray], etas: list[np.ndarray]) -> list[np.ndarray]:
     return orders
 
 
-def rk4_dt_limit_s(lam: np.ndarray) -> float:
-    """Largest RK4 step for which every decaying eigenvalue lambda dt lies inside RK4's stability
-    region |1 + z + z^2/2 + z^3/6 + z^4/24| <= 1 (growing ones cannot be made stable by any step)."""
-    lam = lam[(np.real(lam) <= 0) & (np.abs(lam) > 0)]
-    if lam.size == 0:
-        return math.inf
-    direction = lam / np.abs(lam)
-    s = np.linspace(1e-3, 3.0, 3000)[:, None]  # |z| along each eigenvalue's ray
-    z = s * direction[None, :]
-    amp = np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
-    outside = amp > 1.0 + 1e-12
-    first_out = np.argmax(outside, axis=0)  # the last |z| inside is the sample before (1e-3 resolution)
-    radius = np.where(outside.any(axis=0), s[np.maximum(first_out - 1, 0), 0], 3.0)
-    # on (near) the imaginary axis |R| - 1 ~ -|z|^6/72 is lost in round-off: RK4's exact 2 sqrt(2)
-    radius = np.where(np.abs(np.real(direction)) < 1e-6, RK4_RADIUS, radius)
-    return float(np.min(radius / np.abs(lam)))
-
-
 def zeta(lam: np.ndarray) -> np.ndarray:
     """Damping ratio -Re(lambda) / |lambda| (1 for a decaying real eigenvalue, -1 for a growing one)."""
     mag = np.abs(lam)
@@ -388,7 +370,7 @@ def stability_dataset(
             hit = np.nonzero((picks[i] == col) | (picks[i] == conj))[0]
             least_mode[i] = int(hit[0]) if hit.size else -1
     dt_eigen = np.array([rk4_dt_limit_s(m["lam"]) if ok else np.nan for m, ok in zip(modes, converged, strict=True)])
-    dt_estimate = np.array([cable.max_stable_dt_s(q.cable) for q in params])
+    dt_estimate = np.array([simulate.max_stable_dt_s(q.cable) for q in params])
     fastest = np.array([np.max(np.abs(m["lam"])) if ok else np.nan for m, ok in zip(modes, converged, strict=True)])
 
     def grid_of(values, tail=()):
