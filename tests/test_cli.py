@@ -334,3 +334,33 @@ def test_simulate_takes_the_system_of_a_params_file(tmp_path, capsys):
         cli.main(["simulate", "--params", str(toml), "--segments", "6", "--out", str(tmp_path / "x")]) == cli.EXIT_USAGE
     )
     assert "--segments: give the segments in the --params file" in capsys.readouterr().err
+
+
+def test_a_full_disk_ends_the_sweep_in_one_line_and_a_rerun_resumes(tmp_path, capsys, monkeypatch):
+    # the disk fills while results.nc is written (a patched writer stands in for a 400 kB filesystem):
+    # one line naming the file and the space it needs, no temporary file left, the chunks kept
+    import errno
+
+    toml = tmp_path / "s.toml"
+    toml.write_text(TINY + "[wind]\nspeed_m_s = [6.0]\nstart_s = 2.0\nramp_s = 5.0\n")
+    out = tmp_path / "out"
+    real = xr.Dataset.to_netcdf
+
+    def fills(self, target, *a, **kw):
+        if "results.nc" in str(target):
+            with open(target, "wb") as f:
+                f.write(b"\0" * 4096)
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, target, *a, **kw)
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", fills)
+    assert cli.main(["sweep", str(toml), "--out", str(out), "--no-progress"]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "results.nc" in err and "no space left" in err and "needs ~" in err
+    assert not [p for p in out.rglob("*") if ".tmp" in p.name]
+    chunks = {q.name: q.stat().st_mtime_ns for q in (out / "chunks").glob("chunk_*")}
+    assert chunks  # the finished chunk survives
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", real)
+    assert cli.main(["sweep", str(toml), "--out", str(out), "--no-progress"]) == 0
+    assert {q.name: q.stat().st_mtime_ns for q in (out / "chunks").glob("chunk_*")} == chunks  # resumed, not rerun
+    assert results.open_results(out / "results.nc")["peak_main_tension_n"].size == 1

@@ -4,7 +4,7 @@ inside a function (except the CLI's deferred command imports), and every module 
 Layers, bottom to top (docs/architecture in the README): errors / tree / constants / kernels ->
 params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
 simulate -> {labels, analysis} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability} -> calibration ->
-{files, plots, records} ->
+files -> {plots, records} ->
 {config, store, results} -> {report, cluster} -> api -> cli. An import must go to a strictly lower rank, so a
 cycle is impossible.
 """
@@ -42,16 +42,16 @@ RANK = {
     "studies.sensitivity": 10,
     "studies.validation": 10,
     "io.files": 13,
-    "io.plots": 13,
-    "io.records": 13,
-    "io.config": 14,
-    "io.store": 14,
-    "io.programs": 14,
-    "io.results": 14,
-    "io.report": 15,
-    "io.cluster": 15,
-    "api": 16,
-    "cli": 17,
+    "io.plots": 14,
+    "io.records": 14,
+    "io.config": 15,
+    "io.store": 15,
+    "io.programs": 15,
+    "io.results": 15,
+    "io.report": 16,
+    "io.cluster": 16,
+    "api": 17,
+    "cli": 18,
 }
 FOLDER_ORDER = ("model", "solve", "studies", "io")  # the folders show the layers
 DEFERRED_OK = {"cli"}  # the CLI imports a command's modules when it runs (fast --help)

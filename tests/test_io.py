@@ -2,6 +2,7 @@
 atomic writes. Made-up Datasets: the writers are tested apart from the physics."""
 
 import csv
+import errno
 import io as _io
 import json
 import os
@@ -170,3 +171,52 @@ def test_program_cache_round_trip_keys_and_damage(tmp_path):
     np.testing.assert_array_equal(np.asarray(back.call(x)), np.asarray(f(x)))  # the same program
     cache.path(key).write_bytes(cache.path(key).read_bytes()[:50])  # damaged on disk
     assert cache.load(key) is None  # traced again, never a crash
+
+
+def _full_disk(*_, **__):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def _writes_then_fills():
+    """A writer that leaves part of its file and then finds the disk full (what a 400 kB filesystem does)."""
+
+    def write(self_or_fig, target, *_, **__):
+        with open(target, "wb") as f:
+            f.write(b"\0" * 1000)
+        _full_disk()
+
+    return write
+
+
+def test_a_full_disk_is_one_line_naming_the_file_and_leaves_nothing_behind(tmp_path, monkeypatch):
+    ds = _risk_ds()
+    path = results.write_netcdf(ds, tmp_path / "results.nc")
+    before = path.read_bytes()
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", _writes_then_fills())
+    with pytest.raises(OutputError) as e:
+        results.write_netcdf(ds, path)
+    msg = str(e.value)
+    assert "\n" not in msg and repr(str(path)) in msg and "no space left" in msg
+    assert f"needs ~{ds.nbytes / 2**20:.3g} MB" in msg and "MB free" in msg
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["results.nc"]  # no temporary file left
+    assert path.read_bytes() == before  # the results already there are untouched
+    # the text writer and the plot writer take the same path
+    monkeypatch.setattr(os, "fsync", _full_disk)
+    text = "x" * 3_000_000
+    with pytest.raises(OutputError, match=r"'.*summary\.md': no space left .*needs ~2\.86 MB"):
+        files.atomic_write_text(tmp_path / "summary.md", text)
+    from matplotlib.figure import Figure
+
+    from balloonjax.io import plots
+
+    monkeypatch.setattr(Figure, "savefig", _writes_then_fills())
+    with pytest.raises(OutputError, match=r"map_risk\.png'?: no space left"):
+        plots._save(Figure(), tmp_path / "map_risk.png")
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["results.nc"]
+
+
+def test_a_refused_write_names_the_file_and_its_reason(tmp_path, monkeypatch):
+    monkeypatch.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(OSError(errno.EACCES, "Permission denied")))
+    with pytest.raises(OutputError, match=r"cannot write '.*a\.txt': Permission denied$"):
+        files.atomic_write_text(tmp_path / "a.txt", "one")
+    assert list(tmp_path.iterdir()) == []

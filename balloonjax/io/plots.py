@@ -13,6 +13,8 @@ import matplotlib.ticker
 import numpy as np
 from matplotlib.figure import Figure
 
+from balloonjax.io import files
+
 # Figure 10 panels: F, theta, omega, X, Y, and both wind components (top to bottom)
 HISTORY_PANELS = (
     ("main_tension_n", "F [kN]", 1e-3),
@@ -43,9 +45,8 @@ def _titled(fig, path: Path, title: str) -> Path:
 def _save(fig, path: Path) -> Path:
     """The figure as a png, written atomically."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)  # every figure has a constrained layout: no second "tight" draw
-    tmp.replace(path)
+    with files.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)  # every figure has a constrained layout: no second "tight" draw
     return path
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from balloonjax.io import files
 from balloonjax.io.files import atomic_write_text
 from balloonjax.io.records import HISTORY_COLUMNS
 from balloonjax.solve.simulate import SUMMARY_FIELDS, Status
@@ -57,16 +58,15 @@ def fits_netcdf(ds: xr.Dataset) -> bool:
 
 
 def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
-    """NetCDF (scipy engine, netCDF3 64-bit offset) written atomically."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    if any(v.chunks is not None for v in ds.variables.values()):
-        import dask  # lazy (Zarr) results, so dask is loaded: read them here, whatever client is the default
+    """NetCDF (scipy engine, netCDF3 64-bit offset) written atomically (files.atomic_path)."""
+    with files.atomic_path(path, ds.nbytes) as tmp:
+        if any(v.chunks is not None for v in ds.variables.values()):
+            import dask  # lazy (Zarr) results, so dask is loaded: read them here, whatever client is the default
 
-        with dask.config.set(scheduler="threads"):  # scipy's writer refuses a distributed scheduler
+            with dask.config.set(scheduler="threads"):  # scipy's writer refuses a distributed scheduler
+                ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
+        else:
             ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
-    else:
-        ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
-    tmp.replace(path)
     return path
 
 
