@@ -73,10 +73,10 @@ ramp_s = 5.0
         assert (out / name).stat().st_size > 0, name
     ds = xr.open_dataset(out / "results.nc", engine="scipy")
     assert ds.sizes["speed_m_s"] == 2 and "sweep_toml" in ds.attrs
-    note, *rows = (out / "risk_table.csv").read_text().splitlines()
-    assert note.startswith("# margin_<limit> = 1 - u")  # the margins defined where they are read
+    rows = (out / "risk_table.csv").read_text().splitlines()
     assert len(rows) == 1 + 4 and rows[0].startswith("speed_m_s,ramp_s,vertical_m_s,status,risk_class")
-    assert "Safe envelope" in (out / "summary.md").read_text()
+    summary = (out / "summary.md").read_text()
+    assert "Safe envelope" in summary and "risk_table.csv: one row per scenario; margin_<limit> = 1 - u" in summary
 
 
 @pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
@@ -161,7 +161,7 @@ def test_design_sweep_command_in_process(tmp_path, capsys):
     ds = results.open_results(out / "results.nc")
     assert ds["risk_class"].dims == ("balloon_ref_area_m2", "speed_m_s")
     assert (out / "map_risk.png").stat().st_size > 0 and (out / "histories.png").stat().st_size > 0
-    rows = (out / "risk_table.csv").read_text().splitlines()[1:]
+    rows = (out / "risk_table.csv").read_text().splitlines()
     assert rows[0].startswith("balloon_ref_area_m2,speed_m_s,status,risk_class") and len(rows) == 1 + 6
     summary = (out / "summary.md").read_text()
     assert "| balloon_ref_area_m2 | largest safe speed_m_s |" in summary

@@ -9,6 +9,7 @@ import os
 import socket
 
 import numpy as np
+import pandas as pd
 import pytest
 import xarray as xr
 
@@ -63,8 +64,9 @@ def test_netcdf_round_trip_keeps_values_units_and_attributes(tmp_path):
 def test_risk_table_csv_reads_back_to_the_dataset():
     ds = _risk_ds()
     text = results.risk_table_csv(ds)
-    assert text.startswith(results.RISK_TABLE_NOTE)
-    rows = list(csv.DictReader(line for line in _io.StringIO(text) if not line.startswith("#")))
+    frame = pd.read_csv(_io.StringIO(text))  # plain CSV: a header, then the rows
+    assert list(frame.columns[:5]) == ["speed_m_s", "vertical_m_s", "status", "risk_class", "driving_limit"]
+    rows = list(csv.DictReader(_io.StringIO(text)))
     assert len(rows) == 6
     flat = ds.stack(s=["speed_m_s", "vertical_m_s"])
     for i, r in enumerate(rows):  # C order of the dims, 6 significant digits

@@ -102,7 +102,7 @@ def test_results_nc_cells_are_their_scenarios(written):
 def test_csv_rows_are_their_scenarios(written):
     ds = results.open_results(written / "results.nc")
     with open(written / "risk_table.csv", newline="") as f:
-        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+        rows = list(csv.DictReader(f))
     assert len(rows) == len(SPEEDS) * len(RAMPS) * len(VERTICALS)
     seen = set()
     for row in rows:

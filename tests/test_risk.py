@@ -141,7 +141,7 @@ def test_safe_envelope_stops_at_the_first_not_safe_speed():
     assert unknown[0][1] == 2.0  # unknown is not safe
 
 
-def test_table_rows_label_status_class_and_driver():
+def test_table_columns_label_status_class_and_driver():
     ds = risk.classify(_dataset(ROWS), LIM)
     for k in ("steady_main_tension_n", "peak_anchor_tension_n", "settling_time_s", "pivot_switch", "any_slack") + (
         "slack_time_s",
@@ -149,11 +149,26 @@ def test_table_rows_label_status_class_and_driver():
         "max_snap_tension_n",
     ):
         ds[k] = ds["peak_main_tension_n"] * 0.0
-    cols, rows = risk.table_rows(ds)
-    assert cols[:4] == ["case", "status", "risk_class", "driving_limit"]
-    assert [r[1] for r in rows][6:9] == ["ok", "nan", "diverged"]
-    assert rows[4][2:4] == ["caution", "offset"] and rows[7][3] == ""  # no driver for an unknown run
-    assert rows[0][cols.index("peak_main_tension_n")] == pytest.approx(5000.0)
+    cols = risk.table_columns(ds)
+    assert list(cols)[:4] == ["case", "status", "risk_class", "driving_limit"]
+    assert list(cols["status"][6:9]) == ["ok", "nan", "diverged"]
+    assert list(cols["risk_class"][4:5]) == ["caution"] and cols["driving_limit"][4] == "offset"
+    assert cols["driving_limit"][7] == ""  # no driver for an unknown run
+    assert cols["peak_main_tension_n"][0] == pytest.approx(5000.0)
+    # on a 2-D grid stored in the other dim order, row k is the scenario xarray's C-order stack puts k-th
+    two = ds.isel(case=slice(0, 12))
+    grid = xr.Dataset(
+        {k: (("b", "a"), v.values.reshape(3, 4).T) for k, v in two.data_vars.items() if v.dims == ("case",)},
+        coords={"a": [0.0, 1.0, 2.0], "b": [5.0, 6.0, 7.0, 8.0]},
+    )
+    grid["risk_class"] = grid["risk_class"].transpose("a", "b")  # the table follows risk_class's dims
+    flat = grid.stack(s=["a", "b"])
+    table = risk.table_columns(grid)
+    np.testing.assert_array_equal(table["a"], flat["a"].values)
+    np.testing.assert_array_equal(table["b"], flat["b"].values)
+    for k in ("peak_main_tension_n", "margin_offset"):
+        np.testing.assert_array_equal(table[k], flat[k].transpose("s").values, err_msg=k)
+    assert list(table["risk_class"]) == [risk.CLASSES[int(c)] for c in flat["risk_class"].values]
 
 
 def test_a_two_axis_grid_is_classified_cell_by_cell_like_a_list():

@@ -217,6 +217,7 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None
             else "- slack: not a limit ([risk] slack_limit = false)"
         ),
         f"- caution above {lim.caution_fraction:.0%} of any limit; unknown = status not ok (never safe)",
+        f"- risk_table.csv: one row per scenario; {results.RISK_TABLE_COLUMNS}",
         "",
         "## Worst cases",
         "",

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import xarray as xr
 
 from balloonjax.io import files
@@ -70,19 +71,23 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> Path:
     return path
 
 
-RISK_TABLE_NOTE = (
-    "# margin_<limit> = 1 - u, u = demand / allowed for each limit (tension: peak main-node tension / "
+RISK_TABLE_COLUMNS = (
+    "margin_<limit> = 1 - u, u = demand / allowed for each limit (tension: peak main-node tension / "
     "(breaking load / safety factor); clearance: knot height lost / height that may be lost; offset: peak "
     "|offset| / allowed; pitch: excursion / allowed; slack: segment tension lost / tension that may be lost above "
     "min_tension_n, 1 for a slack tether); u >= 1 (margin <= 0) exceeds the limit. x is downwind-positive."
-)
+)  # summary.md defines risk_table.csv's columns with it: the CSV itself is a header and rows
+
+
+def _frame_csv(columns: Mapping[str, np.ndarray]) -> str:
+    """Columns as CSV (pandas, vectorised): floats to 6 significant digits, NaN as nan."""
+    return pd.DataFrame(columns).to_csv(index=False, float_format="%.6g", na_rep="nan", lineterminator="\n")
 
 
 def risk_table_csv(ds: xr.Dataset) -> str:
-    """The risk table: one comment line defining the margins, then a header and one row per scenario."""
-    cols, rows = risk.table_rows(ds)
-    body = _csv(cols, ([f"{v:.6g}" if isinstance(v, (float, np.floating)) else v for v in r] for r in rows))
-    return RISK_TABLE_NOTE + "\n" + body
+    """The risk table: a header and one row per scenario (plain CSV: pandas.read_csv and spreadsheets
+    read it as it is); its columns are defined in summary.md (RISK_TABLE_COLUMNS)."""
+    return _frame_csv(risk.table_columns(ds))
 
 
 def condition_table_csv(ds: xr.Dataset) -> str:

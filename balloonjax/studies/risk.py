@@ -113,48 +113,43 @@ def flags(names) -> dict[str, str]:
     return {"flag_values": " ".join(str(i) for i in range(len(names))), "flag_meanings": " ".join(names)}
 
 
+TABLE_METRICS = (  # the metrics risk_table.csv carries after the margins, in its column order
+    "peak_main_tension_n",
+    "steady_main_tension_n",
+    "peak_anchor_tension_n",
+    "peak_abs_offset_m",
+    "min_knot_height_m",
+    "max_pitch_excursion_deg",
+    "settling_time_s",
+    "pivot_switch",
+    "any_slack",
+    "slack_time_s",
+    "snap_events",
+    "max_snap_tension_n",
+    "ground_contact",
+)
 OPTIONAL_COLUMNS = ("least_damped_zeta",)  # in the table when the sweep computed it (a [stability] table)
 
 
-def table_rows(ds: xr.Dataset) -> tuple[list[str], list[list]]:
-    """Flat risk table: one row per scenario (grid coordinates, class, driver, margins, metrics)."""
+def table_columns(ds: xr.Dataset) -> dict[str, np.ndarray]:
+    """Flat risk table as columns, one entry per scenario in C order of the grid (coordinates, status,
+    class, driver as names, margins, metrics); vectorised: no Python object per cell."""
     dims = list(ds["risk_class"].dims)
-    flat = ds.stack(scenario=dims)
-    cols = (
-        dims
-        + ["status", "risk_class", "driving_limit"]
-        + [f"margin_{k}" for k in LIMITS]
-        + [
-            "peak_main_tension_n",
-            "steady_main_tension_n",
-            "peak_anchor_tension_n",
-            "peak_abs_offset_m",
-            "min_knot_height_m",
-            "max_pitch_excursion_deg",
-            "settling_time_s",
-            "pivot_switch",
-            "any_slack",
-            "slack_time_s",
-            "snap_events",
-            "max_snap_tension_n",
-            "ground_contact",
-        ]
-        + [c for c in OPTIONAL_COLUMNS if c in ds]
-    )
-    rows = []
-    for i in range(flat.sizes["scenario"]):
-        row = []
-        for c in cols:
-            v = flat[c].values[i]
-            if c == "status":
-                v = Status(int(v)).label
-            elif c == "risk_class":
-                v = CLASSES[int(v)]
-            elif c == "driving_limit":
-                v = LIMITS[int(v)] if flat["risk_class"].values[i] != UNKNOWN else ""
-            row.append(v)
-        rows.append(row)
-    return cols, rows
+    names = list(TABLE_METRICS) + [c for c in OPTIONAL_COLUMNS if c in ds]
+
+    def flat(name):
+        return np.asarray(ds[name].transpose(*dims).values).ravel()
+
+    grid = np.meshgrid(*(np.asarray(ds[d].values) for d in dims), indexing="ij")
+    cls = flat("risk_class").astype(int)
+    status = np.array([s.label for s in sorted(Status)])  # Status codes are 0..k-1
+    cols = {d: g.ravel() for d, g in zip(dims, grid, strict=True)}
+    cols["status"] = status[flat("status").astype(int)]
+    cols["risk_class"] = np.array(CLASSES)[cls]
+    cols["driving_limit"] = np.where(cls != UNKNOWN, np.array(LIMITS)[flat("driving_limit").astype(int)], "")
+    cols.update({f"margin_{k}": flat(f"margin_{k}") for k in LIMITS})
+    cols.update({c: flat(c) for c in names})
+    return cols
 
 
 def envelope_dim(ds: xr.Dataset) -> str:
