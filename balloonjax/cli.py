@@ -77,6 +77,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def _version() -> str:
+    """The installed package's version (its metadata: pyproject.toml's, one place)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("balloonjax")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
 def _parser() -> argparse.ArgumentParser:
     # default SUPPRESS: given before or after the command name, neither parser resets the other's value
     common = argparse.ArgumentParser(add_help=False, argument_default=argparse.SUPPRESS)
@@ -88,6 +98,7 @@ def _parser() -> argparse.ArgumentParser:
         "xla, else ~/.cache/balloonjax/xla): every run compiles afresh",
     )
     ap = _Parser(prog="balloonjax", description="Tethered-balloon wind-scenario simulator.", parents=[common])
+    ap.add_argument("--version", action="version", version=f"balloonjax {_version()}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub_parser = sub.add_parser
 
@@ -380,6 +391,12 @@ def _sweep_here(args, cfg, report, client=None) -> int:
     )
     t0 = time.perf_counter()
     bar = _Progress(not args.no_progress, spec.n_scenarios, n_chunks)
+    compile_s = []
+
+    def compiled(seconds: float) -> None:
+        compile_s.append(seconds)
+        bar.compiled(seconds)
+
     try:
         with _StopFlag() as flag:
             ds = api.run_sweep(
@@ -390,7 +407,7 @@ def _sweep_here(args, cfg, report, client=None) -> int:
                 devices=args.devices,
                 on_chunk=bar,
                 should_stop=lambda: flag.stop,
-                on_compiled=bar.compiled,
+                on_compiled=compiled,
                 programs=ProgramCache(args.cache_dir / "programs") if args.cache_dir else None,
                 client=client,
                 cache_dir=args.cache_dir,
@@ -400,12 +417,20 @@ def _sweep_here(args, cfg, report, client=None) -> int:
         print(f"balloonjax: interrupted: {e.done} of {e.total} chunks saved in {out}; run the same command to resume")
         return EXIT_INTERRUPTED
     bar.close()
-    wall = time.perf_counter() - t0
-    ds.attrs["wall_time_s"] = wall
+    run_s = time.perf_counter() - t0
+    ds.attrs["compile_time_s"] = sum(compile_s)
+    ds.attrs["simulate_time_s"] = run_s - sum(compile_s)
+    t_write = time.perf_counter()
     with _local_dask() if client is not None else contextlib.nullcontext():
         report().write_sweep(cfg, ds, out)
+    write_s = time.perf_counter() - t_write
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
-    print(f"done in {wall:.1f} s ({spec.n_scenarios / wall:.2f} scenarios/s): {counts}; see {out / 'summary.md'}")
+    sim_s = ds.attrs["simulate_time_s"]
+    print(
+        f"done in {run_s + write_s:.1f} s (compile {sum(compile_s):.1f} s, simulate {sim_s:.1f} s, write "
+        f"{write_s:.1f} s; {spec.n_scenarios / max(sim_s, 1e-9):.2f} scenarios/s simulated): {counts}; see "
+        f"{out / 'summary.md'}"
+    )
     return 0
 
 

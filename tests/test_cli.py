@@ -2,9 +2,11 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -56,6 +58,21 @@ ramp_s = 5.0
     out = tmp_path / "out"
     first = sweep(out)
     assert "4 scenarios (2, 1, 2)" in first and "compiled in" in first and "done in" in first
+    # the final line's wall time is its parts: compile + simulate + write (each rounded to 0.1 s)
+    total, c, s, w = map(
+        float,
+        re.search(
+            r"done in ([\d.]+) s \(compile ([\d.]+) s, simulate ([\d.]+) s, "
+            r"write ([\d.]+) s",
+            first,
+        ).groups(),
+    )
+    assert c > 0 and s > 0 and w > 0 and total == pytest.approx(c + s + w, abs=0.16)
+    line = re.search(
+        r"wall time ([\d.]+) s: compile ([\d.]+) s, simulate ([\d.]+) s, write ([\d.]+) s",
+        (out / "summary.md").read_text(),
+    )
+    assert line and float(line[2]) == c and float(line[3]) == s and float(line[4]) <= w
     compiled = sorted(p.name for p in cache.rglob("*") if p.is_file())
     assert compiled, "the first run keeps its compiled programs"
     sweep(tmp_path / "again")  # the same sweep elsewhere: every program comes from the cache
@@ -249,6 +266,17 @@ def test_help_answers_before_the_heavy_imports():
     code = f"import sys; from balloonjax import cli; cli._parser(); print([m in sys.modules for m in {heavy}])"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.stdout.strip() == "[False, False, False]", r.stderr
+
+
+def test_version_is_the_installed_packages(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"balloonjax {version('balloonjax')}"
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert version("balloonjax") == pyproject["project"]["version"]  # the metadata is pyproject's (installed -e)
 
 
 @pytest.mark.parametrize(

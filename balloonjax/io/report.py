@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -189,8 +190,19 @@ def _envelope_lines(judged: xr.Dataset, note: str) -> list[str]:
     return lines
 
 
-def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None) -> str:
-    """summary.md; ``view``: :func:`_judged` of (cfg, ds) when the caller has it already."""
+def _wall_time(ds: xr.Dataset, write_s: float | None) -> str:
+    """The run's wall time split as measured: compile and simulate (the attrs the CLI sets) and the
+    seconds the other outputs took to write (summary.md is written after them)."""
+    if "simulate_time_s" not in ds.attrs:
+        return "wall time not measured (a sweep run from the Python API)"
+    c, s = float(ds.attrs["compile_time_s"]), float(ds.attrs["simulate_time_s"])
+    w = f", write {write_s:.1f} s" if write_s is not None else ""
+    return f"wall time {c + s + (write_s or 0.0):.1f} s: compile {c:.1f} s, simulate {s:.1f} s{w}"
+
+
+def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None, write_s: float | None = None) -> str:
+    """summary.md; ``view``: :func:`_judged` of (cfg, ds) when the caller has it already; ``write_s``:
+    the seconds the other outputs took to write."""
     spec, lim = cfg.sweep, cfg.risk
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
     status = {s.label: int((ds["status"] == s).sum()) for s in Status}
@@ -201,7 +213,7 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None
         f"- system: **{spec.system}**, {spec.params.cable.n_segments} cable segments, dt = {spec.sim.dt_s:g} s, "
         f"duration {spec.sim.duration_s:g} s, wind ramp starts at {w.start_s:g} s",
         f"- grid: {' x '.join(f'{a.dim} ({len(a.values)})' for a in spec.axes)} = {spec.n_scenarios} scenarios",
-        f"- config hash `{ds.attrs['config_hash']}`; wall time {ds.attrs.get('wall_time_s', float('nan')):.1f} s",
+        f"- config hash `{ds.attrs['config_hash']}`; {_wall_time(ds, write_s)}",
         f"- status: {status}",
         f"- risk classes: {counts}",
         "",
@@ -271,10 +283,8 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     out = ensure_dir(out)
     view = _judged(cfg, ds)
     judged, note, st = view
-    paths = [
-        atomic_write_text(out / "risk_table.csv", results.risk_table_csv(ds)),
-        atomic_write_text(out / "summary.md", summary_markdown(cfg, ds, view)),
-    ]
+    t0 = time.perf_counter()
+    paths = [atomic_write_text(out / "risk_table.csv", results.risk_table_csv(ds))]
     if results.fits_netcdf(ds):
         paths.append(results.write_netcdf(ds, out / "results.nc"))
     if cfg.text:
@@ -304,6 +314,8 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
     paths.append(plots.cable_profiles(profiles, out / "cable_profiles.png", title="final cable shapes"))
     if st is not None:
         paths += _seed_outputs(cfg, ds, st, out)
+    write_s = time.perf_counter() - t0
+    paths.append(atomic_write_text(out / "summary.md", summary_markdown(cfg, ds, view, write_s)))  # last: it times them
     return paths
 
 
