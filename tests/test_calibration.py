@@ -385,3 +385,31 @@ def test_a_series_fit_recovers_its_truth_and_its_jacobian_matches_central_differ
     assert result.converged and result.cost_after < 1e-12, result.cost_after
     assert np.all(np.abs(result.values - truth) < 1e-3 * result.std_error), (result.values, result.std_error)
     assert np.all(result.std_error < 0.05 * truth)  # a 15 s record pins both to a few per cent at sd 20 N
+
+
+def test_fitted_toml_is_a_whole_sweep_file_with_the_integration_it_was_fitted_with():
+    import tomllib
+
+    from balloonjax.io import config, report
+
+    text = (
+        '[system]\npreset = "full"\nsegments = 4\n[system.aero]\ncl_scale = 1.0\n'
+        "[integration]\ndt_s = 0.004\nduration_s = 60.0\noutput_dt_s = 0.5\n"
+        "[wind]\nspeed_m_s = [10.0, 12.0]\nstart_s = 2.0\n[wind.turbulence]\nintensity = 0.1\n"
+        '[calibration]\nstarts = 2\n[[calibration.free]]\npath = "balloon.ref_area_m2"\nbounds = [50.0, 600.0]\n'
+    )
+    parsed = tomllib.loads(text)
+    fitted = cal.fitted_system(
+        parsed["system"],
+        preset("full", 4, balloon={"ref_area_m2": 321.5, "r_t_m": (1.5, -12.0)}),
+        ("balloon.ref_area_m2", "balloon.r_t_m[1]"),
+    )
+    out = report.fitted_toml(parsed, fitted)
+    assert out.startswith("# fitted by balloonjax calibrate")
+    back = tomllib.loads(out)
+    assert back["integration"] == parsed["integration"]  # the step and span the fit ran with
+    assert back["wind"] == {"speed_m_s": [10.0, 12.0], "start_s": 2.0}  # its grid, plain keys only
+    assert back["system"]["balloon"] == {"ref_area_m2": 321.5, "r_t_m": [1.5, -12.0]}  # a vector written whole
+    assert back["system"]["aero"] == {"cl_scale": 1.0} and back["system"]["segments"] == 4
+    cfg = config.parse(back, "fitted.toml")  # a sweep file every command accepts
+    assert cfg.sweep.sim.dt_s == 0.004 and float(cfg.sweep.params.balloon.ref_area_m2) == 321.5

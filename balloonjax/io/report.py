@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 import xarray as xr
 
 from balloonjax.io import plots, records, results
@@ -691,6 +692,19 @@ def _series_files(s: calibration.Series, before: np.ndarray, after: np.ndarray, 
     ]
 
 
+def fitted_toml(parsed: dict, fitted_system: dict) -> str:
+    """fitted.toml (tomli-w): the fitted [system], the [integration] it was fitted with and the file's
+    plain [wind] keys (its grid), so that it is a whole sweep file every command accepts."""
+    doc = {"system": fitted_system}
+    if "integration" in parsed:
+        doc["integration"] = parsed["integration"]
+    wind = {k: v for k, v in parsed.get("wind", {}).items() if not isinstance(v, dict)}
+    if wind:
+        doc["wind"] = wind
+    head = "# fitted by balloonjax calibrate: standard errors and correlations in calibration.json\n"
+    return head + tomli_w.dumps(doc)
+
+
 def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path) -> list[Path]:
     """calibration.json, residuals.csv, fitted.toml (a [system] every command accepts), summary.md and
     residuals.png (normalised residual of each target before and after, each series' rms); per series
@@ -721,12 +735,7 @@ def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path
     paths = [
         atomic_write_text(out / "calibration.json", calibration_json(result)),
         atomic_write_text(out / "residuals.csv", results._csv(header, rows)),
-        atomic_write_text(
-            out / "fitted.toml",
-            "# fitted by balloonjax calibrate: standard errors and correlations in calibration.json\n"
-            + calibration.system_toml(fitted)
-            + calibration.wind_toml(parsed.get("wind", {})),
-        ),
+        atomic_write_text(out / "fitted.toml", fitted_toml(parsed, fitted)),
         atomic_write_text(out / "summary.md", calibration_markdown(cfg, result)),
     ]
     names = [t.name for t in c.targets] + [f"{s.name} (rms)" for s in c.series]

@@ -507,16 +507,6 @@ def _covariance(j: np.ndarray, names: list[str], scale: np.ndarray) -> tuple[np.
     return cov, weak
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else str(v)
-
-
 def fitted_system(system: dict, fitted: Params, names: tuple[str, ...]) -> dict:
     """The file's [system] table with the fitted fields written into its [system.<section>] tables; an
     indexed path (balloon.r_t_m[1]) writes its whole vector."""
@@ -526,18 +516,3 @@ def fitted_system(system: dict, fitted: Params, names: tuple[str, ...]) -> dict:
         v = np.asarray(getattr(getattr(fitted, section), field), dtype=float)
         out.setdefault(section, {})[field] = float(v) if v.ndim == 0 else [float(x) for x in v]
     return out
-
-
-def system_toml(system: dict) -> str:
-    """[system] and its sub-tables as TOML text (the values a sweep file's [system] holds)."""
-    lines = ["[system]"] + [f"{k} = {_toml_value(v)}" for k, v in system.items() if not isinstance(v, dict)]
-    for k, v in system.items():
-        if isinstance(v, dict):
-            lines += ["", f"[system.{k}]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
-    return "\n".join(lines) + "\n"
-
-
-def wind_toml(wind: dict) -> str:
-    """The file's plain [wind] keys (its grid), so that fitted.toml is a whole sweep file."""
-    plain = {k: v for k, v in wind.items() if not isinstance(v, dict)}
-    return "" if not plain else "\n[wind]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in plain.items())
