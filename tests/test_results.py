@@ -99,6 +99,19 @@ def test_results_nc_cells_are_their_scenarios(written):
                 assert cell["history_wind_y_m_s"].values[-1] == pytest.approx(vert)
 
 
+def test_flag_variables_are_integers_whose_flag_values_have_their_type(written):
+    # CF: flag_values of the variable's own type; the codes are integers, and counts carry no flags
+    ds = results.open_results(written / "results.nc")
+    flagged = {k for k, v in ds.variables.items() if "flag_values" in v.attrs}
+    assert flagged == {"status", "risk_class", "driving_limit"}
+    for k in flagged:
+        v = ds[k]
+        assert np.issubdtype(v.dtype, np.integer) and v.attrs["flag_values"].dtype == v.dtype, k
+        assert len(v.attrs["flag_values"]) == len(v.attrs["flag_meanings"].split()), k
+        assert set(np.unique(v.values)) <= set(v.attrs["flag_values"].tolist()), k
+    assert "flag_values" not in ds["snap_events"].attrs  # a count, not a code
+
+
 def test_csv_rows_are_their_scenarios(written):
     ds = results.open_results(written / "results.nc")
     with open(written / "risk_table.csv", newline="") as f:

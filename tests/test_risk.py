@@ -92,7 +92,8 @@ def test_classes_drivers_and_margins_by_hand():
     np.testing.assert_allclose(ds["margin_tension"].values[:2], [0.5, 0.2])
     np.testing.assert_allclose(ds["margin_clearance"].values[3], 0.0, atol=1e-15)
     assert ds["risk_class"].attrs["flag_meanings"] == "safe caution unsafe unknown"
-    assert ds["driving_limit"].attrs["flag_values"] == "0 1 2 3 4"
+    assert ds["driving_limit"].attrs["flag_values"].tolist() == [0, 1, 2, 3, 4]
+    assert ds["driving_limit"].attrs["flag_values"].dtype == ds["driving_limit"].dtype  # CF: the variable's type
 
 
 def test_the_peak_not_the_steady_tension_is_judged():

@@ -121,9 +121,12 @@ class Status(enum.IntEnum):
         return ", ".join(f"{s.value} {s.label}" for s in cls)
 
     @classmethod
-    def flag_attrs(cls) -> dict[str, str]:
-        """CF-style attributes of a variable holding these codes."""
-        return {"flag_values": " ".join(str(s.value) for s in cls), "flag_meanings": " ".join(s.label for s in cls)}
+    def flag_attrs(cls) -> dict:
+        """CF attributes of an int8 variable holding these codes (flag_values of its type)."""
+        return {
+            "flag_values": np.array([s.value for s in cls], np.int8),
+            "flag_meanings": " ".join(s.label for s in cls),
+        }
 
 
 def status_code(s: Summary) -> Array:

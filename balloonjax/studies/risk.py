@@ -109,8 +109,9 @@ def severity(ds: xr.Dataset) -> np.ndarray:
     return np.where(bad, np.inf, worst)
 
 
-def flags(names) -> dict[str, str]:
-    return {"flag_values": " ".join(str(i) for i in range(len(names))), "flag_meanings": " ".join(names)}
+def flags(names) -> dict:
+    """CF flag attributes of an int8 variable holding codes 0..len(names)-1 (flag_values of its type)."""
+    return {"flag_values": np.arange(len(names), dtype=np.int8), "flag_meanings": " ".join(names)}
 
 
 TABLE_METRICS = (  # the metrics risk_table.csv carries after the margins, in its column order

@@ -421,7 +421,8 @@ def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None 
     coords["time_s"] = labels.coord("time_s", spec.sim.times_s())
     coords["node"] = ("node", np.arange(spec.params.cable.n_segments + 1), {"description": "0 winch .. n knot"})
     data = {k: labels.variable(dims, flat[f"m_{k}"].reshape(shape), k, desc) for k, desc in METRICS.items()}
-    data["status"][2].update(sm.Status.flag_attrs())
+    dims_s, values_s, attrs_s = data["status"]
+    data["status"] = (dims_s, values_s.astype(np.int8), {**attrs_s, **sm.Status.flag_attrs()})  # codes
     for k in HISTORY_FIELDS:
         data[f"history_{k}"] = labels.variable(
             dims + ["time_s"], flat[f"h_{k}"].reshape(shape + (-1,)), k, f"decimated time history of {k}"
