@@ -120,7 +120,16 @@ CASES = [
     (("metrics", "snap_window_s"), "2 s", ["metrics.snap_window_s", "number"]),
     (("metrics", "snap_window_s"), 0.001, ["metrics.snap_window_s", ">= 2 dt_s"]),
     (("wind", "shear"), "logarithmic", ["wind.shear", "power, log"]),
-    (("wind", "roughness_m"), 0.0, ["wind.roughness_m", "> 0"]),
+    (("wind",), {**BASE["wind"], "shear": "log", "roughness_m": 0.0}, ["wind.roughness_m", "> 0"]),
+    # an option without the switch that uses it, a value no boundary layer has, a gust past the run's end
+    (("wind", "roughness_m"), 0.1, ["wind.roughness_m", "log law's", 'shear = "log"']),
+    (("wind", "shear_exponent"), 3.0, ["wind.shear_exponent", "<= 1"]),
+    (
+        ("wind",),
+        {**BASE["wind"], "speed_m_s": [0.0, 5.0], "kind": "turbulence", "turbulence": {"intensity": 0.1, "seeds": 3}},
+        ["wind.speed_m_s = 0.0", "turbulence needs a mean wind >= 0.5 m/s", "every seed"],
+    ),
+    (("wind",), {**BASE["wind"], "kind": "1-cosine", "gust": {"start_s": 115.0}}, ["wind.gust.duration_s", "125.5 s"]),
     (("integration", "output_dt_s"), 0.0137, ["integration.output_dt_s", "whole multiple of the RK4 step"]),
     (("output", "dir"), "", ["output.dir", "non-empty"]),
     (

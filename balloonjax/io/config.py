@@ -252,10 +252,15 @@ def _wind_fixed(src: _Src, w: dict) -> dict:
     start = _number(src, "wind.start_s", w.get("start_s", 10.0), minimum=0.0)
     if w.get("shear", "power") == "log" and "shear_exponent" in w:
         src.fail("wind.shear_exponent", w["shear_exponent"], 'is the power law\'s: give it with shear = "power"')
+    if w.get("shear", "power") != "log" and "roughness_m" in w:
+        src.fail("wind.roughness_m", w["roughness_m"], 'is the log law\'s: give it with shear = "log"')
     return {
         "start_s": start,
         "smooth_ramp": _bool(src, "wind.smooth_ramp", w.get("smooth_ramp", False)),
-        "shear_exponent": _number(src, "wind.shear_exponent", w.get("shear_exponent", 0.0), minimum=0.0),
+        # above 1 the wind would grow faster than the height: no boundary layer does (open terrain ~1/7)
+        "shear_exponent": _number(
+            src, "wind.shear_exponent", w.get("shear_exponent", 0.0), minimum=0.0, maximum=MAX_SHEAR_EXPONENT
+        ),
         "shear": _choice(src, "wind.shear", w.get("shear", "power"), P.SHEARS),
         "roughness_m": _number(
             src, "wind.roughness_m", w.get("roughness_m", P.WindParams.roughness_m), minimum=0.0, strict=True
@@ -263,6 +268,7 @@ def _wind_fixed(src: _Src, w: dict) -> dict:
     }
 
 
+MAX_SHEAR_EXPONENT = 1.0  # [wind] shear_exponent: measured ones lie at 0.1-0.4, 1/7 over open terrain
 WIND_KINDS = ("ramp", "1-cosine", "iec-eog", "turbulence")  # [wind] kind: the mean ramp plus these
 _GUST_KEYS = {  # [wind.gust] key -> (WindParams field, lower bound, strict)
     "speed_m_s": ("gust_speed_m_s", None, False),
@@ -322,8 +328,17 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
     for key, (field, lo, strict) in _GUST_KEYS.items():
         if key in g:
             out[field] = _number(src, f"wind.gust.{key}", g[key], minimum=lo, strict=strict)
-    if gusts and out.get("gust_start_s", P.WindParams.gust_start_s) >= sim.duration_s:
-        src.fail("wind.gust.start_s", out.get("gust_start_s", P.WindParams.gust_start_s), "must be < duration_s")
+    start = out.get("gust_start_s", P.WindParams.gust_start_s)
+    if gusts and start >= sim.duration_s:
+        src.fail("wind.gust.start_s", start, "must be < duration_s")
+    end = start + out.get("gust_duration_s", P.WindParams.gust_duration_s)
+    if gusts and "gust_length_m" not in out and end > sim.duration_s:
+        src.fail(
+            "wind.gust.duration_s",
+            out.get("gust_duration_s", P.WindParams.gust_duration_s),
+            f"the gust ends at {end:g} s, after the run (integration.duration_s = {sim.duration_s:g}): "
+            "shorten it, start it earlier or run longer",
+        )
     if "turbulence" not in kinds:
         return out, None
     t = w.get("turbulence", {})
@@ -560,6 +575,15 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
             src.fail(f'axes."{a.path}"', list(a.values), "sweeps a gust or turbulence field: add its kind to wind.kind")
     if "turbulence" in wind:
         _sigma_w(src, w.get("turbulence", {}), axes, wind)
+        speed = {a.path: a.values for a in axes}.get("wind.speed_m_s", (wind.get("speed_m_s", P.WindParams.speed_m_s),))
+        if min(speed) < turbulence.MIN_TAYLOR_SPEED_M_S:
+            key = "wind.speed_m_s" if "axes" not in data else 'axes."wind.speed_m_s"'
+            src.fail(
+                key,
+                min(speed),
+                f"turbulence needs a mean wind >= {turbulence.MIN_TAYLOR_SPEED_M_S:g} m/s: its sigma is the intensity "
+                "times the mean, so below that every seed would give the same (nearly windless) run",
+            )
     if seed_axis is not None:
         if SEED_PATH in {a.path for a in axes}:
             src.fail("wind.turbulence.seeds", seed_axis.values[-1] + 1, f'also given as the axis "{SEED_PATH}"')
