@@ -222,3 +222,26 @@ def test_a_refused_write_names_the_file_and_its_reason(tmp_path, monkeypatch):
     with pytest.raises(OutputError, match=r"cannot write '.*a\.txt': Permission denied$"):
         files.atomic_write_text(tmp_path / "a.txt", "one")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_long_safe_envelope_is_compact_in_summary_and_whole_in_its_csv():
+    from balloonjax.io import report
+
+    rng = np.random.default_rng(3)
+    ramps, speeds = np.arange(30.0), np.array([2.0, 4.0, 6.0, 8.0])
+    cls = np.where(rng.uniform(size=(30, 4)) < 0.2, risk.UNSAFE, risk.SAFE).astype(np.int8)
+    judged = xr.Dataset({"risk_class": (("ramp_s", "speed_m_s"), cls)}, coords={"ramp_s": ramps, "speed_m_s": speeds})
+    table = pd.read_csv(_io.StringIO(report.envelope_csv(judged)))
+    assert list(table.columns) == ["ramp_s", "largest_safe_speed_m_s"] and len(table) == 30
+    for _, row in table.iterrows():  # by hand: the speeds before the first unsafe one
+        c = cls[int(row["ramp_s"])]
+        n_safe = int(np.argmin(c == risk.SAFE)) if (c != risk.SAFE).any() else 4
+        assert (np.isnan(row["largest_safe_speed_m_s"]) and n_safe == 0) or row["largest_safe_speed_m_s"] == speeds[
+            n_safe - 1
+        ]
+    lines = report._envelope_lines(judged, "")
+    body = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| ramp_s")]
+    assert len(body) == report.ENVELOPE_ROWS and any("safe_envelope.csv" in ln for ln in lines)
+    shown = [-np.inf if ln.split("|")[2].strip() == "none" else float(ln.split("|")[2]) for ln in body]
+    worst = np.sort(np.nan_to_num(table["largest_safe_speed_m_s"].to_numpy(), nan=-np.inf))[: report.ENVELOPE_ROWS]
+    np.testing.assert_array_equal(np.sort(shown), worst)  # the tightest rows, "none" first

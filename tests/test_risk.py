@@ -187,3 +187,27 @@ def test_a_two_axis_grid_is_classified_cell_by_cell_like_a_list():
     np.testing.assert_array_equal(risk.severity(two).ravel(), risk.severity(flat))
     # without a wind-speed axis the envelope runs along the first axis
     assert risk.envelope_dim(two) == "a" and risk.envelope_dim(_grid([[0] * 4] * 3)) == "speed_m_s"
+
+
+def test_a_signed_axis_has_its_envelope_in_magnitude():
+    # vertical winds from -4 to 4 m/s (no speed axis): the envelope is the largest |v| such that every
+    # value at most that far from 0 is safe, up- and downdrafts alike, not "the largest value with every
+    # smaller one safe" (that would stop at -4 m/s, or call an unsafe -4 m/s safe below +4)
+    S, C, U = risk.SAFE, risk.CAUTION, risk.UNSAFE
+    verts = [4.0, -2.0, 0.0, 2.0, -4.0]  # unsorted on purpose
+
+    def env(classes):
+        ds = xr.Dataset(
+            {"risk_class": (("vertical_m_s", "ramp_s"), np.array(classes, dtype=np.int8)[:, None])},
+            coords={"vertical_m_s": verts, "ramp_s": [10.0]},
+        )
+        assert risk.envelope_dim(ds) == "vertical_m_s" and risk.envelope_is_signed(ds)
+        return risk.safe_envelope(ds)[0][1]
+
+    assert env([S, S, S, S, U]) == 2.0  # -4 unsafe: |v| <= 2 is the envelope
+    assert env([S, S, S, C, S]) == 0.0  # +2 at caution: only the calm case
+    assert env([S, S, U, S, S]) is None  # the calm case itself unsafe
+    assert env([S, S, S, S, S]) == 4.0
+    # an axis of one sign keeps the plain rule
+    ds = _grid([[S, S, U, S], [S, S, S, S], [U, S, S, S]])
+    assert not risk.envelope_is_signed(ds) and [b for _, b in risk.safe_envelope(ds)] == [4.0, 8.0, None]

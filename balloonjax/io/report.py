@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import tomli_w
 import xarray as xr
 
@@ -172,19 +173,49 @@ def _seed_summary(cfg: SweepConfig, ds: xr.Dataset, st: xr.Dataset) -> list[str]
     return lines
 
 
+ENVELOPE_ROWS = 20  # summary.md shows at most this many envelope rows (the most restrictive); the CSV has all
+
+
+def _envelope_name(judged: xr.Dataset) -> str:
+    along = risk.envelope_dim(judged)
+    return f"largest safe |{along}|" if risk.envelope_is_signed(judged) else f"largest safe {along}"
+
+
+def envelope_csv(judged: xr.Dataset) -> str:
+    """safe_envelope.csv: one row per combination of the other axes, the envelope last (empty: none)."""
+    rows = risk.safe_envelope(judged)
+    along = risk.envelope_dim(judged)
+    cols = {d: np.array([sel[d] for sel, _ in rows]) for d in judged["risk_class"].dims if d != along}
+    name = f"largest_safe_abs_{along}" if risk.envelope_is_signed(judged) else f"largest_safe_{along}"
+    cols[name] = np.array([np.nan if b is None else b for _, b in rows])
+    return pd.DataFrame(cols).to_csv(index=False, float_format="%.6g", na_rep="", lineterminator="\n")
+
+
 def _envelope_lines(judged: xr.Dataset, note: str) -> list[str]:
     along = risk.envelope_dim(judged)
     others = [d for d in judged["risk_class"].dims if d != along]
+    signed = risk.envelope_is_signed(judged)
+    rule = (
+        f"Largest |{along}| such that every value at most that far from 0 is safe{note}"
+        if signed
+        else f"Largest {along} such that it and every smaller value are safe{note}"
+    )
+    rows = risk.safe_envelope(judged)
+    shown = rows
+    if len(rows) > ENVELOPE_ROWS:  # the most restrictive first (none before any value), in grid order among equals
+        rank = np.argsort([-np.inf if b is None else b for _, b in rows], kind="stable")[:ENVELOPE_ROWS]
+        shown = [rows[i] for i in sorted(rank)]
+        rule += f"; the {ENVELOPE_ROWS} most restrictive of {len(rows)} rows (all of them: safe_envelope.csv)"
     lines = [
         "",
         "## Safe envelope",
         "",
-        f"Largest {along} such that it and every smaller value are safe{note}:",
+        rule + ":",
         "",
-        "| " + " | ".join(others + [f"largest safe {along}"]) + " |",
+        "| " + " | ".join(others + [_envelope_name(judged)]) + " |",
         "|" + "---|" * (len(others) + 1),
     ]
-    for sel, best in risk.safe_envelope(judged):
+    for sel, best in shown:
         lines.append(
             "| " + " | ".join([f"{sel[d]:g}" for d in others] + ["none" if best is None else f"{best:g}"]) + " |"
         )
@@ -292,6 +323,8 @@ def write_sweep(cfg: SweepConfig, ds: xr.Dataset, out: Path) -> list[Path]:
         paths.append(atomic_write_text(out / "sweep.toml", cfg.text))
     if judged["risk_class"].dims:
         paths += _maps(judged, out, cfg.risk, note)
+        if len(judged["risk_class"].dims) > 1:
+            paths.append(atomic_write_text(out / "safe_envelope.csv", envelope_csv(judged)))
     sels = _scenario_sels(ds, cfg)
     lim = cfg.risk
     limits = {

@@ -159,22 +159,31 @@ def envelope_dim(ds: xr.Dataset) -> str:
     return "speed_m_s" if "speed_m_s" in dims else dims[0]
 
 
+def envelope_is_signed(ds: xr.Dataset) -> bool:
+    """Whether the envelope's axis holds values of both signs (a vertical wind, a gust amplitude): its
+    envelope is then in magnitude, the largest |value| such that every value at most that far from 0 is safe."""
+    v = np.asarray(ds[envelope_dim(ds)].values)
+    return bool(v.min() < 0.0 < v.max())
+
+
 def safe_envelope(ds: xr.Dataset) -> list[tuple[dict[str, float], float | None]]:
     """For each combination of the other axes (C order): the largest value of :func:`envelope_dim` such
-    that it and every smaller value are safe (None: not even the smallest)."""
+    that it and every smaller value are safe (None: not even the smallest); on a signed axis the
+    largest magnitude A such that every value with |v| <= A is safe (:func:`envelope_is_signed`)."""
     cls = ds["risk_class"]
     along = envelope_dim(ds)
     other = [d for d in cls.dims if d != along]
-    order = np.argsort(ds[along].values)
-    values = ds[along].values[order]
+    v = np.asarray(ds[along].values, dtype=float)
+    key = np.abs(v) if envelope_is_signed(ds) else v
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    bad = np.cumsum(cls.transpose(*other, along).values[..., order] != SAFE, axis=-1)  # not safe up to here
+    levels, first = np.unique(key[::-1], return_index=True)  # each distinct key and its last position
+    last = len(key) - 1 - first
+    n_ok = np.sum(bad[..., last] == 0, axis=-1)  # the levels whose every value, and all below, are safe
     out = []
     for idx in np.ndindex(*[ds.sizes[d] for d in other]):
         sel = {d: float(ds[d].values[i]) for d, i in zip(other, idx, strict=True)}
-        c = cls.isel({d: i for d, i in zip(other, idx, strict=True)}).values[order]
-        best = None
-        for v, k in zip(values, c, strict=True):
-            if k != SAFE:
-                break
-            best = float(v)
-        out.append((sel, best))
+        k = int(n_ok[idx])
+        out.append((sel, float(levels[k - 1]) if k else None))
     return out
