@@ -11,6 +11,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
 import xarray as xr
 
@@ -18,7 +19,7 @@ from balloonjax import cli
 from balloonjax.io import config, results
 from balloonjax.model import params as P
 from balloonjax.solve import simulate as sm
-from balloonjax.studies import sensitivity
+from balloonjax.studies import risk, sensitivity
 
 # the system and integration every tiny grid here shares: 4 segments, 20 s
 TINY = """
@@ -338,6 +339,9 @@ def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys):
     assert np.ptp(peaks, axis=1).min() > 1.0  # the seeds differ
     rows = (out / "seed_statistics.csv").read_text().splitlines()
     assert rows[0].startswith("speed_m_s,") and "exceed_offset_hi" in rows[0] and len(rows) == 1 + 2
+    table = pd.read_csv(out / "seed_statistics.csv")  # classes as names, one row per condition
+    assert set(table["risk_class"]) <= set(risk.CLASSES)
+    assert {k for k, v in st.variables.items() if "flag_values" in v.attrs} == {"risk_class"}  # counts: no flags
     summary = (out / "summary.md").read_text()
     assert "## Over 5 turbulence seeds" in summary and "P90 over seeds" in summary
     assert "are safe (P90 over 5 seeds):" in summary  # the envelope and maps judge conditions, not seeds

@@ -245,3 +245,21 @@ def test_a_long_safe_envelope_is_compact_in_summary_and_whole_in_its_csv():
     shown = [-np.inf if ln.split("|")[2].strip() == "none" else float(ln.split("|")[2]) for ln in body]
     worst = np.sort(np.nan_to_num(table["largest_safe_speed_m_s"].to_numpy(), nan=-np.inf))[: report.ENVELOPE_ROWS]
     np.testing.assert_array_equal(np.sort(shown), worst)  # the tightest rows, "none" first
+
+
+def test_condition_table_has_a_row_per_cell_and_classes_by_name():
+    cls = np.array([[0, 2, 1], [3, 0, 0]], dtype=np.int8)
+    st = xr.Dataset(
+        {
+            "risk_class": (("speed_m_s", "ramp_s"), cls, risk.flags(risk.CLASSES)),
+            "peak_p90": (("ramp_s", "speed_m_s"), np.arange(6.0).reshape(3, 2)),  # stored in the other order
+            "per_seed": (("speed_m_s",), [1.0, 2.0]),  # not on the grid: not in the table
+        },
+        coords={"speed_m_s": [4.0, 8.0], "ramp_s": [1.0, 5.0, 10.0]},
+    )
+    table = pd.read_csv(_io.StringIO(results.condition_table_csv(st)))
+    assert list(table.columns) == ["speed_m_s", "ramp_s", "risk_class", "peak_p90"] and len(table) == 6
+    for _, row in table.iterrows():
+        i, j = [4.0, 8.0].index(row["speed_m_s"]), [1.0, 5.0, 10.0].index(row["ramp_s"])
+        assert row["risk_class"] == risk.CLASSES[cls[i, j]]
+        assert row["peak_p90"] == st["peak_p90"].values[j, i]

@@ -91,12 +91,19 @@ def risk_table_csv(ds: xr.Dataset) -> str:
 
 
 def condition_table_csv(ds: xr.Dataset) -> str:
-    """One row per grid cell of ``ds`` (its dims first, then every variable on those dims)."""
+    """One row per grid cell of ``ds`` (its dims first, then every variable on those dims), column-wise;
+    a variable of CF flags (a class) written as its names, not its codes."""
     dims = list(ds.dims)
-    flat = ds.stack(cell=dims) if dims else ds.expand_dims(cell=[0])
     names = [k for k in ds.data_vars if set(ds[k].dims) == set(dims)]
-    rows = [[flat[d].values[i] for d in dims] + [flat[k].values[i] for k in names] for i in range(flat.sizes["cell"])]
-    return _csv(dims + names, rows)
+    grid = np.meshgrid(*(np.asarray(ds[d].values) for d in dims), indexing="ij")
+    cols = {d: g.ravel() for d, g in zip(dims, grid, strict=True)}
+    for k in names:
+        v = np.asarray(ds[k].transpose(*dims).values).ravel()
+        if "flag_meanings" in ds[k].attrs:
+            meanings = np.array(ds[k].attrs["flag_meanings"].split())
+            v = meanings[np.searchsorted(np.asarray(ds[k].attrs["flag_values"]), v)]
+        cols[k] = v
+    return pd.DataFrame(cols).to_csv(index=False, na_rep="nan", lineterminator="\n")
 
 
 def open_results(path: Path) -> xr.Dataset:

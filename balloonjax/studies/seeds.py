@@ -83,7 +83,12 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
     ok = ds["status"] == Status.OK  # a seed whose run is not ok is left out of every statistic
     n_ok = ok.sum(SEED_DIM)
     out = xr.Dataset(coords={d: ds[d] for d in ds["risk_class"].dims if d != SEED_DIM})
-    out["seeds_ok"] = n_ok.assign_attrs(units="1", description="seeds whose run is ok (the statistics' sample)")
+    # a count: none of the status code's flag attributes (xarray carries them through == and sum)
+    out["seeds_ok"] = (
+        n_ok.dims,
+        n_ok.values,
+        {"units": "1", "description": "seeds whose run is ok (the statistics' sample)"},
+    )
     for name, high_is_bad in (*PEAKS, *((m, True) for m in SLACK)):
         x = ds[name].where(ok).transpose(..., SEED_DIM)
         attrs = dict(ds[name].attrs)
