@@ -1,16 +1,21 @@
-"""What writing risk_table.csv costs against the grid's size: the column-wise writer against a loop over cells.
+"""What writing a sweep's outputs costs against the grid's size, beside the simulation's own time.
 
     python benchmarks/write_cost.py [--out benchmarks/WRITE_COST.md]
 
-A made-up classified sweep of n scenarios (a speed x ramp x vertical grid, every metric the table
-holds), n = 1e3, 1e4, 1e5, 1e6: the seconds `results.risk_table_csv` takes, and, up to 1e4, the
-seconds of the loop the writer replaced (one xarray lookup per cell of the stacked grid, what
-`risk.table_rows` did). One process, one after the other; nothing is asserted.
+First, end to end: `balloonjax sweep` on grids of 1e3, 1e4 and 1e5 scenarios (speed x ramp x vertical,
+full system, n = 10, 4 s runs at dt 5 ms, outputs every 0.5 s), each in a fresh directory; its final
+line's compile, simulate and write seconds. Then the risk table alone on a made-up classified sweep
+of n = 1e3 .. 1e6 scenarios: `results.risk_table_csv`, and up to 1e4 the loop over cells it replaced
+(one xarray lookup per cell of the stacked grid). One after the other; nothing is asserted.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -22,6 +27,36 @@ from balloonjax.io import results
 from balloonjax.studies import risk
 
 SIZES = (1_000, 10_000, 100_000, 1_000_000)
+GRIDS = {1_000: (10, 10, 10), 10_000: (100, 10, 10), 100_000: (100, 10, 100)}  # speeds, ramps, verticals
+SWEEP = """[system]
+preset = "full"
+segments = 10
+[integration]
+dt_s = 5e-3
+duration_s = 4.0
+output_dt_s = 0.5
+[wind]
+speed_m_s = {{ start = 1.0, stop = 20.0, num = {0} }}
+ramp_s = {{ start = 0.5, stop = 3.0, num = {1} }}
+vertical_m_s = {{ start = -5.0, stop = 5.0, num = {2} }}
+start_s = 0.5
+[metrics]
+steady_window_s = 1.0
+[risk]
+breaking_load_n = 60000.0
+"""
+DONE = re.compile(r"done in ([\d.]+) s \(compile ([\d.]+) s, simulate ([\d.]+) s, write ([\d.]+) s")
+
+
+def end_to_end(shape, work: Path) -> tuple[float, ...]:
+    """(total, compile, simulate, write) seconds of one sweep as its final line reports them."""
+    toml = work / f"grid_{'x'.join(map(str, shape))}.toml"
+    toml.write_text(SWEEP.format(*shape))
+    argv = [sys.executable, "-m", "balloonjax.cli", "sweep", str(toml), "--out", str(work / toml.stem), "--no-progress"]
+    out = subprocess.run(argv, capture_output=True, text=True, check=True).stdout
+    return tuple(float(v) for v in DONE.search(out).groups())
+
+
 LOOP_UP_TO = 10_000
 
 
@@ -60,10 +95,16 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("WRITE_COST.md"))
     args = ap.parse_args()
     lines = [
-        *study_report.preamble("risk_table.csv: column-wise against a loop over cells", __file__, __doc__),
-        "| scenarios | risk_table_csv [s] | MB written | loop over cells [s] |",
-        "|---|---|---|---|",
+        *study_report.preamble("Writing a sweep's outputs against simulating it", __file__, __doc__),
+        "| scenarios | compile [s] | simulate [s] | write [s] | write / simulate |",
+        "|---|---|---|---|---|",
     ]
+    with tempfile.TemporaryDirectory() as work:
+        for n, shape in GRIDS.items():
+            _, c, sim, w = end_to_end(shape, Path(work))
+            lines.append(f"| {n:,} | {c:.1f} | {sim:.1f} | {w:.1f} | {w / sim:.0%} |")
+            print(lines[-1], flush=True)
+    lines += ["", "| scenarios | risk_table_csv [s] | MB written | loop over cells [s] |", "|---|---|---|---|"]
     for n in SIZES:
         ds = made_up(n)
         t0 = time.perf_counter()

@@ -263,3 +263,16 @@ def test_condition_table_has_a_row_per_cell_and_classes_by_name():
         i, j = [4.0, 8.0].index(row["speed_m_s"]), [1.0, 5.0, 10.0].index(row["ramp_s"])
         assert row["risk_class"] == risk.CLASSES[cls[i, j]]
         assert row["peak_p90"] == st["peak_p90"].values[j, i]
+
+
+def test_a_printed_utilisation_agrees_with_its_class():
+    from balloonjax.io import report
+
+    th = (0.8, 1.0)
+    assert report.utilisation_text(0.7996, th) == "0.7996"  # 0.80 would read as caution
+    assert report.utilisation_text(0.99999, th) == "0.99999"
+    assert report.utilisation_text(1.0, th) == "1.00" and report.utilisation_text(0.5, th) == "0.50"
+    rng = np.random.default_rng(5)
+    for u in np.concatenate([rng.uniform(0, 2, 200), 0.8 + rng.normal(0, 1e-5, 50), 1 + rng.normal(0, 1e-6, 50)]):
+        text = report.utilisation_text(u, th)
+        assert all((float(text) >= t) == (u >= t) for t in th), (u, text)

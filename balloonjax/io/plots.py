@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib.cm
+import matplotlib.collections
 import matplotlib.colors
 import matplotlib.patches
 import matplotlib.ticker
@@ -123,6 +124,13 @@ def record_fit(
     return _titled(fig, path, title)
 
 
+MAX_TICKS = 12  # a map's axis labels at most this many of its values (every k-th): none overlap
+
+
+def _tick_stride(n: int) -> int:
+    return max(1, math.ceil(n / MAX_TICKS))
+
+
 def heatmap(
     values: np.ndarray,
     x: np.ndarray,
@@ -139,7 +147,8 @@ def heatmap(
 ) -> Path:
     """2-D map of a metric over two grid axes (values shape (len(y), len(x))). Small grids print each
     cell's value (or class); ``limit`` is marked on the colour bar (or named, when outside the colour
-    range) and cells at or beyond it are outlined in red."""
+    range) and cells at or beyond it are outlined in red (on a grid of more than MAX_ANNOTATED_CELLS
+    cells, the boundary of that region as one red line)."""
     fig, ax = _subplots(figsize=(7, 4.8))
     xs, ys = np.arange(len(x)), np.arange(len(y))
     if categorical is not None:
@@ -160,8 +169,14 @@ def heatmap(
                 cb.set_label(
                     f"{cbar} (limit {_number(limit)}: {'every cell below' if limit > hi else 'every cell beyond'})"
                 )
-            for iy, ix in zip(*np.nonzero(np.asarray(values) >= limit), strict=True):
-                ax.add_patch(matplotlib.patches.Rectangle((ix - 0.5, iy - 0.5), 1, 1, fill=False, ec="tab:red", lw=2.0))
+            at_limit = np.asarray(values) >= limit
+            if np.size(values) > MAX_ANNOTATED_CELLS and min(np.shape(values)) > 1:  # big: one boundary line
+                ax.contour(at_limit.astype(float), levels=[0.5], colors="tab:red", linewidths=1.2)
+            else:  # each cell at or beyond the limit outlined, one artist for all
+                iys, ixs = np.nonzero(at_limit)
+                cells = [matplotlib.patches.Rectangle((i - 0.5, j - 0.5), 1, 1) for j, i in zip(iys, ixs, strict=True)]
+                edges = matplotlib.collections.PatchCollection(cells, facecolor="none", edgecolor="tab:red", lw=2.0)
+                ax.add_collection(edges)
     if np.size(values) <= MAX_ANNOTATED_CELLS:
         for iy, ix in np.ndindex(np.shape(values)):
             v = np.asarray(values)[iy, ix]
@@ -169,8 +184,9 @@ def heatmap(
             r, g, b, _ = im.cmap(im.norm(v))
             ink = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"  # readable on its cell
             ax.text(ix, iy, text, ha="center", va="center", fontsize=7, color=ink)
-    ax.set_xticks(xs, [f"{v:g}" for v in x], rotation=45 if len(x) > 8 else 0)
-    ax.set_yticks(ys, [f"{v:g}" for v in y])
+    kx, ky = _tick_stride(len(x)), _tick_stride(len(y))
+    ax.set_xticks(xs[::kx], [f"{v:.4g}" for v in x[::kx]], rotation=45 if len(xs[::kx]) > 8 else 0)
+    ax.set_yticks(ys[::ky], [f"{v:.4g}" for v in y[::ky]])
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)

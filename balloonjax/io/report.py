@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import tomli_w
 import xarray as xr
 
@@ -27,6 +26,28 @@ def _label(ds, sel: dict) -> str:
     return ", ".join(f"{k}={v:g}" for k, v in sel.items() if ds.sizes.get(k, 2) > 1) or "all"
 
 
+def utilisation_text(u: float, thresholds: tuple[float, ...]) -> str:
+    """u with two decimals, or as many more as it takes to sit on the same side of every class threshold
+    as u itself (0.7996 below a caution threshold of 0.8 reads 0.7996, not 0.80)."""
+    for digits in range(2, 10):
+        text = f"{u:.{digits}f}"
+        if all((float(text) >= th) == (u >= th) for th in thresholds):
+            return text
+    return repr(float(u))
+
+
+def _flat(ds: xr.Dataset) -> xr.Dataset:
+    """The per-scenario variables (on exactly the grid's dims) along one ``scenario`` dim in C order of
+    the grid, the grid coordinates beside them: what ``ds.stack`` gives, without building its index or
+    copying the histories."""
+    dims = list(ds["risk_class"].dims)
+    grid = np.meshgrid(*(np.asarray(ds[d].values) for d in dims), indexing="ij")
+    names = [k for k in ds.data_vars if set(ds[k].dims) == set(dims)]
+    data = {k: ("scenario", np.asarray(ds[k].transpose(*dims).values).ravel(), ds[k].attrs) for k in names}
+    coords = {d: ("scenario", g.ravel()) for d, g in zip(dims, grid, strict=True)}
+    return xr.Dataset(data, coords=coords)
+
+
 def _scenario_sels(ds: xr.Dataset, cfg: SweepConfig) -> list[tuple[str, dict]]:
     """(why, coordinates) of the scenarios whose histories are drawn: the file's ``history_scenarios``,
     else the worst scenario of each limit (largest utilisation), then every unsafe or unknown one
@@ -37,13 +58,17 @@ def _scenario_sels(ds: xr.Dataset, cfg: SweepConfig) -> list[tuple[str, dict]]:
             ("chosen", {d: float(ds[d].sel({d: v}, method="nearest")) for d, v in zip(dims, h, strict=True)})
             for h in cfg.history_scenarios
         ]
-    flat = ds.stack(scenario=dims)
+    flat = _flat(ds)
     margins = {k: np.nan_to_num(flat[f"margin_{k}"].values, nan=np.inf) for k in risk.LIMITS}
     # the worst of each limit that any scenario used (u > 0: not an idle or switched-off limit)
     picks = [(f"worst {k}", int(np.argmin(m))) for k, m in margins.items() if np.min(m) < 1.0]
-    bad = np.nonzero(flat["risk_class"].values >= risk.UNSAFE)[0]
-    for i in bad[np.argsort(-risk.severity(flat)[bad], kind="stable")]:
-        picks.append((risk.CLASSES[int(flat["risk_class"].values[i])], int(i)))
+    cls = flat["risk_class"].values
+    bad = np.nonzero(cls >= risk.UNSAFE)[0]
+    ranked = bad[np.argsort(-risk.severity(flat)[bad], kind="stable")]
+    keep = np.isin(ranked, [i for _, i in picks])  # a worst-of-a-limit scenario gets its class named too
+    keep[:MAX_HISTORIES] = True  # and no more than can be drawn
+    for i in ranked[keep]:
+        picks.append((risk.CLASSES[int(cls[i])], int(i)))
     longest = dims.index(max(dims, key=lambda d: ds.sizes[d]))
     n = ds.sizes[dims[longest]]
     for j in np.unique(np.linspace(0, n - 1, min(MAX_HISTORIES, n)).round().astype(int)):
@@ -182,13 +207,13 @@ def _envelope_name(judged: xr.Dataset) -> str:
 
 
 def envelope_csv(judged: xr.Dataset) -> str:
-    """safe_envelope.csv: one row per combination of the other axes, the envelope last (empty: none)."""
+    """safe_envelope.csv: one row per combination of the other axes, the envelope last (nan: none)."""
     rows = risk.safe_envelope(judged)
     along = risk.envelope_dim(judged)
     cols = {d: np.array([sel[d] for sel, _ in rows]) for d in judged["risk_class"].dims if d != along}
     name = f"largest_safe_abs_{along}" if risk.envelope_is_signed(judged) else f"largest_safe_{along}"
     cols[name] = np.array([np.nan if b is None else b for _, b in rows])
-    return pd.DataFrame(cols).to_csv(index=False, float_format="%.6g", na_rep="", lineterminator="\n")
+    return results.columns_csv(cols)
 
 
 def _envelope_lines(judged: xr.Dataset, note: str) -> list[str]:
@@ -272,14 +297,14 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None
         "|---|---|---|---|---|---|---|---|---|",
     ]
     dims = list(ds["risk_class"].dims)
-    flat = ds.stack(scenario=dims)
+    flat = _flat(ds)
     worst = risk.severity(flat)
     order = np.argsort(-worst, kind="stable")[:8]
     for i in order:
         sel = {d: float(flat[d].values[i]) for d in dims}
         c = int(flat["risk_class"].values[i])
         drv = risk.LIMITS[int(flat["driving_limit"].values[i])] if c != risk.UNKNOWN else "-"
-        u = "-" if np.isinf(worst[i]) else f"{worst[i]:.2f}"
+        u = "-" if np.isinf(worst[i]) else utilisation_text(worst[i], (lim.caution_fraction, 1.0))
         lines.append(
             f"| {_label(ds, sel)} | {risk.CLASSES[c]} | {drv} | {u} | {flat['peak_main_tension_n'].values[i]:.0f} | "
             f"{flat['steady_main_tension_n'].values[i]:.0f} | {flat['peak_abs_offset_m'].values[i]:.1f} | "

@@ -11,7 +11,6 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import xarray as xr
 
 from balloonjax.io import files
@@ -79,15 +78,24 @@ RISK_TABLE_COLUMNS = (
 )  # summary.md defines risk_table.csv's columns with it: the CSV itself is a header and rows
 
 
-def _frame_csv(columns: Mapping[str, np.ndarray]) -> str:
-    """Columns as CSV (pandas, vectorised): floats to 6 significant digits, NaN as nan."""
-    return pd.DataFrame(columns).to_csv(index=False, float_format="%.6g", na_rep="nan", lineterminator="\n")
+def columns_csv(columns: Mapping[str, np.ndarray]) -> str:
+    """Columns (equal length) as CSV: a header, then one row per entry; floats to 6 significant digits
+    (nan, inf as such), integers and booleans as integers, strings as they are. One format string per
+    row (the way numpy.savetxt writes): 1e5 rows of 25 columns in about a second."""
+    names = list(columns)
+    values = [np.asarray(v) for v in columns.values()]
+    for name, v in zip(names, values, strict=True):
+        if v.dtype.kind in "OUS" and any(("," in str(x)) or ('"' in str(x)) for x in np.unique(v)):
+            raise ValueError(f"column {name!r} holds a comma or a quote: not plain CSV")  # labels never do
+    fmt = ",".join("%s" if v.dtype.kind in "OUS" else "%d" if v.dtype.kind in "iub" else "%.6g" for v in values)
+    rows = zip(*[v.tolist() for v in values], strict=True)
+    return ",".join(names) + "\n" + "".join(fmt % r + "\n" for r in rows)
 
 
 def risk_table_csv(ds: xr.Dataset) -> str:
     """The risk table: a header and one row per scenario (plain CSV: pandas.read_csv and spreadsheets
     read it as it is); its columns are defined in summary.md (RISK_TABLE_COLUMNS)."""
-    return _frame_csv(risk.table_columns(ds))
+    return columns_csv(risk.table_columns(ds))
 
 
 def condition_table_csv(ds: xr.Dataset) -> str:
@@ -103,7 +111,7 @@ def condition_table_csv(ds: xr.Dataset) -> str:
             meanings = np.array(ds[k].attrs["flag_meanings"].split())
             v = meanings[np.searchsorted(np.asarray(ds[k].attrs["flag_values"]), v)]
         cols[k] = v
-    return pd.DataFrame(cols).to_csv(index=False, na_rep="nan", lineterminator="\n")
+    return columns_csv(cols)
 
 
 def open_results(path: Path) -> xr.Dataset:
