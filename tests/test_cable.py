@@ -208,6 +208,10 @@ def test_step_check_names_the_tether_damping_as_the_cause():
     with pytest.raises(SimulationError) as plain:  # a frequency-limited step says nothing of damping
         sm.check_step(bj.full_system(40), 5e-3)
     assert "retardation_time_s" not in str(plain.value)
+    with pytest.raises(SimulationError) as numerical:  # the numerical term overdamping the mode is named as such
+        sm.check_step(bj.full_system(20, cable={"high_mode_damping_ratio": 3.0}), 2.5e-3)
+    assert "high_mode_damping_ratio = 3 overdamps" in str(numerical.value)
+    assert "retardation_time_s" not in str(numerical.value)
 
 
 UPRIGHT = {"r_g_m": (0.0, -3.08), "r_b_m": (0.0, 0.973), "r_t_m": (0.0, -12.22)}  # CoM, B, T on one vertical

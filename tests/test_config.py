@@ -449,3 +449,16 @@ def test_a_smooth_study_leaves_the_sweep_model_alone():
         d = {"system": {"preset": "full"}, "wind": {"speed_m_s": [5.0, 10.0]}, table: {"smooth": True}}
         p = config.parse(d, "s.toml").sweep.params
         assert not p.options.smooth_tension and not p.options.smooth_switch
+
+
+def test_a_swept_gust_must_end_inside_the_run_and_a_short_one_late_in_it_is_accepted():
+    def doc(durations, start):
+        d = mutate(("wind",), {"ramp_s": 10.0, "start_s": 10.0, "kind": "1-cosine", "gust": {"start_s": start}})
+        d["axes"] = {"wind.speed_m_s": [5.0], "wind.gust_duration_s": durations, "wind.gust_vertical_m_s": [2.0]}
+        return d
+
+    with pytest.raises(config.ConfigError) as e:  # the longest swept duration counts, and the axis is named
+        config.parse(doc([4.0, 30.0], 100.0), "bad.toml")
+    assert 'axes."wind.gust_duration_s" = 30.0' in str(e.value) and "ends at 130 s" in str(e.value)
+    # 2-4 s gusts starting 8 s before the end fit (not judged by the default 10.5 s duration)
+    assert config.parse(doc([2.0, 4.0], 112.0), "ok.toml").sweep.n_scenarios == 2

@@ -217,6 +217,15 @@ def test_a_full_disk_is_one_line_naming_the_file_and_leaves_nothing_behind(tmp_p
     assert sorted(q.name for q in tmp_path.iterdir()) == ["results.nc"]
 
 
+def test_a_failed_read_while_writing_is_not_reported_as_the_write(tmp_path):
+    # a lazy input (a Zarr chunk) that cannot be read is its own error; the temporary file goes anyway
+    target = tmp_path / "results.nc"
+    with pytest.raises(FileNotFoundError) as e, files.atomic_path(target) as tmp:
+        tmp.write_bytes(b"partial")
+        open(tmp_path / "results.zarr" / "missing_chunk", "rb")
+    assert not isinstance(e.value, OutputError) and list(tmp_path.iterdir()) == []
+
+
 def test_a_refused_write_names_the_file_and_its_reason(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(OSError(errno.EACCES, "Permission denied")))
     with pytest.raises(OutputError, match=r"cannot write '.*a\.txt': Permission denied$"):

@@ -208,6 +208,11 @@ def test_a_signed_axis_has_its_envelope_in_magnitude():
     assert env([S, S, S, C, S]) == 0.0  # +2 at caution: only the calm case
     assert env([S, S, U, S, S]) is None  # the calm case itself unsafe
     assert env([S, S, S, S, S]) == 4.0
+    # a grid reaching further on one side: no claim past what both sides tested (-4 here, not +6)
+    verts = [-4.0, -2.0, 0.0, 2.0, 4.0, 6.0]
+    assert env([S, S, S, S, S, S]) == 4.0
+    verts = [-2.0, 2.0, 4.0, 6.0]  # no calm case, +4 and +6 without their downdrafts
+    assert env([S, S, S, S]) == 2.0
     # an axis of one sign keeps the plain rule
     ds = _grid([[S, S, U, S], [S, S, S, S], [U, S, S, S]])
     assert not risk.envelope_is_signed(ds) and [b for _, b in risk.safe_envelope(ds)] == [4.0, 8.0, None]

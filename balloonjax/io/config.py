@@ -331,14 +331,6 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
     start = out.get("gust_start_s", P.WindParams.gust_start_s)
     if gusts and start >= sim.duration_s:
         src.fail("wind.gust.start_s", start, "must be < duration_s")
-    end = start + out.get("gust_duration_s", P.WindParams.gust_duration_s)
-    if gusts and "gust_length_m" not in out and end > sim.duration_s:
-        src.fail(
-            "wind.gust.duration_s",
-            out.get("gust_duration_s", P.WindParams.gust_duration_s),
-            f"the gust ends at {end:g} s, after the run (integration.duration_s = {sim.duration_s:g}): "
-            "shorten it, start it earlier or run longer",
-        )
     if "turbulence" not in kinds:
         return out, None
     t = w.get("turbulence", {})
@@ -470,6 +462,31 @@ def _grid_axes(src: _Src, t: dict, w: dict, p: P.Params) -> tuple[tuple[Axis, ..
 MAX_CHECKED_VARIANTS = 100_000  # design combinations validated one by one on the host
 
 
+def _toml_keys(message: str) -> str:
+    """A parameter-level message in the sweep file's keys (cable.x -> system.cable.x, n_segments ->
+    system.segments)."""
+    return message.replace("cable.", "system.cable.").replace("n_segments", "system.segments")
+
+
+def _check_gust_end(src: _Src, w: P.WindParams, axes: tuple[Axis, ...], sim: SimConfig) -> None:
+    """A gust of fixed duration (fixed or swept, start likewise) must end inside the run: its latest
+    start plus its longest duration <= duration_s (a gust given by length_m lasts length / speed)."""
+    if w.gust == "none" or float(w.gust_length_m) > 0:
+        return
+    swept = {a.path: a.values for a in axes}
+    starts = swept.get("wind.gust_start_s", (float(w.gust_start_s),))
+    durations = swept.get("wind.gust_duration_s", (float(w.gust_duration_s),))
+    end = max(starts) + max(durations)
+    if end > sim.duration_s:
+        key = 'axes."wind.gust_duration_s"' if "wind.gust_duration_s" in swept else "wind.gust.duration_s"
+        src.fail(
+            key,
+            max(durations),
+            f"the gust ends at {end:g} s, after the run (integration.duration_s = {sim.duration_s:g}): "
+            "shorten it, start it earlier or run longer",
+        )
+
+
 def _check_variants(
     src: _Src, p: P.Params, axes: tuple[Axis, ...], sim: SimConfig, window_s: float
 ) -> list[tuple[str, P.Params]]:
@@ -487,6 +504,7 @@ def _check_variants(
                 src.fail(key, v, str(e))
             if a.path == "wind.start_s" and v > sim.duration_s - window_s:
                 src.fail(key, v, f"must be <= duration_s - steady_window_s = {sim.duration_s - window_s:g}")
+    _check_gust_end(src, p.wind, axes, sim)
     design = [a for a in axes if not a.path.startswith("wind.")]
     n = int(np.prod([len(a.values) for a in design]))
     if n > MAX_CHECKED_VARIANTS:
@@ -504,7 +522,7 @@ def _check_variants(
             src.fail("axes", where, problem)
         problem = S.step_limit_problem(q.cable, sim.dt_s)
         if problem:
-            src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} {problem}")
+            src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} {_toml_keys(problem)}")
         variants.append((where, q))
     return variants
 
@@ -530,7 +548,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     dt = _number(src, "integration.dt_s", it.get("dt_s", DEFAULT_DT_S[system]), minimum=0, strict=True)
     problem = S.step_limit_problem(p.cable, dt)
     if problem:
-        src.fail("integration.dt_s", dt, problem)
+        src.fail("integration.dt_s", dt, _toml_keys(problem))
     duration = _number(src, "integration.duration_s", it.get("duration_s", 300.0), minimum=0, strict=True)
     out_dt = _number(src, "integration.output_dt_s", it.get("output_dt_s", 0.5), minimum=0, strict=True)
     if out_dt < dt:
@@ -577,7 +595,8 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         _sigma_w(src, w.get("turbulence", {}), axes, wind)
         speed = {a.path: a.values for a in axes}.get("wind.speed_m_s", (wind.get("speed_m_s", P.WindParams.speed_m_s),))
         if min(speed) < turbulence.MIN_TAYLOR_SPEED_M_S:
-            key = "wind.speed_m_s" if "axes" not in data else 'axes."wind.speed_m_s"'
+            swept = "axes" in data and "wind.speed_m_s" in {a.path for a in axes}  # else [wind] gives it
+            key = 'axes."wind.speed_m_s"' if swept else "wind.speed_m_s"
             src.fail(
                 key,
                 min(speed),

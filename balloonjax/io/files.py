@@ -53,7 +53,8 @@ def atomic_path(path: Path, size_bytes: int | None = None) -> Iterator[Path]:
         os.replace(tmp, path)
     except BaseException as e:
         tmp.unlink(missing_ok=True)
-        if isinstance(e, OSError) and not isinstance(e, OutputError):
+        ours = getattr(e, "filename", None) in (None, str(tmp), tmp)  # not a file read while writing
+        if isinstance(e, OSError) and not isinstance(e, OutputError) and ours:
             raise OutputError(write_failure(path, e, size_bytes)) from None
         raise
 

@@ -185,8 +185,8 @@ def heatmap(
             ink = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"  # readable on its cell
             ax.text(ix, iy, text, ha="center", va="center", fontsize=7, color=ink)
     kx, ky = _tick_stride(len(x)), _tick_stride(len(y))
-    ax.set_xticks(xs[::kx], [f"{v:.4g}" for v in x[::kx]], rotation=45 if len(xs[::kx]) > 8 else 0)
-    ax.set_yticks(ys[::ky], [f"{v:.4g}" for v in y[::ky]])
+    ax.set_xticks(xs[::kx], [f"{v:g}" for v in x[::kx]], rotation=45 if len(xs[::kx]) > 8 else 0)
+    ax.set_yticks(ys[::ky], [f"{v:g}" for v in y[::ky]])
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)

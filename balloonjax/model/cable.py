@@ -47,18 +47,17 @@ def highest_axial_mode_rad_s(c: CableParams) -> float:
 AXIAL_MODE_SAMPLES = 64  # modes k taken evenly from 1..n (all of them up to n = 64): the limit is smooth in k
 
 
-def axial_eigenvalues(c: CableParams) -> np.ndarray:
-    """Eigenvalues [1/s] of the discrete axial modes, host complex (2 min(n, 64),) (docs/model.md §12).
+def chain_eigenvalues(omega_max_rad_s: float, n: int, eta_over_ea_s: float) -> np.ndarray:
+    """Eigenvalues [1/s] of a chain's discrete axial modes, host complex (2 min(n, 64),) (docs/model.md §12).
 
     The chain's modes omega_k = omega_max sin(k pi / 2n), k = 1..n (a fixed-fixed chain's, the top
     one at omega_max: a bound on the coupled system's); the damping is stiffness-proportional, so
     each mode keeps its shape with zeta_k = omega_k eta / (2 EA): lambda = omega (-zeta +- sqrt(zeta^2 - 1)).
     Beyond 64 segments, 64 of the modes, the top one included (memory stays bounded at any n).
     """
-    n = c.n_segments
     k = np.unique(np.round(np.linspace(1, n, min(n, AXIAL_MODE_SAMPLES))))
-    omega = highest_axial_mode_rad_s(c) * np.sin(k * np.pi / (2 * n))
-    zeta = omega * float(damping_n_s(c)) / (2.0 * float(c.ea_n))
+    omega = omega_max_rad_s * np.sin(k * np.pi / (2 * n))
+    zeta = omega * eta_over_ea_s / 2.0
     root = np.sqrt(zeta.astype(complex) ** 2 - 1.0)
     return np.concatenate([omega * (-zeta + root), omega * (-zeta - root)])
 

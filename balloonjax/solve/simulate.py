@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -18,7 +19,7 @@ import numpy as np
 
 from balloonjax.errors import ParameterError, SimulationError
 from balloonjax.model import cable, dynamics, turbulence
-from balloonjax.model.params import Params, WindParams, net_lift_n, preset
+from balloonjax.model.params import CableParams, Params, WindParams, net_lift_n, preset
 from balloonjax.model.tree import Array, data_fields, pytree
 from balloonjax.solve import equilibrium, integrate
 
@@ -235,9 +236,27 @@ def _monitor(theta0, x0, tension_bound, distance_bound, snap_window_s, snap_tens
     return monitor
 
 
-def max_stable_dt_s(c) -> float:
-    """Largest RK4 step [s] for the cable's damped axial modes (docs/model.md §12), host float."""
-    return integrate.rk4_dt_limit_s(cable.axial_eigenvalues(c))
+_CABLE_FLOATS = (
+    "length_m",
+    "mass_per_length_kg_m",
+    "diameter_m",
+    "youngs_modulus_pa",
+    "retardation_time_s",
+    "high_mode_damping_ratio",
+)
+
+
+def max_stable_dt_s(c: CableParams) -> float:
+    """Largest RK4 step [s] for the cable's damped axial modes (docs/model.md §12), host float; each
+    distinct cable is worked out once, however many design variants share it."""
+    return _rk4_limit_s(tuple(float(getattr(c, f)) for f in _CABLE_FLOATS), c.n_segments)
+
+
+@functools.lru_cache(maxsize=4096)
+def _rk4_limit_s(values: tuple[float, ...], n_segments: int) -> float:
+    c = CableParams(**dict(zip(_CABLE_FLOATS, values, strict=True)), n_segments=n_segments)
+    eta_over_ea = float(cable.damping_n_s(c)) / float(c.ea_n)
+    return integrate.rk4_dt_limit_s(cable.chain_eigenvalues(cable.highest_axial_mode_rad_s(c), n_segments, eta_over_ea))
 
 
 def step_limit_problem(c, dt_s: float) -> str | None:
@@ -256,13 +275,18 @@ def step_limit_problem(c, dt_s: float) -> str | None:
         f"(highest {cable.highest_axial_mode_rad_s(c):.4g} rad/s at n_segments = {c.n_segments}, "
         f"damping ratio {zeta:.3g} there); use dt_s <= {limit:.4g} (about a third of it is advised)"
     )
-    if limit < 0.9 * undamped:
-        text += (
-            f"; the tether's damping makes that mode stiff: with cable.retardation_time_s = "
-            f"{float(c.retardation_time_s):g} s, a smaller dt_s or fewer segments is the remedy (the "
-            "retardation time is the material's; cable.high_mode_damping_ratio damps the highest mode "
-            "alone, as a numerical device)"
-        )
+    if limit < 0.9 * undamped:  # the damping, not the frequency, binds: name the term that makes it
+        material = float(c.ea_n) * float(c.retardation_time_s)
+        if material >= float(cable.damping_n_s(c)) - material:
+            text += (
+                f"; the tether's damping makes that mode stiff: with cable.retardation_time_s = "
+                f"{float(c.retardation_time_s):g} s (the material's), a smaller dt_s or fewer segments is the remedy"
+            )
+        else:
+            text += (
+                f"; cable.high_mode_damping_ratio = {float(c.high_mode_damping_ratio):g} overdamps that mode "
+                "and makes it stiff: lower it (about 0.1 damps it enough) or take a smaller dt_s"
+            )
     return text
 
 

@@ -169,7 +169,8 @@ def envelope_is_signed(ds: xr.Dataset) -> bool:
 def safe_envelope(ds: xr.Dataset) -> list[tuple[dict[str, float], float | None]]:
     """For each combination of the other axes (C order): the largest value of :func:`envelope_dim` such
     that it and every smaller value are safe (None: not even the smallest); on a signed axis the
-    largest magnitude A such that every value with |v| <= A is safe (:func:`envelope_is_signed`)."""
+    largest magnitude A such that every value with |v| <= A is safe (:func:`envelope_is_signed`), at most
+    the largest magnitude the grid reaches on both sides (an untested -6 m/s is never called safe)."""
     cls = ds["risk_class"]
     along = envelope_dim(ds)
     other = [d for d in cls.dims if d != along]
@@ -181,6 +182,8 @@ def safe_envelope(ds: xr.Dataset) -> list[tuple[dict[str, float], float | None]]
     levels, first = np.unique(key[::-1], return_index=True)  # each distinct key and its last position
     last = len(key) - 1 - first
     n_ok = np.sum(bad[..., last] == 0, axis=-1)  # the levels whose every value, and all below, are safe
+    if envelope_is_signed(ds):  # no claim past the magnitudes the grid reaches on both sides
+        n_ok = np.minimum(n_ok, np.sum(levels <= min(-v.min(), v.max())))
     out = []
     for idx in np.ndindex(*[ds.sizes[d] for d in other]):
         sel = {d: float(ds[d].values[i]) for d, i in zip(other, idx, strict=True)}
