@@ -41,11 +41,10 @@ def _flat(ds: xr.Dataset) -> xr.Dataset:
     the grid, the grid coordinates beside them: what ``ds.stack`` gives, without building its index or
     copying the histories."""
     dims = list(ds["risk_class"].dims)
-    grid = np.meshgrid(*(np.asarray(ds[d].values) for d in dims), indexing="ij")
     names = [k for k in ds.data_vars if set(ds[k].dims) == set(dims)]
-    data = {k: ("scenario", np.asarray(ds[k].transpose(*dims).values).ravel(), ds[k].attrs) for k in names}
-    coords = {d: ("scenario", g.ravel()) for d, g in zip(dims, grid, strict=True)}
-    return xr.Dataset(data, coords=coords)
+    cols = labels.flat_columns(ds, dims, names)
+    data = {k: ("scenario", cols[k], ds[k].attrs) for k in names}
+    return xr.Dataset(data, coords={d: ("scenario", cols[d]) for d in dims})
 
 
 def _scenario_sels(ds: xr.Dataset, cfg: SweepConfig) -> list[tuple[str, dict]]:

@@ -17,7 +17,7 @@ from balloonjax.io import files
 from balloonjax.io.files import atomic_write_text
 from balloonjax.io.records import HISTORY_COLUMNS
 from balloonjax.solve.simulate import SUMMARY_FIELDS, Status
-from balloonjax.studies import risk, sensitivity
+from balloonjax.studies import labels, risk, sensitivity
 from balloonjax.studies.stability import SHARES
 
 
@@ -103,14 +103,11 @@ def condition_table_csv(ds: xr.Dataset) -> str:
     a variable of CF flags (a class) written as its names, not its codes."""
     dims = list(ds.dims)
     names = [k for k in ds.data_vars if set(ds[k].dims) == set(dims)]
-    grid = np.meshgrid(*(np.asarray(ds[d].values) for d in dims), indexing="ij")
-    cols = {d: g.ravel() for d, g in zip(dims, grid, strict=True)}
+    cols = labels.flat_columns(ds, dims, names)
     for k in names:
-        v = np.asarray(ds[k].transpose(*dims).values).ravel()
         if "flag_meanings" in ds[k].attrs:
             meanings = np.array(ds[k].attrs["flag_meanings"].split())
-            v = meanings[np.searchsorted(np.asarray(ds[k].attrs["flag_values"]), v)]
-        cols[k] = v
+            cols[k] = meanings[np.searchsorted(np.asarray(ds[k].attrs["flag_values"]), cols[k])]
     return columns_csv(cols)
 
 

@@ -88,3 +88,12 @@ def provenance() -> dict[str, str]:
     """Attributes every result file carries: package versions."""
     v = versions()
     return {"versions": json.dumps(v), "balloonjax_version": v["balloonjax"]}
+
+
+def flat_columns(ds, dims, names) -> dict[str, np.ndarray]:
+    """The grid ``dims`` of ``ds`` flattened in C order: each dim's coordinate per cell, then each of
+    ``names`` (variables on exactly those dims, in any stored order) per cell, as host arrays."""
+    grid = np.meshgrid(*(np.asarray(ds[d].values) for d in dims), indexing="ij")
+    cols = {d: g.ravel() for d, g in zip(dims, grid, strict=True)}
+    cols.update({k: np.asarray(ds[k].transpose(*dims).values).ravel() for k in names})
+    return cols

@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from balloonjax.solve.simulate import Status
+from balloonjax.studies import labels
 
 CLASSES = ("safe", "caution", "unsafe", "unknown")
 LIMITS = ("tension", "clearance", "offset", "pitch", "slack")
@@ -136,20 +137,14 @@ def table_columns(ds: xr.Dataset) -> dict[str, np.ndarray]:
     """Flat risk table as columns, one entry per scenario in C order of the grid (coordinates, status,
     class, driver as names, margins, metrics); vectorised: no Python object per cell."""
     dims = list(ds["risk_class"].dims)
-    names = list(TABLE_METRICS) + [c for c in OPTIONAL_COLUMNS if c in ds]
-
-    def flat(name):
-        return np.asarray(ds[name].transpose(*dims).values).ravel()
-
-    grid = np.meshgrid(*(np.asarray(ds[d].values) for d in dims), indexing="ij")
-    cls = flat("risk_class").astype(int)
+    margins = [f"margin_{k}" for k in LIMITS]
+    names = ["status", "risk_class", "driving_limit", *margins, *TABLE_METRICS]
+    cols = labels.flat_columns(ds, dims, names + [c for c in OPTIONAL_COLUMNS if c in ds])
+    cls = cols["risk_class"].astype(int)
     status = np.array([s.label for s in sorted(Status)])  # Status codes are 0..k-1
-    cols = {d: g.ravel() for d, g in zip(dims, grid, strict=True)}
-    cols["status"] = status[flat("status").astype(int)]
+    cols["status"] = status[cols["status"].astype(int)]
+    cols["driving_limit"] = np.where(cls != UNKNOWN, np.array(LIMITS)[cols["driving_limit"].astype(int)], "")
     cols["risk_class"] = np.array(CLASSES)[cls]
-    cols["driving_limit"] = np.where(cls != UNKNOWN, np.array(LIMITS)[flat("driving_limit").astype(int)], "")
-    cols.update({f"margin_{k}": flat(f"margin_{k}") for k in LIMITS})
-    cols.update({c: flat(c) for c in names})
     return cols
 
 
