@@ -158,6 +158,31 @@ def _cable_loads(p: Params, t, pos, vel, gusts=None):
     return tension, (tension * ex, tension * ey), f_aero
 
 
+def _node_rows(p: Params, y: State, rot: balloon.Rotation):
+    """The knot's kinematics and every node row (x, y) of positions and velocities: winch (0), free
+    nodes, knot, ghost nodes at the knot, (n + 1 + ghosts,) each."""
+    n = p.cable.n_segments
+    ghosts = kernels.padded_length(n) - n  # ghost segments beyond the knot
+    knot = _knot_kinematics(p, y, rot)
+    x_k, v_k = knot[1], knot[2]
+    zero = jnp.zeros((1,))
+
+    def full(free, at_knot):
+        return jnp.concatenate([zero, free, jnp.broadcast_to(at_knot, (1 + ghosts,))])
+
+    pos = (full(y.node_pos_m[0], x_k[0]), full(y.node_pos_m[1], x_k[1]))
+    vel = (full(y.node_vel_m_s[0], v_k[0]), full(y.node_vel_m_s[1], v_k[1]))
+    return knot, pos, vel
+
+
+def segment_tensions_n(y: State, m: Model) -> Array:
+    """Tension of each segment (n,) [N], winch first (eq 22): what the implicit step's error is measured in."""
+    p = m.params
+    _, pos, vel = _node_rows(p, y, balloon.rotation(y.pitch_rad))
+    _, _, _, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(p.cable))
+    return cable.segment_tension(p.cable, strain, strain_rate, p.options.smooth_tension)[: p.cable.n_segments]
+
+
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     """dY/dt for one scenario and the diagnostics at (t, Y). Pure; no Python control flow on values.
 
@@ -169,16 +194,8 @@ def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:
     p = m.params
     c = p.cable
     n = c.n_segments
-    ghosts = kernels.padded_length(n) - n  # ghost segments beyond the knot
     rot = balloon.rotation(y.pitch_rad)
-    knot_body, x_k, v_k, pivot, beta = _knot_kinematics(p, y, rot)
-    zero = jnp.zeros((1,))
-
-    def full(free, knot):  # winch (0), free nodes, knot, ghost nodes at the knot: (n + 1 + ghosts,)
-        return jnp.concatenate([zero, free, jnp.broadcast_to(knot, (1 + ghosts,))])
-
-    pos = (full(y.node_pos_m[0], x_k[0]), full(y.node_pos_m[1], x_k[1]))
-    vel = (full(y.node_vel_m_s[0], v_k[0]), full(y.node_vel_m_s[1], v_k[1]))
+    (knot_body, x_k, v_k, pivot, beta), pos, vel = _node_rows(p, y, rot)
     gusts = turbulence.column(m.field, t)  # the turbulence at t, sampled once for hull and cable
     tension, pull, f_aero = _cable_loads(p, t, pos, vel, gusts)
     ax, ay = cable.node_accelerations(c, *pull, *f_aero)

@@ -310,22 +310,23 @@ def realize(w, duration_s: float, heights_m) -> Field | None:
     return None if w.turbulence == "none" else synthesize(w, duration_s, heights_m)
 
 
-def step_problem(w, dt_s: float) -> str | None:
-    """Why RK4 steps of dt_s would lose their order on the field's grid (a "must be ..." phrase about
-    turbulence_dt_s), or None: the grid step must be a whole number, at least 2, of steps (every step
-    then lies within one cubic of the C1 interpolant, smooth inside, and its half steps too)."""
+def step_problem(w, dt_s: float, min_steps: int = 2) -> str | None:
+    """Why steps of dt_s would lose their order on the field's grid (a "must be ..." phrase about
+    turbulence_dt_s), or None: the grid step must be a whole number, at least ``min_steps``, of steps
+    (every step then lies within one cubic of the C1 interpolant, smooth inside: RK4 needs 2 for its
+    half steps, the implicit step 1, simulate.MIN_STEPS_PER_PIECE)."""
     if w.turbulence == "none":
         return None
-    return grid_step_problem(w.turbulence_dt_s, dt_s)
+    return grid_step_problem(w.turbulence_dt_s, dt_s, min_steps)
 
 
-def grid_step_problem(grid_dt_s: float, dt_s: float) -> str | None:
-    """Why RK4 steps of dt_s would lose their order on a C1 cubic sampled every grid_dt_s (a "must be
+def grid_step_problem(grid_dt_s: float, dt_s: float, min_steps: int = 2) -> str | None:
+    """Why steps of dt_s would lose their order on a C1 cubic sampled every grid_dt_s (a "must be
     ..." phrase), or None (the rule of :func:`step_problem`, for any tabulated series)."""
     k = grid_dt_s / dt_s
-    if k < 2 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
+    if k < min_steps - 1e-9 or abs(k - round(k)) > 1e-6 * k:
         return (
-            f"must be a whole multiple (>= 2) of dt_s = {dt_s:g} s: each RK4 step must lie within one piece "
+            f"must be a whole multiple (>= {min_steps}) of dt_s = {dt_s:g} s: each step must lie within one piece "
             "of the field's cubic interpolant to keep its order"
         )
     return None

@@ -21,16 +21,22 @@ from balloonjax.errors import ParameterError, SimulationError
 from balloonjax.model import cable, dynamics, turbulence
 from balloonjax.model.params import CableParams, Params, WindParams, net_lift_n, preset
 from balloonjax.model.tree import Array, data_fields, pytree
-from balloonjax.solve import equilibrium, integrate
+from balloonjax.solve import equilibrium, integrate, newton
+
+
+METHODS = ("rk4", "trbdf2")  # the integrators a run may use (docs/model.md §18)
 
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
     """Integration settings (all static: they set shapes and trip counts).
 
-    dt_s: RK4 step [s]; duration_s: simulated time [s]; output_dt_s: history stride [s], a whole
-    number of steps; unroll: ``lax.scan`` unroll of the inner loop; snap_window_s [s] and
-    snap_factor: what the summary calls a snap (docs/model.md §16).
+    dt_s: step [s]; duration_s: simulated time [s]; output_dt_s: history stride [s], a whole
+    number of steps; unroll: ``lax.scan`` unroll of RK4's inner loop; snap_window_s [s] and
+    snap_factor: what the summary calls a snap (docs/model.md §16). method: "rk4" (explicit, paper
+    eq 32) or "trbdf2" (implicit, L-stable, §18) with its ``tolerance`` (a step's estimated tension
+    error, fraction of the net lift, above which the run is flagged INACCURATE), ``newton_iterations``
+    per stage and ``jacobian_every`` (steps between Newton matrix refreshes).
     """
 
     dt_s: float = 2.5e-3
@@ -39,12 +45,22 @@ class SimConfig:
     unroll: int = 1
     snap_window_s: float = 2.0  # a snap load is the largest tension this long after a slack tether goes taut
     snap_factor: float = 1.5  # ... and a snap event one above this multiple of the net lift (§16)
+    method: str = "rk4"
+    tolerance: float = 1e-3  # ASSUMPTION (§18): per-step tension error estimate / net lift
+    newton_iterations: int = 1
+    jacobian_every: int = 20
 
     def __post_init__(self):
-        for name in ("dt_s", "duration_s", "output_dt_s", "snap_window_s", "snap_factor"):
+        for name in ("dt_s", "duration_s", "output_dt_s", "snap_window_s", "snap_factor", "tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SimulationError(f"{name} = {v!r}: must be a finite number > 0")
+        if self.method not in METHODS:
+            raise SimulationError(f"method = {self.method!r}: must be one of {', '.join(METHODS)}")
+        for name in ("newton_iterations", "jacobian_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int) and v >= 1):
+                raise SimulationError(f"{name} = {v!r}: must be an integer >= 1")
         steps = self.output_dt_s / self.dt_s
         if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:
             near = max(1, round(steps)) * self.dt_s
@@ -95,6 +111,8 @@ class Summary:
     slack_episodes: Array  # taut -> slack transitions
     snap_events: Array  # re-tautenings followed within snap_window_s by a tension > snap_factor x net lift
     max_snap_tension_n: Array  # largest segment tension within snap_window_s of a re-tautening (0: none happened)
+    max_error_estimate: Array  # implicit step: largest per-step tension error estimate / net lift (RK4: 0, §18)
+    inaccurate: Array  # ... above SimConfig.tolerance
     # carried between steps, not results
     last_t_s: Array
     slack_now: Array
@@ -112,6 +130,7 @@ class Status(enum.IntEnum):
     OK = 0  # finite and bounded to the end
     NAN = 1  # the state became non-finite (first_nonfinite_s)
     DIVERGED = 2  # runaway tension or position (first_runaway_s)
+    INACCURATE = 3  # the implicit step's error estimate exceeded its tolerance (max_error_estimate, §18)
 
     @property
     def label(self) -> str:
@@ -131,11 +150,15 @@ class Status(enum.IntEnum):
 
 
 def status_code(s: Summary) -> Array:
-    """Status of a run from its summary (traceable): NAN before DIVERGED before OK."""
+    """Status of a run from its summary (traceable): NAN before DIVERGED before INACCURATE before OK."""
     return jnp.where(
         jnp.isfinite(s.first_nonfinite_s),
         Status.NAN,
-        jnp.where(jnp.isfinite(s.first_runaway_s), Status.DIVERGED, Status.OK),
+        jnp.where(
+            jnp.isfinite(s.first_runaway_s),
+            Status.DIVERGED,
+            jnp.where(s.inaccurate, Status.INACCURATE, Status.OK),
+        ),
     )
 
 
@@ -164,6 +187,8 @@ def _initial_summary() -> Summary:
         slack_episodes=zero,
         snap_events=zero,
         max_snap_tension_n=zero,
+        max_error_estimate=zero,
+        inaccurate=false,
         last_t_s=-inf,
         slack_now=false,
         taut_at_s=-inf,
@@ -227,6 +252,8 @@ def _monitor(theta0, x0, tension_bound, distance_bound, snap_window_s, snap_tens
             max_snap_tension_n=jnp.where(
                 in_window, jnp.maximum(s.max_snap_tension_n, d.max_tension_n), s.max_snap_tension_n
             ),
+            max_error_estimate=s.max_error_estimate,
+            inaccurate=s.inaccurate,
             last_t_s=jnp.asarray(t, jnp.float64),
             slack_now=slack,
             taut_at_s=taut_at,
@@ -290,13 +317,20 @@ def step_limit_problem(c, dt_s: float) -> str | None:
     return text
 
 
+MIN_STEPS_PER_PIECE = {"rk4": 2, "trbdf2": 1}  # steps per piece of a tabulated wind's cubic (§15, §18)
+
+
 def check_step(p: Params, cfg: SimConfig | float) -> None:
-    """Pre-flight: refuse a dt (a SimConfig's or a number [s]) beyond RK4's stability limit for the
-    cable's axial modes, or one that does not divide the turbulence grid (§15)."""
+    """Pre-flight: refuse a dt (a SimConfig's or a number [s], RK4's) beyond RK4's stability limit for
+    the cable's axial modes, or one that does not divide the turbulence grid (§15); the implicit
+    step has no stability limit (§18)."""
     dt = cfg.dt_s if isinstance(cfg, SimConfig) else float(cfg)
-    problem = turbulence.step_problem(p.wind, dt)
+    method = cfg.method if isinstance(cfg, SimConfig) else "rk4"
+    problem = turbulence.step_problem(p.wind, dt, MIN_STEPS_PER_PIECE[method])
     if problem:
         raise SimulationError(f"wind.turbulence_dt_s = {p.wind.turbulence_dt_s:g} s: {problem}")
+    if method != "rk4":
+        return
     try:
         problem = step_limit_problem(p.cable, dt)
     except TypeError:  # traced cable params: checked by the caller that built them
@@ -346,18 +380,39 @@ def simulate(
         cfg.snap_window_s,
         cfg.snap_factor * net_lift_n(p.balloon),
     )
-    return integrate.rk4_scan(
-        dynamics.rhs_with_aux,
-        y0,
-        model,
+    scan = dict(
         dt=cfg.dt_s,
         n_saves=cfg.n_saves,
         save_every=cfg.save_every,
         monitor=monitor,
         acc0=_initial_summary() if acc0 is None else acc0,
         t0=t0,
-        unroll=cfg.unroll,
         checkpoint=checkpoint,
+    )
+    if cfg.method == "rk4":
+        return integrate.rk4_scan(dynamics.rhs_with_aux, y0, model, unroll=cfg.unroll, **scan)
+    y, s, frames, err = integrate.trbdf2_scan(dynamics.rhs_with_aux, y0, model, implicit_newton(p, cfg), **scan)
+    err = jnp.maximum(s.max_error_estimate, err)  # a run continued in segments keeps its worst step
+    return y, s.replace(max_error_estimate=err, inaccurate=s.inaccurate | (err > cfg.tolerance)), frames
+
+
+def implicit_newton(p: Params, cfg: SimConfig) -> integrate.Newton:
+    """The implicit step's Newton solver for these params: the block Newton matrix (newton.py) and the
+    error measure, the largest change of a segment's tension a state error e makes, over the net lift."""
+    scale = 1.0 / net_lift_n(p.balloon)
+
+    def error(t, y, es, model):  # es: a stack of state errors -> one number each
+        def change(e):
+            return jax.jvp(lambda q: dynamics.segment_tensions_n(q, model), (y,), (e,))[1]
+
+        return jnp.max(jnp.abs(jax.vmap(change)(es)), axis=-1) * scale
+
+    return integrate.Newton(
+        factor=newton.newton_factor,
+        solve=newton.newton_solve,
+        error=error,
+        iterations=cfg.newton_iterations,
+        refresh_every=cfg.jacobian_every,
     )
 
 
