@@ -106,7 +106,9 @@ def trbdf2_amplification(z):
 
 
 def _combine(y, h, ks, weights):
-    return jax.tree_util.tree_map(lambda yi, *k: yi + h * sum(wi * ki for wi, ki in zip(weights, k)), y, *ks)
+    return jax.tree_util.tree_map(
+        lambda yi, *k: yi + h * sum(wi * ki for wi, ki in zip(weights, k, strict=True)), y, *ks
+    )
 
 
 def _scaled_diff(a, b, s):

@@ -23,7 +23,6 @@ from balloonjax.model.params import CableParams, Params, WindParams, net_lift_n,
 from balloonjax.model.tree import Array, data_fields, pytree
 from balloonjax.solve import equilibrium, integrate, newton
 
-
 METHODS = ("rk4", "trbdf2")  # the integrators a run may use (docs/model.md §18)
 
 
