@@ -79,7 +79,16 @@ class Cluster:
 
 _SECTIONS = {
     "system": {"preset", "segments", "knot_height_m", "balloon", "cable", "aero", "options"},
-    "integration": {"dt_s", "duration_s", "output_dt_s", "unroll"},
+    "integration": {
+        "dt_s",
+        "duration_s",
+        "output_dt_s",
+        "unroll",
+        "method",
+        "tolerance",
+        "newton_iterations",
+        "jacobian_every",
+    },
     "wind": {
         "kind",
         "speed_m_s",
@@ -356,7 +365,11 @@ def _wind_kinds(src: _Src, w: dict, sim: SimConfig, knot_m: float) -> tuple[dict
             _number(src, f"wind.turbulence.{key}", t[key], maximum=1.0)
     if "seed" in t and _integer(src, "wind.turbulence.seed", t["seed"], 0) >= P.SEED_LIMIT:
         src.fail("wind.turbulence.seed", t["seed"], f"must be < {P.SEED_LIMIT} (a PRNG key)")
-    problem = turbulence.step_problem(P.WindParams(**{k: out[k] for k in ("turbulence", "turbulence_dt_s")}), sim.dt_s)
+    problem = turbulence.step_problem(
+        P.WindParams(**{k: out[k] for k in ("turbulence", "turbulence_dt_s")}),
+        sim.dt_s,
+        S.MIN_STEPS_PER_PIECE[sim.method],
+    )
     if problem:
         src.fail("wind.turbulence.dt_s", grid, problem)
     seed_axis = None
@@ -520,7 +533,7 @@ def _check_variants(
         problem = _flight_problem(q)
         if problem:
             src.fail("axes", where, problem)
-        problem = S.step_limit_problem(q.cable, sim.dt_s)
+        problem = S.step_limit_problem(q.cable, sim.dt_s) if sim.method == "rk4" else None
         if problem:
             src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} {_toml_keys(problem)}")
         variants.append((where, q))
@@ -545,8 +558,9 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     system, p = _build_params(src, data["system"])
 
     it = data.get("integration", {})
+    method = _choice(src, "integration.method", it.get("method", SimConfig.method), S.METHODS)
     dt = _number(src, "integration.dt_s", it.get("dt_s", DEFAULT_DT_S[system]), minimum=0, strict=True)
-    problem = S.step_limit_problem(p.cable, dt)
+    problem = S.step_limit_problem(p.cable, dt) if method == "rk4" else None  # the implicit step has none (§18)
     if problem:
         src.fail("integration.dt_s", dt, _toml_keys(problem))
     duration = _number(src, "integration.duration_s", it.get("duration_s", 300.0), minimum=0, strict=True)
@@ -558,6 +572,16 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if duration / dt > 5e7:
         src.fail("integration.duration_s", duration, f"{duration / dt:.3g} steps of dt_s: must be <= 5e7")
     unroll = _integer(src, "integration.unroll", it.get("unroll", 1), 1)
+    implicit = {
+        "method": method,
+        "tolerance": _number(
+            src, "integration.tolerance", it.get("tolerance", SimConfig.tolerance), minimum=0, strict=True
+        ),
+        **{
+            k: _integer(src, f"integration.{k}", it.get(k, getattr(SimConfig, k)), 1)
+            for k in ("newton_iterations", "jacobian_every")
+        },
+    }
     m = data.get("metrics", {})
     snap = {
         k: _number(src, f"metrics.{k}", m.get(k, getattr(SimConfig, k)), minimum=0, strict=True)
@@ -566,7 +590,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     if snap["snap_window_s"] < 2 * dt:
         src.fail("metrics.snap_window_s", snap["snap_window_s"], f"must be >= 2 dt_s = {2 * dt:g} to hold a snap")
     try:  # SimConfig holds the rules between its fields (a whole number of steps per frame)
-        sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll, **snap)
+        sim = SimConfig(dt_s=dt, duration_s=duration, output_dt_s=out_dt, unroll=unroll, **snap, **implicit)
     except SimulationError as e:
         src.fail("integration.output_dt_s", out_dt, str(e).split(": ", 1)[1])
 
@@ -905,7 +929,7 @@ def _series(src: _Src, key: str, x: dict, sim: SimConfig, base_dir: Path | None)
     if not isinstance(name, str):
         src.fail(f"{key}.name", name, "must be a string")
     series = Series(name=name, quantity=quantity, dt_s=dt, wind=wind, value=value, sd=sd, start_s=t0)
-    problem = series.problem(sim.dt_s)
+    problem = series.problem(sim.dt_s, S.MIN_STEPS_PER_PIECE[sim.method])
     if problem:
         src.fail(f"{key}.file", x["file"], f"its sample spacing {dt:g} s {problem}")
     return series

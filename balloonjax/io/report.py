@@ -256,6 +256,19 @@ def _wall_time(ds: xr.Dataset, write_s: float | None) -> str:
     return f"wall time {c + s + (write_s or 0.0):.1f} s: compile {c:.1f} s, simulate {s:.1f} s{w}"
 
 
+def _method_text(sim, ds: xr.Dataset) -> str:
+    """The integrator and step; for the implicit step its tolerance and how many scenarios it handed
+    to RK4 (docs/model.md §18)."""
+    if sim.method == "rk4":
+        return f"RK4, dt = {sim.dt_s:g} s"
+    reruns = int(ds["rerun"].sum()) if "rerun" in ds else 0
+    worst = float(ds["max_error_estimate"].max()) if "max_error_estimate" in ds else float("nan")
+    return (
+        f"TR-BDF2, dt = {sim.dt_s:g} s, tolerance {sim.tolerance:g} (largest error estimate {worst:.2g}); "
+        f"{reruns} scenario(s) over it re-run with RK4"
+    )
+
+
 def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None, write_s: float | None = None) -> str:
     """summary.md; ``view``: :func:`_judged` of (cfg, ds) when the caller has it already; ``write_s``:
     the seconds the other outputs took to write."""
@@ -266,7 +279,7 @@ def summary_markdown(cfg: SweepConfig, ds: xr.Dataset, view: tuple | None = None
     lines = [
         f"# Sweep summary: `{cfg.source}`",
         "",
-        f"- system: **{spec.system}**, {spec.params.cable.n_segments} cable segments, dt = {spec.sim.dt_s:g} s, "
+        f"- system: **{spec.system}**, {spec.params.cable.n_segments} cable segments, {_method_text(spec.sim, ds)}, "
         f"duration {spec.sim.duration_s:g} s, wind ramp starts at {w.start_s:g} s",
         f"- grid: {' x '.join(f'{a.dim} ({len(a.values)})' for a in spec.axes)} = {spec.n_scenarios} scenarios",
         f"- config hash `{ds.attrs['config_hash']}`; {_wall_time(ds, write_s)}",

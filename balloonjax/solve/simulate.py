@@ -395,6 +395,18 @@ def simulate(
     return y, s.replace(max_error_estimate=err, inaccurate=s.inaccurate | (err > cfg.tolerance)), frames
 
 
+FALLBACK_STEP_FRACTION = 1.0 / 3.0  # the RK4 re-run's step: about this share of the axial limit (§12, §18)
+
+
+def fallback_config(p: Params, cfg: SimConfig) -> SimConfig:
+    """The RK4 run that replaces an implicit run flagged INACCURATE (§18): the same frames at a step of
+    dt_s / j, j >= 2 the smallest at or below FALLBACK_STEP_FRACTION of the axial limit (a whole
+    fraction of the implicit step keeps the frames and the turbulence grid whole multiples of it).
+    ``p``'s cable must be concrete (the host picks the step)."""
+    j = max(2, math.ceil(cfg.dt_s / (FALLBACK_STEP_FRACTION * max_stable_dt_s(p.cable))))
+    return dataclasses.replace(cfg, method="rk4", dt_s=cfg.dt_s / j)
+
+
 def implicit_newton(p: Params, cfg: SimConfig) -> integrate.Newton:
     """The implicit step's Newton solver for these params: the block Newton matrix (newton.py) and the
     error measure, the largest change of a segment's tension a state error e makes, over the net lift."""

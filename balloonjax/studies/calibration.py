@@ -116,9 +116,10 @@ class Series:
     def duration_s(self) -> float:
         return (self.value.shape[0] - 1) * self.dt_s
 
-    def problem(self, dt_s: float) -> str | None:
-        """Why RK4 steps of dt_s cannot follow this record's wind (its sample spacing), or None."""
-        return turbulence.grid_step_problem(self.dt_s, dt_s)
+    def problem(self, dt_s: float, min_steps: int = 2) -> str | None:
+        """Why steps of dt_s (at least ``min_steps`` per sample: 2 for RK4, 1 implicit, §18) cannot follow
+        this record's wind (its sample spacing), or None."""
+        return turbulence.grid_step_problem(self.dt_s, dt_s, min_steps)
 
     def spacing_s(self, dt_s: float) -> float:
         """The sample spacing as the model runs it: the whole number of steps of dt_s nearest to it

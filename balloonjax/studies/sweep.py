@@ -135,6 +135,8 @@ METRICS = {
     "snap_events": "re-tautenings followed by a tension above snap_factor x net lift within snap_window_s",
     "max_snap_tension_n": "largest segment tension within snap_window_s of a re-tautening (0: none)",
     "ground_contact": "1 if any cable node, the knot or the hull reached y <= 0",
+    "max_error_estimate": "implicit step: largest per-step tension error estimate / net lift (rk4: 0, §18)",
+    "rerun": "1 if the implicit run exceeded integration.tolerance and this scenario was re-run with RK4",
     "status": sm.Status.describe(),
     "first_bad_time_s": "first time of non-finite or runaway state (inf if none)",
 }
@@ -205,6 +207,8 @@ def scenario_metrics(spec: SweepSpec, y0: dynamics.State | None, values):
         "snap_events": s.snap_events,
         "max_snap_tension_n": s.max_snap_tension_n,
         "ground_contact": (s.min_cable_height_m <= 0.0).astype(jnp.float64),
+        "max_error_estimate": s.max_error_estimate,
+        "rerun": jnp.zeros(()),  # set by ChunkRunner on the host
         "status": sm.status_code(s).astype(jnp.float64),
         "first_bad_time_s": jnp.minimum(s.first_nonfinite_s, s.first_runaway_s),
     }
@@ -248,12 +252,15 @@ def bytes_per_scenario(spec: SweepSpec) -> int:
     state = 6 + 4 * spec.params.cable.n_segments
     n = spec.params.cable.n_segments
     field = turbulence.field_bytes(spec.params.wind, spec.sim.duration_s, n + 1)  # its synthesis needs ~4x
+    if spec.sim.method != "rk4":  # the Newton factor carried between steps and its 18 JVP tangents
+        state *= 2
     return 8 * (frames + 64 * state) + 4 * field
 
 
 NOMINAL_US_PER_SCENARIO_STEP = (
     0.11  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md, Xeon 2.6 GHz)
 )
+IMPLICIT_STEP_COST = 3.4  # a TR-BDF2 step (jacobian_every = 20) against an RK4 step (benchmarks/IMPLICIT.md)
 TURBULENCE_COST_FACTOR = 1.35  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
 MAX_AUTO_CHUNK = 512  # for progress and checkpoints: past EFFICIENT_PER_DEVICE per device the cost per scenario is flat
 
@@ -268,6 +275,8 @@ def estimate(spec: SweepSpec, size: int, n_devices: int = 1) -> tuple[float, flo
     """(device memory per chunk [MB], rough CPU run time [s] on ``n_devices`` cores) before anything compiles."""
     steps = spec.sim.n_steps * spec.n_scenarios
     seconds = steps * NOMINAL_US_PER_SCENARIO_STEP * spec.params.cable.n_segments * 1e-6 / n_devices
+    if spec.sim.method != "rk4":
+        seconds *= IMPLICIT_STEP_COST
     if spec.params.wind.turbulence != "none":
         seconds *= TURBULENCE_COST_FACTOR
     return size * bytes_per_scenario(spec) / 2**20, seconds
@@ -295,6 +304,9 @@ def chunk_size(spec: SweepSpec, n_devices: int = 1) -> int:
     return max(1, min(spec.n_scenarios, fit, max(quick, efficient), MAX_AUTO_CHUNK))
 
 
+RERUN_BLOCK = 8  # scenarios per compiled RK4 re-run call: a few per chunk are expected (§18)
+
+
 class SweepInterrupted(Exception):
     """The sweep stopped on request after ``done`` of ``total`` chunks were finished (and stored)."""
 
@@ -319,9 +331,11 @@ class ChunkRunner:
 
     def __init__(self, spec: SweepSpec, size: int, devices=None, programs=None, on_compiled=None):
         self.spec, self.size, self.programs, self.on_compiled = spec, size, programs, on_compiled
+        self.devices = devices
         self.devs = batch_devices(devices)
         self.padded = math.ceil(size / len(self.devs)) * len(self.devs)  # every device gets the same share
         self._runner = self._start = None
+        self._reruns: dict[sm.SimConfig, ChunkRunner] = {}  # the RK4 re-runs' programs, by their config
 
     def __call__(self, block: np.ndarray) -> dict[str, np.ndarray]:
         pad = np.concatenate([block, np.repeat(block[-1:], self.padded - len(block), axis=0)])
@@ -339,7 +353,33 @@ class ChunkRunner:
             if self.on_compiled is not None:
                 self.on_compiled(time.perf_counter() - t0)
         out = _flatten(*self._runner(*args))
-        return {k: v[: len(block)] for k, v in out.items()}
+        out = {k: v[: len(block)] for k, v in out.items()}
+        return self._rerun_inaccurate(block, out) if self.spec.sim.method != "rk4" else out
+
+    def _rerun_inaccurate(self, block: np.ndarray, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Re-run with RK4 (:func:`~balloonjax.solve.simulate.fallback_config` at the smallest axial
+        limit among them) the scenarios whose implicit run was flagged INACCURATE; their
+        ``max_error_estimate`` stays the implicit run's (why they were re-run), ``rerun`` is 1."""
+        bad = np.flatnonzero(out["m_status"] == sm.Status.INACCURATE)
+        if bad.size == 0:
+            return out
+        out = {k: np.array(v) for k, v in out.items()}  # the device's buffers are read-only
+        sims = [sm.fallback_config(scenario_params(self.spec, row), self.spec.sim) for row in block[bad]]
+        sim = min(sims, key=lambda c: c.dt_s)
+        runner = self._reruns.get(sim)
+        if runner is None:
+            size = min(RERUN_BLOCK, self.size)
+            runner = ChunkRunner(dataclasses.replace(self.spec, sim=sim), size, self.devices, self.programs)
+            self._reruns[sim] = runner
+        estimate = out["m_max_error_estimate"][bad]
+        for lo in range(0, bad.size, runner.size):
+            rows = bad[lo : lo + runner.size]
+            again = runner(block[rows])
+            for k, v in again.items():
+                out[k][rows] = v
+        out["m_max_error_estimate"][bad] = estimate
+        out["m_rerun"][bad] = 1.0
+        return out
 
 
 def chunk_rows(spec: SweepSpec, size: int) -> list[tuple[int, int]]:
