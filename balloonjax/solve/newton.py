@@ -95,7 +95,7 @@ def newton_factor(t, y: dynamics.State, model: dynamics.Model, h):
     if not isinstance(j, blocktri.Blocks):
         return jnp.linalg.inv(jnp.eye(BODY) - h * j)
     p, v = slice(0, 2), slice(2, 4)  # position and velocity components of a node block
-    eye2 = jnp.eye(2)
+    eye2 = jnp.eye(2)[None]  # broadcast over the m node blocks
 
     def velocity_rows(b):  # acceleration rows of a node block: (A_x, A_v)
         return b[..., v, p], b[..., v, v]

@@ -45,7 +45,7 @@ class SimConfig:
     snap_window_s: float = 2.0  # a snap load is the largest tension this long after a slack tether goes taut
     snap_factor: float = 1.5  # ... and a snap event one above this multiple of the net lift (§16)
     method: str = "rk4"
-    tolerance: float = 1e-3  # ASSUMPTION (§18): per-step tension error estimate / net lift
+    tolerance: float = 2e-4  # ASSUMPTION (§18): per-step tension error estimate / net lift
     newton_iterations: int = 1
     jacobian_every: int = 20
 
