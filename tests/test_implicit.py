@@ -1,4 +1,4 @@
-"""The implicit TR-BDF2 step (docs/model.md §18): the block-Thomas solve against LAPACK, the coloured
+"""The implicit TR-BDF2 step (docs/model.md §19): the block-Thomas solve against LAPACK, the coloured
 block Jacobian against a dense one, the Newton elimination against a dense solve of I - h J, the step's
 stability function and order on ODEs with known solutions, and the coupled model against RK4."""
 
@@ -222,7 +222,7 @@ def test_observed_order_of_the_coupled_model_is_two(smooth_ramp):
     """Knot offset, pitch and main-node tension histories against RK4's at dt = 0.1, 0.05, 0.025 s with
     the default modified Newton (one iteration, the matrix every 20 steps): the error quarters per
     halving. On the smoothstep ramp: the linear ramp's wind acceleration jumps where the ramp ends, and
-    every fixed-step method (RK4 too) is first order across that jump (docs/model.md §18)."""
+    every fixed-step method (RK4 too) is first order across that jump (docs/model.md §19)."""
     p, ref = smooth_ramp
     errs = {k: [] for k in ("knot_x_downwind_m", "pitch_rad", "main_tension_n")}
     for dt in (0.1, 0.05, 0.025):
@@ -328,16 +328,39 @@ def test_scenarios_over_the_tolerance_are_rerun_with_rk4():
         assert not np.array_equal(kept[k], rk4[k]), k
 
 
+SNAP_WIND = {"wind.speed_m_s": 8.0, "wind.vertical_m_s": -6.0, "wind.start_s": 10.0, "wind.ramp_s": 2.0}
+SNAP_BAND_KN = (49.49, 56.6)  # benchmarks/SNAP_SCATTER.md: RK4's largest snap load over 32 ulp-nudged runs
+
+
 @pytest.mark.slow
-def test_snap_case_is_flagged_or_inside_the_round_off_band():
+def test_snap_case_is_flagged_and_rerun_never_reported_smaller():
     """benchmarks/SNAP_SCATTER.md's case (8 m/s, 6 m/s downdraft over 2 s from 10 s, 300 s, n = 20) at
-    dt = 0.05 s: the largest snap load lies in RK4's round-off band [49.49, 56.6] kN, or the run says
-    INACCURATE (and the sweep's re-run then reports RK4's): never a smaller number called converged."""
-    p = replace_paths(
-        bj.full_system(20), {"wind.speed_m_s": 8.0, "wind.vertical_m_s": -6.0, "wind.start_s": 10.0, "wind.ramp_s": 2.0}
-    )
-    out = sm.run(p, sm.SimConfig(dt_s=0.05, duration_s=300.0, output_dt_s=0.5, method="trbdf2"))
+    dt = 0.05 s: the implicit run either puts the largest snap load in RK4's round-off band or is not OK
+    (INACCURATE, or non-finite where one Newton step per stage cannot follow the slack kinks); the
+    sweep then re-runs it with RK4 and reports a snap load inside the band, never a smaller one."""
+    p = replace_paths(bj.full_system(20), SNAP_WIND)
+    cfg = sm.SimConfig(dt_s=0.05, duration_s=300.0, output_dt_s=0.5, method="trbdf2")
+    out = sm.run(p, cfg)
     snap_kn = float(out["summary_max_snap_tension_n"]) * 1e-3
-    assert np.all(np.isfinite(out["main_tension_n"]))  # slack kinks do not break Newton
-    assert float(out["summary_any_slack"]) and snap_kn > 0
-    assert int(out["status"]) == sm.Status.INACCURATE or 49.49 <= snap_kn <= 56.6, snap_kn
+    lo, hi = SNAP_BAND_KN
+    assert int(out["status"]) != sm.Status.OK or lo <= snap_kn <= hi, snap_kn
+    table = {
+        "system": {"preset": "full", "segments": 20},
+        "integration": {"dt_s": 0.05, "duration_s": 300.0, "output_dt_s": 0.5, "method": "trbdf2"},
+        "wind": {"speed_m_s": [8.0], "vertical_m_s": -6.0, "start_s": 10.0, "ramp_s": 2.0},
+    }
+    got = sweep.compute(config.parse(table, "snap.toml").sweep)
+    assert got["m_status"][0] == sm.Status.OK and got["m_rerun"][0] == 1.0
+    assert lo <= got["m_max_snap_tension_n"][0] * 1e-3 <= hi
+    assert got["m_max_error_estimate"][0] > cfg.tolerance  # kept: why it was re-run
+
+
+def test_newton_across_a_re_tautening_stays_finite():
+    """The 60 s start of the snap case at dt = 0.05 s: the Newton matrix keeps a slack segment's axial
+    stiffness (Options.compression), so the step across each re-tautening stays finite and the run is
+    flagged INACCURATE; with the true slack Jacobian one Newton step overshoots to NaN within 3 s."""
+    p = replace_paths(bj.full_system(20), SNAP_WIND)
+    out = sm.run(p, sm.SimConfig(dt_s=0.05, duration_s=60.0, output_dt_s=0.5, method="trbdf2"))
+    assert float(out["summary_slack_episodes"]) >= 2  # it went slack and taut again
+    assert np.isinf(float(out["summary_first_nonfinite_s"])) and np.all(np.isfinite(out["main_tension_n"]))
+    assert int(out["status"]) == sm.Status.INACCURATE

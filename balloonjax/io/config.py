@@ -560,7 +560,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     it = data.get("integration", {})
     method = _choice(src, "integration.method", it.get("method", SimConfig.method), S.METHODS)
     dt = _number(src, "integration.dt_s", it.get("dt_s", DEFAULT_DT_S[system]), minimum=0, strict=True)
-    problem = S.step_limit_problem(p.cable, dt) if method == "rk4" else None  # the implicit step has none (§18)
+    problem = S.step_limit_problem(p.cable, dt) if method == "rk4" else None  # the implicit step has none (§19)
     if problem:
         src.fail("integration.dt_s", dt, _toml_keys(problem))
     duration = _number(src, "integration.duration_s", it.get("duration_s", 300.0), minimum=0, strict=True)

@@ -258,14 +258,14 @@ def _wall_time(ds: xr.Dataset, write_s: float | None) -> str:
 
 def _method_text(sim, ds: xr.Dataset) -> str:
     """The integrator and step; for the implicit step its tolerance and how many scenarios it handed
-    to RK4 (docs/model.md §18)."""
+    to RK4 (docs/model.md §19)."""
     if sim.method == "rk4":
         return f"RK4, dt = {sim.dt_s:g} s"
     reruns = int(ds["rerun"].sum()) if "rerun" in ds else 0
     worst = float(ds["max_error_estimate"].max()) if "max_error_estimate" in ds else float("nan")
     return (
         f"TR-BDF2, dt = {sim.dt_s:g} s, tolerance {sim.tolerance:g} (largest error estimate {worst:.2g}); "
-        f"{reruns} scenario(s) over it re-run with RK4"
+        f"{reruns} scenario(s) over it or not finite re-run with RK4"
     )
 
 

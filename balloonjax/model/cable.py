@@ -84,13 +84,16 @@ def segment_geometry(px_m, py_m, vx_m_s, vy_m_s, l_u_m) -> tuple:
     return length, ex, ey, strain, strain_rate
 
 
-def segment_tension(c: CableParams, strain, strain_rate, smooth: bool = False):
+def segment_tension(c: CableParams, strain, strain_rate, smooth: bool = False, compression: bool = False):
     """eq 22: T = max(EA eps + eta eps_dot, 0) when eps > 0, else exactly 0 (slack) [N].
 
-    ``smooth``: softplus/sigmoid blend for gradients through slack (docs/model.md §8).
+    ``smooth``: softplus/sigmoid blend for gradients through slack (docs/model.md §8). ``compression``:
+    the linear law EA eps + eta eps_dot at every strain (Options.compression, the Newton matrix's, §19).
     """
     ea = c.ea_n
     raw = ea * strain + damping_n_s(c) * strain_rate
+    if compression:
+        return raw
     if smooth:
         scale = 1e-3 * ea * 1e-3  # delta_T = 1e-3 EA eps_ref, eps_ref = 1e-3
         return scale * jax.nn.softplus(raw / scale) * jax.nn.sigmoid(strain / 1e-6)

@@ -143,6 +143,11 @@ def _balloon_accelerations(m: Model, y: State, t, f_cable, knot_body, rot: ballo
     return acc, (wx, wy)
 
 
+def _tension_law(p: Params, strain, strain_rate):
+    """eq 22 with the model's switches (Options.smooth_tension, compression) [N]."""
+    return cable.segment_tension(p.cable, strain, strain_rate, p.options.smooth_tension, p.options.compression)
+
+
 def _cable_loads(p: Params, t, pos, vel, gusts=None):
     """Tension [N], pull T e and aero force (x, y) per segment [N] for nodes pos, vel ((x, y), one row
     each: winch, free nodes, knot, ghost nodes); gusts: the turbulence at t (a :class:`turbulence.Column`:
@@ -150,7 +155,7 @@ def _cable_loads(p: Params, t, pos, vel, gusts=None):
     c = p.cable
     length, ex, ey, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(c))
     ex, ey = kernels.materialize(ex, ey)  # the square root is a kernel of its own already (XLA keeps it apart)
-    tension = kernels.materialize(cable.segment_tension(c, strain, strain_rate, p.options.smooth_tension))
+    tension = kernels.materialize(_tension_law(p, strain, strain_rate))
     mid_y = 0.5 * (pos[1][1:] + pos[1][:-1])
     rows = None if gusts is None else (turbulence.at_points(gusts, mid_y.shape[0]), None)
     wx, wy = wind.components(p.wind, t, mid_y, gusts=rows)
@@ -180,7 +185,7 @@ def segment_tensions_n(y: State, m: Model) -> Array:
     p = m.params
     _, pos, vel = _node_rows(p, y, balloon.rotation(y.pitch_rad))
     _, _, _, strain, strain_rate = cable.segment_geometry(*pos, *vel, cable.unstretched_segment_m(p.cable))
-    return cable.segment_tension(p.cable, strain, strain_rate, p.options.smooth_tension)[: p.cable.n_segments]
+    return _tension_law(p, strain, strain_rate)[: p.cable.n_segments]
 
 
 def rhs_with_aux(t, y: State, m: Model) -> tuple[State, Diagnostics]:

@@ -320,6 +320,7 @@ class WindParams:
         "added_mass_gyroscopic",
         "froude_krylov",
         "smooth_tension",
+        "compression",
     )
 )
 class Options:
@@ -331,6 +332,9 @@ class Options:
     terms (m_ay omega v_r, -m_ax omega u_r); off = the energy-consistent form without them (docs/model.md §17).
     froude_krylov: add rho_A V_b dW/dt (off, paper omits it).
     smooth_tension: softplus tension law for gradients near slack (docs/model.md §8).
+    compression: segments carry compression, T = EA eps + eta eps_dot at every strain (a rod, not a
+    tether); off for every physical run. The implicit step's Newton matrix is built with it (§19): a
+    slack segment keeps its axial stiffness there, so Newton across a re-tautening does not overshoot.
     """
 
     switch_width_rad: ArrayLike = math.radians(1.0)
@@ -340,6 +344,7 @@ class Options:
     added_mass_gyroscopic: bool = True
     froude_krylov: bool = False
     smooth_tension: bool = False
+    compression: bool = False
 
     def __post_init__(self):
         _check("Options", "switch_width_rad", self.switch_width_rad, _positive, "> 0")

@@ -11,7 +11,7 @@ The matrix (m node blocks of size b, then one end block of size e, coupled to th
 :func:`factor` eliminates downwards (D'_0 = D_0, D'_i = D_i - L_i D'_{i-1}^-1 U_{i-1}, then the end block's
 Schur complement E - H D'_{m-1}^-1 V) and keeps the inverses, so every :func:`solve` with that factor is
 two O(m) sweeps of small matrix-vector products. No pivoting across blocks: the systems solved here,
-I - h gamma J of a damped chain, are block diagonally dominant for the steps used (docs/model.md §18),
+I - h gamma J of a damped chain, are block diagonally dominant for the steps used (docs/model.md §19),
 and tests/test_blocktri.py checks the solve against a dense LAPACK one.
 """
 

@@ -1,5 +1,5 @@
 """Fixed-step integrators driven by ``lax.scan``: classic RK4 (paper eq 32) and the implicit TR-BDF2
-(docs/model.md §18); generic, they import no physics.
+(docs/model.md §19); generic, they import no physics.
 
 Time is t0 + k dt (k an integer step index), never accumulated. Output is decimated: the
 observable ``aux`` that ``f`` returns is recorded every ``save_every`` steps, and a running

@@ -1,4 +1,4 @@
-"""The Newton matrix I - h gamma J of the coupled RHS by blocks (docs/model.md §18), for the implicit step.
+"""The Newton matrix I - h gamma J of the coupled RHS by blocks (docs/model.md §19), for the implicit step.
 
 The cable couples each free node only to its neighbours and the balloon only to the last free node
 (eqs 28-29), so the Jacobian is block-tridiagonal over the nodes, 4 x 4 blocks of (x, y, v_x, v_y),
@@ -9,6 +9,8 @@ per colour and node component (12), one per balloon component (6), and factored 
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -77,7 +79,7 @@ def jacobian_blocks(t, y: dynamics.State, model: dynamics.Model) -> blocktri.Blo
 
 @pytree
 class NewtonFactor:
-    """I - h J by blocks with the node positions eliminated (docs/model.md §18): a node's position rows
+    """I - h J by blocks with the node positions eliminated (docs/model.md §19): a node's position rows
     are dx/dt = v, so dx = r_x + h dv and the velocities solve (I - h A_v - h^2 A_x) dv = r_v + h A_x r_x,
     2 x 2 blocks, bordered by the body's 6 x 6. A_x, A_v: d(node acceleration)/d(node position, velocity)."""
 
@@ -90,8 +92,12 @@ class NewtonFactor:
 
 
 def newton_factor(t, y: dynamics.State, model: dynamics.Model, h):
-    """The factor of I - h J(t, y) (a :class:`NewtonFactor`; the 6 x 6 inverse when n = 1)."""
-    j = jacobian_blocks(t, y, model)
+    """The factor of I - h J(t, y) (a :class:`NewtonFactor`; the 6 x 6 inverse when n = 1), J that of
+    the cable with Options.compression: a slack segment keeps its axial stiffness in the matrix (the
+    true J has none there, and one Newton step from it across a re-tautening overshoots to NaN)."""
+    p = model.params
+    stiff = model.replace(params=p.replace(options=dataclasses.replace(p.options, compression=True)))
+    j = jacobian_blocks(t, y, stiff)
     if not isinstance(j, blocktri.Blocks):
         return jnp.linalg.inv(jnp.eye(BODY) - h * j)
     p, v = slice(0, 2), slice(2, 4)  # position and velocity components of a node block

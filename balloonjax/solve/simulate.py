@@ -23,7 +23,7 @@ from balloonjax.model.params import CableParams, Params, WindParams, net_lift_n,
 from balloonjax.model.tree import Array, data_fields, pytree
 from balloonjax.solve import equilibrium, integrate, newton
 
-METHODS = ("rk4", "trbdf2")  # the integrators a run may use (docs/model.md §18)
+METHODS = ("rk4", "trbdf2")  # the integrators a run may use (docs/model.md §19)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,7 +33,7 @@ class SimConfig:
     dt_s: step [s]; duration_s: simulated time [s]; output_dt_s: history stride [s], a whole
     number of steps; unroll: ``lax.scan`` unroll of RK4's inner loop; snap_window_s [s] and
     snap_factor: what the summary calls a snap (docs/model.md §16). method: "rk4" (explicit, paper
-    eq 32) or "trbdf2" (implicit, L-stable, §18) with its ``tolerance`` (a step's estimated tension
+    eq 32) or "trbdf2" (implicit, L-stable, §19) with its ``tolerance`` (a step's estimated tension
     error, fraction of the net lift, above which the run is flagged INACCURATE), ``newton_iterations``
     per stage and ``jacobian_every`` (steps between Newton matrix refreshes).
     """
@@ -45,7 +45,7 @@ class SimConfig:
     snap_window_s: float = 2.0  # a snap load is the largest tension this long after a slack tether goes taut
     snap_factor: float = 1.5  # ... and a snap event one above this multiple of the net lift (§16)
     method: str = "rk4"
-    tolerance: float = 2e-4  # ASSUMPTION (§18): per-step tension error estimate / net lift
+    tolerance: float = 2e-4  # ASSUMPTION (§19): per-step tension error estimate / net lift
     newton_iterations: int = 1
     jacobian_every: int = 20
 
@@ -110,7 +110,7 @@ class Summary:
     slack_episodes: Array  # taut -> slack transitions
     snap_events: Array  # re-tautenings followed within snap_window_s by a tension > snap_factor x net lift
     max_snap_tension_n: Array  # largest segment tension within snap_window_s of a re-tautening (0: none happened)
-    max_error_estimate: Array  # implicit step: largest per-step tension error estimate / net lift (RK4: 0, §18)
+    max_error_estimate: Array  # implicit step: largest per-step tension error estimate / net lift (RK4: 0, §19)
     inaccurate: Array  # ... above SimConfig.tolerance
     # carried between steps, not results
     last_t_s: Array
@@ -129,7 +129,7 @@ class Status(enum.IntEnum):
     OK = 0  # finite and bounded to the end
     NAN = 1  # the state became non-finite (first_nonfinite_s)
     DIVERGED = 2  # runaway tension or position (first_runaway_s)
-    INACCURATE = 3  # the implicit step's error estimate exceeded its tolerance (max_error_estimate, §18)
+    INACCURATE = 3  # the implicit step's error estimate exceeded its tolerance (max_error_estimate, §19)
 
     @property
     def label(self) -> str:
@@ -316,13 +316,13 @@ def step_limit_problem(c, dt_s: float) -> str | None:
     return text
 
 
-MIN_STEPS_PER_PIECE = {"rk4": 2, "trbdf2": 1}  # steps per piece of a tabulated wind's cubic (§15, §18)
+MIN_STEPS_PER_PIECE = {"rk4": 2, "trbdf2": 1}  # steps per piece of a tabulated wind's cubic (§15, §19)
 
 
 def check_step(p: Params, cfg: SimConfig | float) -> None:
     """Pre-flight: refuse a dt (a SimConfig's or a number [s], RK4's) beyond RK4's stability limit for
     the cable's axial modes, or one that does not divide the turbulence grid (§15); the implicit
-    step has no stability limit (§18)."""
+    step has no stability limit (§19)."""
     dt = cfg.dt_s if isinstance(cfg, SimConfig) else float(cfg)
     method = cfg.method if isinstance(cfg, SimConfig) else "rk4"
     problem = turbulence.step_problem(p.wind, dt, MIN_STEPS_PER_PIECE[method])
@@ -395,11 +395,11 @@ def simulate(
     return y, s.replace(max_error_estimate=err, inaccurate=s.inaccurate | (err > cfg.tolerance)), frames
 
 
-FALLBACK_STEP_FRACTION = 1.0 / 3.0  # the RK4 re-run's step: about this share of the axial limit (§12, §18)
+FALLBACK_STEP_FRACTION = 1.0 / 3.0  # the RK4 re-run's step: about this share of the axial limit (§12, §19)
 
 
 def fallback_config(p: Params, cfg: SimConfig) -> SimConfig:
-    """The RK4 run that replaces an implicit run flagged INACCURATE (§18): the same frames at a step of
+    """The RK4 run that replaces an implicit run flagged INACCURATE (§19): the same frames at a step of
     dt_s / j, j >= 2 the smallest at or below FALLBACK_STEP_FRACTION of the axial limit (a whole
     fraction of the implicit step keeps the frames and the turbulence grid whole multiples of it).
     ``p``'s cable must be concrete (the host picks the step)."""

@@ -117,7 +117,7 @@ class Series:
         return (self.value.shape[0] - 1) * self.dt_s
 
     def problem(self, dt_s: float, min_steps: int = 2) -> str | None:
-        """Why steps of dt_s (at least ``min_steps`` per sample: 2 for RK4, 1 implicit, §18) cannot follow
+        """Why steps of dt_s (at least ``min_steps`` per sample: 2 for RK4, 1 implicit, §19) cannot follow
         this record's wind (its sample spacing), or None."""
         return turbulence.grid_step_problem(self.dt_s, dt_s, min_steps)
 

@@ -135,8 +135,8 @@ METRICS = {
     "snap_events": "re-tautenings followed by a tension above snap_factor x net lift within snap_window_s",
     "max_snap_tension_n": "largest segment tension within snap_window_s of a re-tautening (0: none)",
     "ground_contact": "1 if any cable node, the knot or the hull reached y <= 0",
-    "max_error_estimate": "implicit step: largest per-step tension error estimate / net lift (rk4: 0, §18)",
-    "rerun": "1 if the implicit run exceeded integration.tolerance and this scenario was re-run with RK4",
+    "max_error_estimate": "implicit step: largest per-step tension error estimate / net lift (rk4: 0, §19)",
+    "rerun": "1 if the implicit run was not ok (over the tolerance, non-finite or runaway) and was re-run with RK4",
     "status": sm.Status.describe(),
     "first_bad_time_s": "first time of non-finite or runaway state (inf if none)",
 }
@@ -304,7 +304,7 @@ def chunk_size(spec: SweepSpec, n_devices: int = 1) -> int:
     return max(1, min(spec.n_scenarios, fit, max(quick, efficient), MAX_AUTO_CHUNK))
 
 
-RERUN_BLOCK = 8  # scenarios per compiled RK4 re-run call: a few per chunk are expected (§18)
+RERUN_BLOCK = 8  # scenarios per compiled RK4 re-run call: a few per chunk are expected (§19)
 
 
 class SweepInterrupted(Exception):
@@ -358,9 +358,11 @@ class ChunkRunner:
 
     def _rerun_inaccurate(self, block: np.ndarray, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Re-run with RK4 (:func:`~balloonjax.solve.simulate.fallback_config` at the smallest axial
-        limit among them) the scenarios whose implicit run was flagged INACCURATE; their
-        ``max_error_estimate`` stays the implicit run's (why they were re-run), ``rerun`` is 1."""
-        bad = np.flatnonzero(out["m_status"] == sm.Status.INACCURATE)
+        limit among them) the scenarios whose implicit run was not OK: flagged INACCURATE, or gone
+        non-finite or runaway (a slack episode the one Newton step per stage could not follow, §19).
+        Their ``max_error_estimate`` stays the implicit run's (why they were re-run; inf where it was
+        not finite), ``rerun`` is 1, and the rest is RK4's, its status included."""
+        bad = np.flatnonzero(out["m_status"] != sm.Status.OK)
         if bad.size == 0:
             return out
         out = {k: np.array(v) for k, v in out.items()}  # the device's buffers are read-only
@@ -372,6 +374,7 @@ class ChunkRunner:
             runner = ChunkRunner(dataclasses.replace(self.spec, sim=sim), size, self.devices, self.programs)
             self._reruns[sim] = runner
         estimate = out["m_max_error_estimate"][bad]
+        estimate = np.where(np.isfinite(estimate), estimate, np.inf)
         for lo in range(0, bad.size, runner.size):
             rows = bad[lo : lo + runner.size]
             again = runner(block[rows])
