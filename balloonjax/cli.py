@@ -113,7 +113,7 @@ def _parser() -> argparse.ArgumentParser:
         "--params",
         type=Path,
         default=None,
-        help="take the system (preset, segments, overrides) and dt from this sweep file's [system] and "
+        help="take the system (preset, segments, overrides) , dt and method from this sweep file's [system] and "
         "[integration], e.g. a calibration's fitted.toml (instead of --system / --segments)",
     )
     s.add_argument("--wind", type=_finite("--wind", 0.0), default=10.0, help="horizontal wind amplitude [m/s]")
@@ -200,7 +200,7 @@ def _cmd_simulate(args) -> int:
     from balloonjax.solve import simulate as sm
 
     out = files.ensure_dir(args.out)
-    system, params, dt = args.system, None, args.dt
+    system, params, dt, method = args.system, None, args.dt, "rk4"
     if args.params is not None:
         from balloonjax import api
 
@@ -209,6 +209,7 @@ def _cmd_simulate(args) -> int:
         cfg = api.load(args.params)
         system, params = cfg.sweep.system, cfg.sweep.params
         dt = dt if dt is not None else cfg.sweep.sim.dt_s
+        method = cfg.sweep.sim.method  # the file's integrator (docs/model.md §19)
     bar = _TimeBar(not args.no_progress, args.duration)
     hist = sm.scenario(
         system,
@@ -221,6 +222,7 @@ def _cmd_simulate(args) -> int:
         dt_s=dt,
         output_dt_s=args.output_dt,
         params=params,
+        method=method,
         on_compiled=bar.compiled,
         on_progress=bar.advance,
     )

@@ -2,12 +2,13 @@
 
     python benchmarks/implicit.py [--out benchmarks/IMPLICIT.md] [--segments 10 20 40 80] [--no-diffrax]
 
-A batch of 8 scenarios of the full system (Table 4): 10 s linear ramps starting at 5 s to 5, 7, ..., 19 m/s
-with a -2 m/s downdraft, 60 s, vmapped in one compiled call per row, at n = 10, 20, 40, 80. Reference: RK4
-at a third of its axial limit. Rows: RK4 at 0.9 x its limit (the fastest it can go), TR-BDF2 (one Newton
-iteration, the matrix every 20 steps) at dt = 0.025-0.2 s, and at n = 20 diffrax's Kvaerno5 (adaptive,
-PID controller, vmapped) on the same RHS as a peer. Error: the largest over the batch of |peak main-node
-tension - reference| / reference, and the same for the last frame's (steady) tension.
+A batch of 8 scenarios of the full system (Table 4): 10 s linear ramps from 5 s to 5, 7, ..., 19 m/s with
+a 2 m/s updraft (the tension rises to its peak), 60 s, vmapped in one compiled call per row, at n = 10,
+20, 40, 80. Reference: RK4 at a third of its axial limit. Rows: RK4 at 0.9 x its limit (the fastest it
+can go), TR-BDF2 (one Newton iteration, the matrix every 20 steps) at dt = 0.025-0.25 s, and at n = 20
+diffrax's Kvaerno5 (adaptive, PID controller, vmapped) on the same RHS as a peer. Error: the largest
+over the batch of |peak main-node tension - reference| / reference, and the same for the last frame's
+(steady) tension. Wall time: the best of 3 runs of the compiled batch.
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ from balloonjax.solve import simulate as sm
 
 SPEEDS = np.arange(5.0, 20.0, 2.0)  # 8 scenarios
 DURATION_S, OUTPUT_DT_S = 60.0, 0.5
-WIND = {"wind.start_s": 5.0, "wind.ramp_s": 10.0, "wind.vertical_m_s": -2.0}
-IMPLICIT_DT_S = (0.025, 0.05, 0.1, 0.2)
+WIND = {"wind.start_s": 5.0, "wind.ramp_s": 10.0, "wind.vertical_m_s": 2.0}
+IMPLICIT_DT_S = (0.025, 0.05, 0.1, 0.25)
+REPEATS = 3
 
 
 def _params(n: int):
@@ -58,10 +60,13 @@ def _timed(build, speeds):
     compile_s = time.perf_counter() - t0
     mem = compiled.memory_analysis()
     temp = getattr(mem, "temp_size_in_bytes", 0) if mem is not None else 0
-    jax.block_until_ready(compiled(speeds))  # warm
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(compiled(speeds))
-    return [np.asarray(o) for o in out], compile_s, time.perf_counter() - t0, temp
+    out = jax.block_until_ready(compiled(speeds))  # warm
+    best = np.inf
+    for _ in range(REPEATS):  # the best of a few: the machine is shared
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(speeds))
+        best = min(best, time.perf_counter() - t0)
+    return [np.asarray(o) for o in out], compile_s, best, temp
 
 
 def _diffrax_program(p, rtol: float):
@@ -132,6 +137,8 @@ def main() -> int:
         peak = np.max(np.abs(out[0] - ref[0]) / ref[0])
         steady = np.max(np.abs(out[1] - ref[1]) / ref[1])
         speed_up = fastest_rk4.get(n, np.nan) / per
+        if not np.all(np.isfinite(out[2])):  # the estimate: NaN once a state went non-finite
+            name += " (non-finite: a sweep re-runs it with RK4)"
         lines.append(
             f"| {n} | {name} | {dt * 1e3:.4g} | {compile_s:.1f} | {per * 1e3:.1f} | {speed_up:.2f} | {peak:.2e} "
             f"| {steady:.2e} | {np.max(out[2]):.3g} | {temp / 2**20:.1f} |"

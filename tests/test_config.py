@@ -92,7 +92,7 @@ CASES = [
     (("integration", "duration_s"), float("inf"), ["integration.duration_s", "finite"]),
     (("integration", "output_dt_s"), 1e-4, ["integration.output_dt_s", ">= dt_s"]),
     (("integration", "unroll"), 0, ["integration.unroll", ">= 1"]),
-    (("integration", "method"), "rk45", ["integration.method", "unknown key"]),
+    (("integration", "method"), "rk45", ["integration.method", "must be one of rk4, trbdf2", "did you mean 'rk4'"]),
     (("wind", "speed_m_s"), [], ["wind.speed_m_s", "empty axis"]),
     (("wind", "speed_m_s"), DELETE, ["wind.speed_m_s", "missing"]),
     (("wind", "speed_m_s"), [-2.0], ["wind.speed_m_s[0]", ">= 0"]),

@@ -4,6 +4,8 @@ stability function and order on ODEs with known solutions, and the coupled model
 
 import dataclasses
 import math
+import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -275,6 +277,8 @@ def test_bad_integration_settings_are_refused_by_name():
     for name in ("newton_iterations", "jacobian_every"):
         with pytest.raises(SimulationError, match=f"{name} = 0: must be an integer >= 1"):
             sm.SimConfig(**{name: 0})
+    with pytest.raises(SimulationError, match="method = 'bdf': must be one of rk4, trbdf2"):
+        sm.scenario("full", n_segments=4, duration_s=20.0, method="bdf")
     base = {"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": [5.0]}}
     for key, value, says in (
         ("method", "bdf", r"integration.method.*'bdf'.*rk4, trbdf2"),
@@ -364,3 +368,16 @@ def test_newton_across_a_re_tautening_stays_finite():
     assert float(out["summary_slack_episodes"]) >= 2  # it went slack and taut again
     assert np.isinf(float(out["summary_first_nonfinite_s"])) and np.all(np.isfinite(out["main_tension_n"]))
     assert int(out["status"]) == sm.Status.INACCURATE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["ramps", "1-cosine gusts"])
+def test_gates_hold_at_the_recommended_step(case):
+    """docs/validation.md's gates at dt = 0.05 s, n = 20 (benchmarks/implicit_gates.py's cases: ramps of 1,
+    10 and 40 s to 5-20 m/s with 5 m/s up- and downdrafts; +-6 m/s 1-cosine gusts), re-runs off."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import implicit_gates as gates
+
+    d = gates.deviations(case, 0.05)
+    for key, (label, bound, _) in gates.GATES.items():
+        assert d[key] <= bound, (label, d[key], bound)

@@ -23,9 +23,9 @@ def windy():
 def test_run_returns_float64_histories_on_the_output_grid(windy):
     out = sm.run(windy, CFG)
     np.testing.assert_array_equal(out["time_s"], np.arange(13) * 0.5)
-    flags = ("status", "summary_any_slack", "summary_any_p1", "summary_any_p2")
     for k, v in out.items():
-        assert v.dtype == (np.bool_ if k.startswith("summary_any") else np.float64) or k in flags[:1], k
+        flag = k.startswith("summary_any") or k == "summary_inaccurate"
+        assert v.dtype == (np.bool_ if flag else np.float64) or k == "status", k
     assert int(out["status"]) == sm.Status.OK
     # the running summary sees every step, the history every 50th: the peak is at least the sampled max
     assert out["summary_max_main_tension_n"] >= out["main_tension_n"].max()
@@ -68,7 +68,7 @@ def test_status_code_precedence():
     assert int(sm.status_code(_summary(inf, inf))) == sm.Status.OK
     assert int(sm.status_code(_summary(inf, 3.0))) == sm.Status.DIVERGED
     assert int(sm.status_code(_summary(5.0, 3.0))) == sm.Status.NAN  # non-finite wins
-    assert sm.Status.describe() == "0 ok, 1 nan, 2 diverged"
+    assert sm.Status.describe() == "0 ok, 1 nan, 2 diverged, 3 inaccurate"
 
 
 def test_runaway_scenario_is_flagged_with_its_time(windy):

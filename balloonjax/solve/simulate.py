@@ -527,12 +527,14 @@ def scenario(
     dt_s: float | None = None,
     output_dt_s: float = 0.1,
     params: Params | None = None,
+    method: str = "rk4",
     on_compiled: Callable[[float], None] | None = None,
     on_progress: Callable[[float], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """One wind scenario on a preset, from its windless equilibrium: the Python twin of
     ``balloonjax simulate``. Returns the time-history arrays of :func:`run` (and passes it the
-    progress callbacks)."""
+    progress callbacks). ``method``: a :data:`METHODS` integrator with its default settings (§19);
+    an implicit run is not re-run: its status says INACCURATE where the estimate is over the tolerance."""
     base = params if params is not None else preset(system, n_segments)
     args = {"wind_m_s": wind_m_s, "vertical_m_s": vertical_m_s, "start_s": start_s, "ramp_s": ramp_s}
     for name, v in args.items():
@@ -544,10 +546,12 @@ def scenario(
         )
     )
     dt = dt_s if dt_s is not None else DEFAULT_DT_S.get(system, 2.5e-3)
-    check_step(p, dt)  # the step's own limit first: it is what a too-large step violates
+    if method not in METHODS:
+        raise SimulationError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+    check_step(p, dt if method == "rk4" else SimConfig(dt_s=dt, duration_s=dt, output_dt_s=dt, method=method))
     if not start_s < duration_s:
         raise SimulationError(
             f"start_s = {start_s:g}: the wind must start before the end of the run, duration_s = {duration_s:g}"
         )
-    cfg = SimConfig(dt_s=dt, duration_s=duration_s, output_dt_s=output_dt_s)
+    cfg = SimConfig(dt_s=dt, duration_s=duration_s, output_dt_s=output_dt_s, method=method)
     return run(p, cfg, on_compiled=on_compiled, on_progress=on_progress)

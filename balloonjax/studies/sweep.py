@@ -260,7 +260,7 @@ def bytes_per_scenario(spec: SweepSpec) -> int:
 NOMINAL_US_PER_SCENARIO_STEP = (
     0.11  # per cable segment and core: the benchmark grid, n = 10, monitor on (RESULTS.md, Xeon 2.6 GHz)
 )
-IMPLICIT_STEP_COST = 3.4  # a TR-BDF2 step (jacobian_every = 20) against an RK4 step (benchmarks/IMPLICIT.md)
+IMPLICIT_STEP_COST = 3.4  # a TR-BDF2 step (jacobian_every = 20) against an RK4 step, n = 20-80 (benchmarks/IMPLICIT.md)
 TURBULENCE_COST_FACTOR = 1.35  # a turbulent scenario-step against a clean ramp's (benchmarks/TURBULENCE_COST.md)
 MAX_AUTO_CHUNK = 512  # for progress and checkpoints: past EFFICIENT_PER_DEVICE per device the cost per scenario is flat
 

@@ -1,0 +1,101 @@
+"""The implicit step's gates (docs/validation.md): TR-BDF2 against RK4 on the same cases, by metric.
+
+    python benchmarks/implicit_gates.py [--out benchmarks/IMPLICIT_GATES.md]
+
+The full system (Table 4) at n = 20, 150 s: ramps of 1, 10 and 40 s from 10 s to 5, 10, 15 and 20 m/s with
+5 m/s downdrafts, none and updrafts (36 scenarios), and 1-cosine vertical gusts of -6 and +6 m/s (10.5 s, at
+60 s) in a settled 5 m/s wind. Reference: RK4 at dt 2.5 ms; TR-BDF2 at dt 0.05 and 0.1 s with the default
+Newton settings and tolerance, each a sweep: what it reports, its RK4 re-runs of the scenarios it flagged
+included (how many: the re-run column). Each cell is the largest deviation over the scenarios; a gate
+holds when it is within its bound. The last column: the same peak-tension deviation over the flagged
+scenarios' own implicit numbers (re-runs off): what the re-runs replaced.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import study_report  # benchmarks/ is on the path of a script run from it
+
+from balloonjax.io import config
+from balloonjax.solve import devices
+from balloonjax.studies import sweep
+
+DURATION_S, OUTPUT_DT_S, SEGMENTS, REFERENCE_DT_S = 150.0, 0.5, 20, 2.5e-3
+IMPLICIT_DT_S = (0.05, 0.1)
+CASES = {
+    "ramps": {
+        "wind": {"speed_m_s": [5.0, 10.0, 15.0, 20.0], "ramp_s": [1.0, 10.0, 40.0], "vertical_m_s": [-5.0, 0.0, 5.0]}
+    },
+    "1-cosine gusts": {
+        "wind": {"kind": "1-cosine", "speed_m_s": 5.0, "ramp_s": 10.0, "gust": {"start_s": 60.0, "duration_s": 10.5}},
+        "axes": {"wind.gust_vertical_m_s": [-6.0, 6.0]},
+    },
+}
+# metric: (label, bound, relative?) -- docs/validation.md's gates
+GATES = {
+    "peak_main_tension_n": ("peak main tension", 5e-3, True),
+    "steady_main_tension_n": ("steady main tension", 5e-4, True),
+    "peak_abs_offset_m": ("peak offset", 5e-3, True),
+    "min_knot_height_m": ("lowest knot height [m]", 0.5, False),
+    "max_pitch_excursion_deg": ("pitch excursion", 2e-2, True),
+}
+
+
+def spec(case: str, method: str, dt_s: float):
+    table = {
+        "system": {"preset": "full", "segments": SEGMENTS},
+        "integration": {"dt_s": dt_s, "duration_s": DURATION_S, "output_dt_s": OUTPUT_DT_S, "method": method},
+        **{k: v for k, v in CASES[case].items()},
+    }
+    table["wind"] = {"start_s": 10.0, **table["wind"]}
+    return config.parse(table, f"{case}.toml").sweep
+
+
+def deviations(case: str, dt_s: float) -> dict[str, float]:
+    """Largest deviation of each GATES metric of the TR-BDF2 sweep at dt_s (its RK4 re-runs included)
+    from RK4 on ``case`` (relative where the gate is); ``rerun``: how many it re-ran; ``flagged_peak``:
+    the peak-tension deviation of those scenarios' implicit runs (0 when none)."""
+    implicit = spec(case, "trbdf2", dt_s)
+    got, ref = sweep.compute(implicit), sweep.compute(spec(case, "rk4", REFERENCE_DT_S))
+    out = {}
+    for key, (_, _, relative) in GATES.items():
+        a, b = got[f"m_{key}"], ref[f"m_{key}"]
+        out[key] = float(np.max(np.abs(a - b) / (np.abs(b) if relative else 1.0)))
+    flagged = got["m_rerun"] == 1.0
+    out["rerun"] = int(flagged.sum())
+    out["flagged_peak"] = 0.0
+    if flagged.any():
+        loose = dataclasses.replace(implicit.sim, tolerance=1e9)  # only a non-finite run is re-run (inf here)
+        raw = sweep.compute(dataclasses.replace(implicit, sim=loose))
+        a = np.where(raw["m_rerun"] == 1.0, np.inf, raw["m_peak_main_tension_n"])[flagged]
+        b = ref["m_peak_main_tension_n"][flagged]
+        out["flagged_peak"] = float(np.max(np.abs(a - b) / b))
+    return out
+
+
+def main() -> int:
+    devices.use_cpu_cores()
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_name("IMPLICIT_GATES.md"))
+    args = ap.parse_args()
+    head = " | ".join(f"{label} (gate {bound:g})" for label, bound, _ in GATES.values())
+    lines = [
+        *study_report.preamble("Implicit TR-BDF2 against RK4: the gates", __file__, __doc__),
+        f"| case | dt [s] | {head} | re-run with RK4 | their implicit peak tension |",
+        "|---|---|" + "---|" * (len(GATES) + 2),
+    ]
+    for case in CASES:
+        for dt in IMPLICIT_DT_S:
+            d = deviations(case, dt)
+            cells = " | ".join(f"{d[k]:.2e}{'' if d[k] <= bound else ' (over)'}" for k, (_, bound, _) in GATES.items())
+            lines.append(f"| {case} | {dt:g} | {cells} | {d['rerun']} | {d['flagged_peak']:.2e} |")
+            print(lines[-1], flush=True)
+    return study_report.publish(args.out, lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
