@@ -30,6 +30,8 @@ RANK = {
     "model.dynamics": 4,
     "solve.integrate": 5,
     "solve.devices": 5,
+    "solve.blocktri": 5,
+    "solve.newton": 6,
     "solve.equilibrium": 6,
     "solve.simulate": 7,
     "studies.labels": 8,

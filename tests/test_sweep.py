@@ -105,7 +105,7 @@ def test_dataset_labels(cfg, flat):
     assert ds["peak_rate_deg_s"].attrs["units"] == "deg/s"
     assert ds["history_rate_rad_s"].attrs["units"] == "rad/s"
     assert ds["speed_m_s"].attrs == {"units": "m/s", "parameter_path": "wind.speed_m_s"}
-    assert ds["status"].attrs["flag_meanings"] == "ok nan diverged"
+    assert ds["status"].attrs["flag_meanings"] == "ok nan diverged inaccurate"
     assert ds.attrs["config_hash"] == cfg.config_hash() and ds.attrs["sweep_file"] == "test.toml"
     assert json.loads(ds.attrs["versions"])["jax"] == jax.__version__
 
