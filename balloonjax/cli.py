@@ -113,7 +113,7 @@ def _parser() -> argparse.ArgumentParser:
         "--params",
         type=Path,
         default=None,
-        help="take the system (preset, segments, overrides) , dt and method from this sweep file's [system] and "
+        help="take the system (preset, segments, overrides), dt and method from this sweep file's [system] and "
         "[integration], e.g. a calibration's fitted.toml (instead of --system / --segments)",
     )
     s.add_argument("--wind", type=_finite("--wind", 0.0), default=10.0, help="horizontal wind amplitude [m/s]")

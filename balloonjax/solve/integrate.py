@@ -130,6 +130,11 @@ class Newton:
     refresh_every: int = 20
 
 
+def _bdf2_residual(y, psi, k, hd):
+    """y - psi - h d k: how far y is from the BDF2 stage equation y = psi + h d f(y), k = f(y)."""
+    return jax.tree_util.tree_map(lambda yi, pi, ki: yi - pi - hd * ki, y, psi, k)
+
+
 def _tree_stack(*trees):
     return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *trees)
 
@@ -160,7 +165,7 @@ def trbdf2_step(f: Callable, t, y: Pytree, args: Pytree, dt, fac, newton: Newton
     z3, k3 = stage(t + dt, psi3, _combine(psi3, dt, [k2], [d]))
     zero = jax.tree_util.tree_map(jnp.zeros_like, y)
     raw = _combine(zero, dt, [k1, k2, k3], [b - bh for b, bh in zip(TRBDF2_B, TRBDF2_B_HAT, strict=True)])
-    resid_prev = jax.tree_util.tree_map(lambda yi, pi, ki: yi - pi - hd * ki, y, psi_prev, k1)
+    resid_prev = _bdf2_residual(y, psi_prev, k1, hd)
     errors = newton.error(t, y, _tree_stack(newton.solve(fac, raw), newton.solve(fac, resid_prev)), args)
     return z3, aux, jnp.max(errors), psi3
 
@@ -209,12 +214,12 @@ def trbdf2_scan(
     t0a = jnp.asarray(t0, jnp.float64)
     k0, aux0 = f(t0a, y0, args)
     acc0 = monitor(acc0, t0a, aux0)
-    psi0 = jax.tree_util.tree_map(lambda yi, ki: yi - hd * ki, y0, k0)  # no residual before the first step
+    psi0 = jax.tree_util.tree_map(lambda yi, ki: yi - hd * ki, y0, k0)  # residual 0 before the first step
     carry0 = (y0, acc0, fresh(t0a, y0), jnp.asarray(0.0), psi0)
     (y, acc, fac, err, psi), frames = jax.lax.scan(block, carry0, jnp.arange(n_saves) * save_every)
     t_end = t0a + n_saves * save_every * dt
     k_end, _ = f(t_end, y, args)
-    resid = jax.tree_util.tree_map(lambda yi, pi, ki: yi - pi - hd * ki, y, psi, k_end)
+    resid = _bdf2_residual(y, psi, k_end, hd)
     err = jnp.maximum(err, jnp.max(newton.error(t_end, y, _tree_stack(newton.solve(fac, resid)), args)))
     frames = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), aux0, frames)
     return y, acc, frames, err

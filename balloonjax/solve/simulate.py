@@ -546,8 +546,7 @@ def scenario(
         )
     )
     dt = dt_s if dt_s is not None else DEFAULT_DT_S.get(system, 2.5e-3)
-    if method not in METHODS:
-        raise SimulationError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+    # the step's own limit first (SimConfig refuses an unknown method): it is what a too-large step violates
     check_step(p, dt if method == "rk4" else SimConfig(dt_s=dt, duration_s=dt, output_dt_s=dt, method=method))
     if not start_s < duration_s:
         raise SimulationError(
