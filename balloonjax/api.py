@@ -9,18 +9,22 @@ stability`` and ``balloonjax calibrate`` run. Call
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pandas as pd
 import xarray as xr
 
-from balloonjax.io import cluster, config, results
+from balloonjax.errors import OutputError, UserError
+from balloonjax.io import cluster, config, html, page_studies, page_sweep, results
+from balloonjax.io.files import atomic_write_text
 from balloonjax.io.config import ConfigError, SweepConfig
 from balloonjax.io.site import load_site
 from balloonjax.io.store import ChunkStore, ZarrStore, stored_chunk_size
 from balloonjax.solve.devices import batch_devices
-from balloonjax.studies import calibration, mechanism, risk, sensitivity, site, stability, sweep
+from balloonjax.studies import calibration, mechanism, risk, seeds, sensitivity, site, stability, sweep
 from balloonjax.studies.site import SiteConfig
 
 
@@ -123,9 +127,12 @@ def chunk_size(cfg: SweepConfig, chunk: int | None = None, *, devices=None, clie
     return chunk
 
 
-def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path) -> xr.Dataset:
-    """The Dataset of a finished sweep in the Zarr store ``out_dir/results.zarr`` (histories lazy)."""
+def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path, *, mechanism: bool = True) -> xr.Dataset:
+    """The Dataset of a finished sweep in the Zarr store ``out_dir/results.zarr`` (histories lazy), with
+    each verdict's mechanism (computed again: the store holds the simulation) unless ``mechanism`` is false."""
     cfg = load(source)
+    if not mechanism:
+        cfg = dataclasses.replace(cfg, mechanism=dataclasses.replace(cfg.mechanism, enabled=False))
     size = stored_chunk_size(out_dir, cfg.sweep)
     if size is None:
         raise ConfigError(f"{out_dir}: holds no store of {cfg.source} (no matching chunks/manifest.json)")
@@ -235,3 +242,75 @@ def run_calibration(
     return calibration.fit(
         cfg.sweep.params, cfg.calibration, dt_s=sim.dt_s, output_dt_s=sim.output_dt_s, on_start=on_start
     )
+
+
+# what each study leaves in its directory for the page (the sweep's results.nc or its Zarr store)
+_PAGE_SOURCES = ("results.nc", "results.zarr", "modes.nc", "sensitivity.nc", "calibration.json", "climate.nc")
+
+
+def _read(path: Path, reader):
+    """``reader(path)``, or one line naming the file when it cannot be read."""
+    try:
+        return reader(path)
+    except UserError:
+        raise
+    except Exception as e:  # a damaged file: netCDF, JSON and CSV readers raise their own kinds
+        raise OutputError(f"{path}: cannot be read ({type(e).__name__}: {e}); run the study again") from None
+
+
+def _needs(ds, path: Path, names) -> None:
+    missing = [k for k in names if k not in ds]
+    if missing:
+        raise OutputError(f"{path}: has no {', '.join(missing)}: not a finished balloonjax output")
+
+
+def page_sections(out_dir: Path, max_histories: int = page_sweep.MAX_HISTORIES) -> list[html.Section]:
+    """The sections of report.html from what a finished study left in ``out_dir`` (read, never
+    recomputed or modified); one line naming what is missing or damaged."""
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: no such directory")
+    found = [n for n in _PAGE_SOURCES if (out_dir / n).exists()]
+    if not found:
+        raise OutputError(f"{out_dir}: holds no study output (none of {', '.join(_PAGE_SOURCES)})")
+    sections = []
+    if "results.nc" in found or "results.zarr" in found:
+        if not (out_dir / "sweep.toml").is_file():
+            raise OutputError(f"{out_dir / 'sweep.toml'}: missing (the sweep's thresholds are read from it)")
+        cfg = _read(out_dir / "sweep.toml", load)
+        if "results.nc" in found:
+            ds = _read(out_dir / "results.nc", results.open_results)
+        else:
+            ds = _read(out_dir, lambda d: stored_sweep(cfg, d, mechanism=False))
+        _needs(ds, out_dir / "results.nc", ["risk_class", "status", *(f"margin_{k}" for k in risk.LIMITS)])
+        st = None
+        if seeds.SEED_DIM in ds.dims:
+            if not (out_dir / "seed_statistics.nc").is_file():
+                raise OutputError(f"{out_dir / 'seed_statistics.nc'}: missing (the sweep has a seed axis)")
+            st = _read(out_dir / "seed_statistics.nc", results.open_results)
+        sections.append(page_sweep.section(ds, cfg.risk, st, max_histories))
+    for name, study, needed in (
+        ("modes.nc", page_studies.stability_section, ["eigenvalue_real", "label", "converged"]),
+        ("sensitivity.nc", page_studies.sensitivity_section, ["residual", "parameter_value"]),
+        ("climate.nc", page_studies.climate_section, ["seeds_within_limits", "curve_years"]),
+    ):
+        if name in found:
+            ds = _read(out_dir / name, results.open_results)
+            _needs(ds, out_dir / name, needed)
+            sections.append(study(ds))
+    if "calibration.json" in found:
+        if not (out_dir / "residuals.csv").is_file():
+            raise OutputError(f"{out_dir / 'residuals.csv'}: missing (calibration.json is there)")
+        fit = _read(out_dir / "calibration.json", lambda p: json.loads(p.read_text()))
+        _needs(fit, out_dir / "calibration.json", ["parameters", "correlation", "cost_before", "cost_after"])
+        table = _read(out_dir / "residuals.csv", pd.read_csv)
+        sections.append(page_studies.calibration_section(fit, table))
+    return sections
+
+
+def write_report(out_dir: Path, max_histories: int = page_sweep.MAX_HISTORIES) -> Path:
+    """report.html in ``out_dir``: one self-contained page of every study there (docs/model.md §23)."""
+    if isinstance(max_histories, bool) or not isinstance(max_histories, int) or max_histories < 1:
+        raise ConfigError(f"max_histories = {max_histories!r}: must be an integer >= 1 (scenarios with histories)")
+    sections = page_sections(out_dir, max_histories)
+    return atomic_write_text(Path(out_dir) / html.PAGE_NAME, html.page(f"balloonjax report: {Path(out_dir).name}", sections))

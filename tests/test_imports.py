@@ -58,6 +58,9 @@ RANK = {
     "io.report": 16,
     "io.cluster": 16,
     "io.site_report": 16,
+    "io.html": 15,
+    "io.page_sweep": 16,
+    "io.page_studies": 16,
     "api": 17,
     "cli": 18,
 }

@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from balloonjax.io import files
+from balloonjax.studies import seeds
 
 # Figure 10 panels: F, theta, omega, X, Y, and both wind components (top to bottom)
 HISTORY_PANELS = (
@@ -274,9 +275,9 @@ def exceedance(
         cmap = matplotlib.colormaps["viridis"]
     for ax, (xlabel, conditions, limit) in zip(axes[0], panels, strict=True):
         for i, (label, values) in enumerate(conditions):
-            v = np.sort(np.asarray(values, dtype=float))[::-1]
+            v, p = seeds.exceedance_points(values)
             colour = {"color": cmap(norm(shade[1][i]))} if shaded else {}
-            ax.step(v, np.arange(1, v.size + 1) / (v.size + 1), where="post", lw=1.0, label=label, **colour)
+            ax.step(v, p, where="post", lw=1.0, label=label, **colour)
         if limit is not None:
             ax.axvline(limit, color="tab:red", ls="--", lw=1.0, label="limit")
         ax.set_yscale("log")

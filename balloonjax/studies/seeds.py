@@ -48,6 +48,15 @@ def gumbel_fit(x: np.ndarray, axis: int = -1) -> tuple[np.ndarray, np.ndarray]:
     return mean - EULER_GAMMA * beta, beta
 
 
+def exceedance_points(values) -> tuple[np.ndarray, np.ndarray]:
+    """The empirical exceedance curve of per-seed values: the values largest first and, for the k-th
+    largest, k / (n + 1) (Weibull plotting position: the probability that a seed's value exceeds it);
+    NaN values are left out."""
+    v = np.sort(np.asarray(values, dtype=float).ravel())[::-1]
+    v = v[np.isfinite(v)]
+    return v, np.arange(1, v.size + 1) / (v.size + 1)
+
+
 def seed_quantile(x: xr.DataArray, q: float) -> xr.DataArray:
     """The q-quantile over seeds as an order statistic, rank ceil((n - 1) q) + 1 of the n finite
     values (numpy's "higher": with 10 seeds P90 is the largest, with 20 the 19th): never below the
