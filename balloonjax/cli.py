@@ -97,13 +97,21 @@ def _parser() -> argparse.ArgumentParser:
         help="do not use the persistent compilation cache ($BALLOONJAX_CACHE_DIR, else $XDG_CACHE_HOME/balloonjax/"
         "xla, else ~/.cache/balloonjax/xla): every run compiles afresh",
     )
+    page = argparse.ArgumentParser(add_help=False)  # every study command writes report.html
+    page.add_argument("--no-report", action="store_true", help="do not write report.html (e.g. for a huge run)")
+    page.add_argument(
+        "--max-histories",
+        type=_positive_int("--max-histories"),
+        default=None,
+        help="scenarios whose histories report.html carries (default: 100, the worst half and a sample)",
+    )
     ap = _Parser(prog="balloonjax", description="Tethered-balloon wind-scenario simulator.", parents=[common])
     ap.add_argument("--version", action="version", version=f"balloonjax {_version()}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub_parser = sub.add_parser
 
-    def add_parser(*a, **kw):  # every command takes --debug and --no-cache after its name too
-        return sub_parser(*a, parents=[common], **kw)
+    def add_parser(*a, parents=(), **kw):  # every command takes --debug and --no-cache after its name too
+        return sub_parser(*a, parents=[common, *parents], **kw)
 
     sub.add_parser = add_parser
 
@@ -132,7 +140,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, required=True, help="output directory")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    w = sub.add_parser("sweep", help="a wind-field grid from a sweep TOML file")
+    w = sub.add_parser("sweep", help="a wind-field grid from a sweep TOML file", parents=[page])
     w.add_argument("config", type=Path, help="sweep file (sweeps/*.toml)")
     w.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     w.add_argument(
@@ -167,17 +175,17 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("config", type=Path, help="the sweep file")
     x.add_argument("--out", type=Path, default=None, help="the sweep's output directory (default: [output].dir)")
 
-    z = sub.add_parser("sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds")
+    z = sub.add_parser("sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds", parents=[page])
     z.add_argument("config", type=Path, help="sensitivity file (sweeps/*.toml with a [sensitivity] table)")
     z.add_argument("--out", type=Path, default=None, help="output directory")
     z.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("stability", help="modes of the linearised system about steady winds: frequency, damping")
+    b = sub.add_parser("stability", help="modes of the linearised system about steady winds: frequency, damping", parents=[page])
     b.add_argument("config", type=Path, help="sweep file (sweeps/stability_*.toml; its [stability] table, if any)")
     b.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    c = sub.add_parser("calibrate", help="fit free parameters to observed numbers and records (least squares)")
+    c = sub.add_parser("calibrate", help="fit free parameters to observed numbers and records (least squares)", parents=[page])
     c.add_argument(
         "config",
         type=Path,
@@ -186,12 +194,23 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    k = sub.add_parser("climate", help="a site climate over a finished seed sweep: operability, return levels, fatigue")
+    k = sub.add_parser("climate", help="a site climate over a finished seed sweep: operability, return levels, fatigue", parents=[page])
     k.add_argument("config", type=Path, help="a file with [climate] (and [fatigue]): its own, or the sweep file")
     k.add_argument(
         "--sweep", type=Path, default=None, help="the finished sweep's output directory (default: the file's)"
     )
     k.add_argument("--out", type=Path, default=None, help="where to write (default: the sweep's directory)")
+
+    r = sub.add_parser(
+        "report", help="report.html from a finished study's output directory (nothing recomputed or changed)"
+    )
+    r.add_argument("dir", type=Path, help="the output directory of a sweep, stability, sensitivity, calibrate or climate run")
+    r.add_argument(
+        "--max-histories",
+        type=_positive_int("--max-histories"),
+        default=None,
+        help="scenarios whose histories the page carries (default: 100, the worst half and a sample)",
+    )
 
     v = sub.add_parser("validate", help="the paper's wind-field claims checked on the four paper sweeps")
     v.add_argument("runs", type=Path, help="directory holding paper_{amplitude,ramp,updraft,downdraft}/results.nc")
@@ -452,14 +471,35 @@ def _sweep_here(args, cfg, report, client=None) -> int:
             w = spec.params.wind
             long_term = site.site_dataset(ds, cfg.site, cfg.risk, float(w.turbulence_intensity), site.transient_of(w))
             site_report.write_site(cfg.source, out, long_term, cfg.site, out)
+        page = _page(args, out)
     write_s = time.perf_counter() - t_write
     counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
     sim_s = ds.attrs["simulate_time_s"]
     print(
         f"done in {run_s + write_s:.1f} s (compile {sum(compile_s):.1f} s, simulate {sim_s:.1f} s, mechanism "
         f"{mech_s:.1f} s, write {write_s:.1f} s; {spec.n_scenarios / max(sim_s, 1e-9):.2f} scenarios/s simulated): "
-        f"{counts}; see {out / 'summary.md'}"
+        f"{counts}; see {out / 'summary.md'}{page}"
     )
+    return 0
+
+
+def _page(args, out: Path) -> str:
+    """report.html in ``out`` unless --no-report: the final line's mention of it."""
+    if getattr(args, "no_report", False):
+        return ""
+    from balloonjax import api
+    from balloonjax.io import page_sweep
+
+    n = args.max_histories if args.max_histories is not None else page_sweep.MAX_HISTORIES
+    path = api.write_report(out, n)
+    return f" and {path}"
+
+
+def _cmd_report(args) -> int:
+    t0 = time.perf_counter()
+    where = _page(args, args.dir).removeprefix(" and ")
+    size_mb = Path(where).stat().st_size / 1e6
+    print(f"{where}: {size_mb:.1f} MB, written in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
@@ -493,7 +533,7 @@ def _cmd_climate(args) -> int:
     print(
         f"operability {a['operability']:.4f} [{a['operability_lo']:.4f}, {a['operability_hi']:.4f}], downtime "
         f"{a['downtime_hours_per_year']:.0f} h/year, {a['uncovered_mass']:.2%} of the climate outside the sweep; "
-        f"done in {time.perf_counter() - t0:.1f} s: see {out / 'climate.md'}"
+        f"done in {time.perf_counter() - t0:.1f} s: see {out / 'climate.md'}{_page(args, out)}"
     )
     return 0
 
@@ -512,7 +552,10 @@ def _cmd_sensitivity(args) -> int:
     bar.close()
     report.write_sensitivity(cfg, ds, out)
     bad = int((ds["gradient_finite"] == 0).sum())
-    print(f"done: {ds['residual'].size} winds, {bad} flagged (non-finite or unconverged) -> {out / 'sensitivity.csv'}")
+    print(
+        f"done: {ds['residual'].size} winds, {bad} flagged (non-finite or unconverged) -> {out / 'sensitivity.csv'}"
+        + _page(args, out)
+    )
     return 0
 
 
@@ -534,7 +577,7 @@ def _cmd_stability(args) -> int:
     failed = int((ds["converged"] == 0).sum())
     print(
         f"done: {n} winds, {growing} with a growing mode, {low} more damped below zeta_min = "
-        f"{ds.attrs['zeta_min']:g}, {failed} not converged -> {out / 'summary.md'}"
+        f"{ds.attrs['zeta_min']:g}, {failed} not converged -> {out / 'summary.md'}{_page(args, out)}"
     )
     return 0
 
@@ -565,7 +608,7 @@ def _cmd_calibrate(args) -> int:
             else ""
         )
         + (f"; {len(result.unidentified)} parameter combination(s) not identified" if result.unidentified else "")
-        + f" -> {out / 'summary.md'}"
+        + f" -> {out / 'summary.md'}{_page(args, out)}"
     )
     return 0
 
@@ -594,6 +637,7 @@ COMMANDS = {
     "stability": _cmd_stability,
     "calibrate": _cmd_calibrate,
     "validate": _cmd_validate,
+    "report": _cmd_report,
 }
 
 
