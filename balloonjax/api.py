@@ -19,8 +19,8 @@ import xarray as xr
 
 from balloonjax.errors import OutputError, UserError
 from balloonjax.io import cluster, config, html, page_studies, page_sweep, results
-from balloonjax.io.files import atomic_write_text
 from balloonjax.io.config import ConfigError, SweepConfig
+from balloonjax.io.files import atomic_write_text
 from balloonjax.io.site import load_site
 from balloonjax.io.store import ChunkStore, ZarrStore, stored_chunk_size
 from balloonjax.solve.devices import batch_devices
@@ -313,4 +313,6 @@ def write_report(out_dir: Path, max_histories: int = page_sweep.MAX_HISTORIES) -
     if isinstance(max_histories, bool) or not isinstance(max_histories, int) or max_histories < 1:
         raise ConfigError(f"max_histories = {max_histories!r}: must be an integer >= 1 (scenarios with histories)")
     sections = page_sections(out_dir, max_histories)
-    return atomic_write_text(Path(out_dir) / html.PAGE_NAME, html.page(f"balloonjax report: {Path(out_dir).name}", sections))
+    return atomic_write_text(
+        Path(out_dir) / html.PAGE_NAME, html.page(f"balloonjax report: {Path(out_dir).name}", sections)
+    )

@@ -175,17 +175,23 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("config", type=Path, help="the sweep file")
     x.add_argument("--out", type=Path, default=None, help="the sweep's output directory (default: [output].dir)")
 
-    z = sub.add_parser("sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds", parents=[page])
+    z = sub.add_parser(
+        "sensitivity", help="gradients of steady tension w.r.t. aero coefficients over winds", parents=[page]
+    )
     z.add_argument("config", type=Path, help="sensitivity file (sweeps/*.toml with a [sensitivity] table)")
     z.add_argument("--out", type=Path, default=None, help="output directory")
     z.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("stability", help="modes of the linearised system about steady winds: frequency, damping", parents=[page])
+    b = sub.add_parser(
+        "stability", help="modes of the linearised system about steady winds: frequency, damping", parents=[page]
+    )
     b.add_argument("config", type=Path, help="sweep file (sweeps/stability_*.toml; its [stability] table, if any)")
     b.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    c = sub.add_parser("calibrate", help="fit free parameters to observed numbers and records (least squares)", parents=[page])
+    c = sub.add_parser(
+        "calibrate", help="fit free parameters to observed numbers and records (least squares)", parents=[page]
+    )
     c.add_argument(
         "config",
         type=Path,
@@ -194,7 +200,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", type=Path, default=None, help="output directory (default: the file's [output].dir)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    k = sub.add_parser("climate", help="a site climate over a finished seed sweep: operability, return levels, fatigue", parents=[page])
+    k = sub.add_parser(
+        "climate", help="a site climate over a finished seed sweep: operability, return levels, fatigue", parents=[page]
+    )
     k.add_argument("config", type=Path, help="a file with [climate] (and [fatigue]): its own, or the sweep file")
     k.add_argument(
         "--sweep", type=Path, default=None, help="the finished sweep's output directory (default: the file's)"
@@ -204,7 +212,9 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser(
         "report", help="report.html from a finished study's output directory (nothing recomputed or changed)"
     )
-    r.add_argument("dir", type=Path, help="the output directory of a sweep, stability, sensitivity, calibrate or climate run")
+    r.add_argument(
+        "dir", type=Path, help="the output directory of a sweep, stability, sensitivity, calibrate or climate run"
+    )
     r.add_argument(
         "--max-histories",
         type=_positive_int("--max-histories"),

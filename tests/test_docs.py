@@ -22,9 +22,9 @@ def _citations():
 
 
 def test_the_note_is_numbered_without_gaps():
-    # 1-14 follow the modelling note; 15-22 (winds, slack, modes, calibration, the implicit step, the mechanism
-    # of a verdict, assumptions as uncertain inputs, the site climate) are the package's
-    assert sorted(_sections()) == list(range(1, 23))
+    # 1-14 follow the modelling note; 15-23 (winds, slack, modes, calibration, the implicit step, the mechanism
+    # of a verdict, assumptions as uncertain inputs, the site climate, the report page) are the package's
+    assert sorted(_sections()) == list(range(1, 24))
 
 
 def test_every_citation_resolves():

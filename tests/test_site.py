@@ -165,7 +165,8 @@ def test_the_climate_command_reads_a_finished_sweep_and_names_what_is_missing(tm
     assert cli.main(["climate", str(climate), "--sweep", str(sweep_dir)]) == 2  # no results yet
     assert "neither results.nc nor results.zarr" in capsys.readouterr().err
     results.write_netcdf(_sweep(), sweep_dir / "results.nc")
-    assert cli.main(["climate", str(climate), "--sweep", str(sweep_dir)]) == 0
+    # (no report.html: the hand-made sweep holds only what the climate reads, not a whole sweep's output)
+    assert cli.main(["climate", str(climate), "--sweep", str(sweep_dir), "--no-report"]) == 0
     assert "operability 0.8000" in capsys.readouterr().out  # by hand: 0.5 + 0.3 of the climate within
     assert (sweep_dir / "climate.md").is_file() and (sweep_dir / "climate.nc").is_file()
     assert cli.main(["climate", str(climate)]) == 2  # no sweep in the file and no --sweep

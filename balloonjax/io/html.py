@@ -15,7 +15,20 @@ import plotly.io as pio
 import plotly.offline
 
 PAGE_NAME = "report.html"
+SIZE_BUDGET_MB = 10  # the page of sweeps/turbulence.toml (1000 scenarios) stays under it (tests/test_page.py)
 FIGURE_CONFIG = {"displaylogo": False, "responsive": True}
+# how the tests and benchmarks/report_page.py start headless Chromium on the page (as root in a closed
+# network: no sandbox, no background connections, which would be refused many at a time)
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+)
 
 # one colour per risk class, in risk.CLASSES order (safe, caution, unsafe, unknown)
 CLASS_COLOURS = ("#2e7d32", "#f9a825", "#c62828", "#9e9e9e")

@@ -59,7 +59,8 @@ def flat(ds: xr.Dataset) -> dict[str, np.ndarray]:
 
 
 def _sel_text(ds: xr.Dataset, sel: dict) -> str:
-    return ", ".join(f"{d}={v:g}" for d, v in sel.items()) or "the only scenario"
+    """``axis=value, ...`` without the axes of one value."""
+    return ", ".join(f"{d}={v:g}" for d, v in sel.items() if ds.sizes[d] > 1) or "the only scenario"
 
 
 def scenario_label(ds: xr.Dataset, cols: dict, i: int) -> str:
@@ -156,7 +157,9 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
     ny = ds.sizes[y] if y else 1
     slices, total = _slices(ds, others, ds.sizes[x] * ny, cols["severity"])
     template = (
-        f"{x}=%{{x}}<br>" + (f"{y}=%{{y}}<br>" if y else "") + "%{customdata[1]}<br>%{text}<br>"
+        f"{x}=%{{x}}<br>"
+        + (f"{y}=%{{y}}<br>" if y else "")
+        + "%{customdata[1]}<br>%{text}<br>"
         + "<br>".join(f"{label} %{{customdata[{k + 2}]:{fmt}}}" for k, (label, fmt, _) in enumerate(fields))
         + "<extra></extra>"
     )
@@ -172,9 +175,7 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
             idx[iy, ix] = np.ravel_multi_index(full, shape)
         where = _sel_text(ds, {d: float(ds[d].values[s[d]]) for d in others})
         names.append(where)
-        custom = [
-            [[int(i), where] + [_finite(f[2][i]) for f in fields] for i in row] for row in idx
-        ]
+        custom = [[[int(i), where] + [_finite(f[2][i]) for f in fields] for i in row] for row in idx]
         fig.add_trace(
             go.Heatmap(
                 x=ds[x].values.tolist(),
@@ -213,8 +214,9 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
         margin={"t": 90},
     )
     note = ""
-    if others:
-        note = f"other axes ({', '.join(others)}): choose their values with the menu above the map"
+    if len(slices) > 1:
+        many = [d for d in others if ds.sizes[d] > 1]
+        note = f"other axes ({', '.join(many)}): choose their values with the menu above the map"
         if len(slices) < total:
             note += f"; {len(slices)} of their {total} combinations are on this page (the worst scenario's first)"
     return html.figure(fig, div_id, css_class="bj-map"), note
@@ -314,8 +316,10 @@ def scenario_table(ds: xr.Dataset, cols: dict, which: np.ndarray, table_id: str)
     extra = [c for c in TABLE_COLUMNS if c in cols]
     metrics = [f"margin_{k}" for k in risk.LIMITS] + list(HOVER_METRICS)
     header = ["scenario", *dims, *extra, *metrics]
-    rows = [[int(i), *(cols[d][i] for d in dims), *(cols[c][i] for c in extra), *(cols[m][i] for m in metrics)]
-            for i in which]
+    rows = [
+        [int(i), *(cols[d][i] for d in dims), *(cols[c][i] for c in extra), *(cols[m][i] for m in metrics)]
+        for i in which
+    ]
     return html.table(header, rows, sortable=True, table_id=table_id)
 
 
@@ -345,16 +349,27 @@ def seed_blocks(ds: xr.Dataset, st: xr.Dataset, lim: risk.RiskLimits) -> list[st
             x, p = seeds.exceedance_points(ds[name].isel(cond).values)
             label = _sel_text(ds, {d: float(ds[d].values[i]) for d, i in cond.items()})
             fig.add_trace(
-                go.Scatter(x=x.tolist(), y=p.tolist(), mode="lines", line={"shape": "hv", "width": 1},
-                           name=label, legendgroup=label, showlegend=c == 1,
-                           hovertemplate=f"{label}<br>{name} %{{x:.6g}}<br>P(a seed exceeds) %{{y:.3f}}<extra></extra>"),
-                row=1, col=c,
+                go.Scatter(
+                    x=x.tolist(),
+                    y=p.tolist(),
+                    mode="lines",
+                    line={"shape": "hv", "width": 1},
+                    name=label,
+                    legendgroup=label,
+                    showlegend=c == 1,
+                    hovertemplate=f"{label}<br>{name} %{{x:.6g}}<br>P(a seed exceeds) %{{y:.3f}}<extra></extra>",
+                ),
+                row=1,
+                col=c,
             )
         fig.add_vline(x=limit, line={"dash": "dash", "color": "#c62828"}, row=1, col=c)
         fig.update_xaxes(title={"text": f"{name} [{ds[name].attrs.get('units', '')}]"}, row=1, col=c)
         fig.update_yaxes(type="log", title={"text": "P(a seed exceeds x)"}, row=1, col=c)
-    fig.update_layout(height=480, title={"text": f"exceedance over {ds.sizes[seeds.SEED_DIM]} seeds", "x": 0.5},
-                      showlegend=len(conds) <= 20)
+    fig.update_layout(
+        height=480,
+        title={"text": f"exceedance over {ds.sizes[seeds.SEED_DIM]} seeds", "x": 0.5},
+        showlegend=len(conds) <= 20,
+    )
     names = ["risk_class", "seeds_ok", "utilisation_quantile"] + [
         k for k in st.data_vars if k.startswith(("peak_main_tension_n_", "peak_abs_offset_m_", "exceed_"))
     ]
@@ -364,9 +379,11 @@ def seed_blocks(ds: xr.Dataset, st: xr.Dataset, lim: risk.RiskLimits) -> list[st
     rows = [[c[k][i] for k in dims + names] for i in range(c["risk_class"].size)]
     return [
         html.figure(fig, "bj-exceedance"),
-        html.heading(f"statistics per condition (seed_statistics.nc; P{float(st.attrs['seed_quantile']) * 100:g} "
-                     f"over seeds sets risk_class; exceed_*_lo / _hi: {float(st.attrs['exceedance_confidence']):.0%} "
-                     "Clopper-Pearson interval)"),
+        html.heading(
+            f"statistics per condition (seed_statistics.nc; P{float(st.attrs['seed_quantile']) * 100:g} "
+            f"over seeds sets risk_class; exceed_*_lo / _hi: {float(st.attrs['exceedance_confidence']):.0%} "
+            "Clopper-Pearson interval)"
+        ),
         html.table(dims + names, rows, sortable=True, table_id="bj-conditions"),
     ]
 
@@ -375,9 +392,13 @@ def section(ds: xr.Dataset, lim: risk.RiskLimits, st: xr.Dataset | None, max_his
     """The sweep's whole section."""
     cols = flat(ds)
     blocks = [header(ds, lim), html.heading("risk classes"), class_counts(cols)]
-    blocks.append(html.paragraph(
-        "hover a cell for its class, driving limit, every utilisation and the key metrics (names and units "
-        "as in results.nc); click it to show that scenario's histories below", note=True))
+    blocks.append(
+        html.paragraph(
+            "hover a cell for its class, driving limit, every utilisation and the key metrics (names and units "
+            "as in results.nc); click it to show that scenario's histories below",
+            note=True,
+        )
+    )
     for k, (x, y) in enumerate(_pairs(ds)):
         fig, note = risk_map(ds, cols, x, y, f"bj-map-{k}")
         blocks.append(fig)
