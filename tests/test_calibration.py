@@ -115,7 +115,7 @@ def test_calibrate_command_writes_a_fit_every_command_accepts(tmp_path, capsys):
     )
     out = tmp_path / "o"
     assert cli.main(["calibrate", str(toml), "--out", str(out), "--no-progress"]) == 0
-    for name in ("calibration.json", "residuals.csv", "fitted.toml", "summary.md", "residuals.png"):
+    for name in ("calibration.json", "residuals.csv", "fitted.toml", "summary.md", "residuals.png", "report.html"):
         assert (out / name).stat().st_size > 0, name
     fitted = config.load(out / "fitted.toml")
     area = float(get_path(fitted.sweep.params, "balloon.ref_area_m2"))

@@ -87,6 +87,7 @@ ramp_s = 5.0
         "map_peak_main_tension_n.png",
         "histories.png",
         "cable_profiles.png",
+        "report.html",
     ):
         assert (out / name).stat().st_size > 0, name
     ds = xr.open_dataset(out / "results.nc", engine="scipy")

@@ -17,7 +17,7 @@ import pytest
 from balloonjax import api, cli
 from balloonjax.io import cluster, config
 from balloonjax.io.store import StoreMismatch, ZarrStore, open_zarr
-from balloonjax.studies import sweep
+from balloonjax.studies import risk, sweep
 
 TOML = {
     "system": {"preset": "full", "segments": 4},
@@ -216,10 +216,16 @@ def test_the_sweep_command_on_two_local_workers_writes_the_report_and_export_the
     assert r.returncode == 0, r.stderr
     assert "2 Dask worker(s)" in r.stdout
     out = tmp_path / "out"
-    for name in ("results.nc", "summary.md", "risk_table.csv", "histories.png", "results.zarr"):
+    for name in ("results.nc", "summary.md", "risk_table.csv", "histories.png", "results.zarr", "report.html"):
         assert (out / name).exists(), name
     first = results.open_results(out / "results.nc")
     (out / "results.nc").unlink()
+    # the page again from the Zarr store alone: the same classes as results.nc
+    (out / "report.html").unlink()
+    assert cli.main(["report", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    for k, name in enumerate(risk.CLASSES):
+        assert f"<td>{name}</td><td>{int((first['risk_class'] == k).sum())}</td>" in page
     assert cli.main(["export", str(toml)]) == 0
     again = results.open_results(out / "results.nc")
     _assert_same(again, first, rtol=0.0)
