@@ -239,6 +239,25 @@ def test_the_menu_shows_another_slice_of_the_map(browser, sweep_dir):
     assert _hovered(text, "peak_main_tension_n") == pytest.approx(float(ds["peak_main_tension_n"].isel(sel)), rel=1e-5)
 
 
+def test_the_condition_map_shows_seed_statistics_nc(browser, sweep_dir):
+    st = results.open_results(sweep_dir / "seed_statistics.nc")
+    o = Opened(browser, sweep_dir / html.PAGE_NAME)
+    x, y, xdim, ydim = o.js(
+        """() => { const gd = document.getElementById('bj-conditions-map');
+             return [gd.data[0].x, gd.data[0].y, gd.layout.xaxis.title.text, gd.layout.yaxis.title.text]; }"""
+    )
+    assert (xdim, ydim) == ("speed_m_s", "vertical_m_s")
+    c = st.sel({xdim: x[1], ydim: y[0]}).squeeze()
+    text = o.hover_text("bj-conditions-map", x[1], y[0])
+    assert f"risk_class {risk.CLASSES[int(c['risk_class'])]}" in text
+    u = float(re.search(r"utilisation_quantile (\S+)", text).group(1))
+    assert u == pytest.approx(float(c["utilisation_quantile"]), abs=1e-4)
+    p, lo, hi = map(float, re.search(r"exceed_tension (\S+) \[(\S+), (\S+)\]", text).groups())
+    assert (p, lo, hi) == pytest.approx(
+        (float(c["exceed_tension"]), float(c["exceed_tension_lo"]), float(c["exceed_tension_hi"])), abs=1e-3
+    )
+
+
 def test_a_header_click_sorts_the_worst_case_table(browser, sweep_dir):
     o = Opened(browser, sweep_dir / html.PAGE_NAME)
     col = o.js("Array.from(document.querySelectorAll('#bj-worst th')).map(th => th.textContent)").index(

@@ -135,6 +135,19 @@ def figure(fig, div_id: str, css_class: str = "") -> str:
     return text
 
 
+def menu(names: Sequence[str], per_name: int, y: float = 1.2) -> list[dict]:
+    """A figure's updatemenus: one dropdown showing the k-th block of ``per_name`` traces for its k-th
+    name (none for a single name)."""
+    if len(names) < 2:
+        return []
+    n = len(names) * per_name
+    buttons = [
+        {"label": name, "method": "update", "args": [{"visible": [k // per_name == j for k in range(n)]}]}
+        for j, name in enumerate(names)
+    ]
+    return [{"buttons": buttons, "x": 0.0, "xanchor": "left", "y": y, "yanchor": "top", "showactive": True}]
+
+
 def json_block(block_id: str, data) -> str:
     """Data for the glue script, as JSON in a non-executed script element ('</' escaped)."""
     text = json.dumps(data, allow_nan=False, separators=(",", ":")).replace("</", "<\\/")

@@ -24,18 +24,6 @@ def _versions(attrs) -> str:
     return ", ".join(f"{k} {v}" for k, v in json.loads(attrs.get("versions", "{}")).items())
 
 
-def _menu(names: list[str], per_name: int, y: float = 1.2) -> list[dict]:
-    """One dropdown choosing which block of ``per_name`` traces is shown (none with a single name)."""
-    if len(names) < 2:
-        return []
-    n = len(names) * per_name
-    buttons = [
-        {"label": name, "method": "update", "args": [{"visible": [k // per_name == j for k in range(n)]}]}
-        for j, name in enumerate(names)
-    ]
-    return [{"buttons": buttons, "x": 0.0, "xanchor": "left", "y": y, "yanchor": "top"}]
-
-
 def _other_axes(ds: xr.Dataset, dims, keep=("speed_m_s",)) -> list[dict]:
     """Every combination of the grid axes other than ``keep``, as isel dicts."""
     others = [d for d in dims if d not in keep]
@@ -125,7 +113,7 @@ def stability_section(ds: xr.Dataset) -> html.Section:
         title={"text": f"damping_ratio of the {n_show} slowest modes", "x": 0.5},
         xaxis={"title": {"text": "speed_m_s"}},
         yaxis={"title": {"text": "damping_ratio [1]"}},
-        updatemenus=_menu([_where(ds, s) for s in combos], n_show),
+        updatemenus=html.menu([_where(ds, s) for s in combos], n_show),
         height=480,
     )
     least = [
@@ -194,13 +182,13 @@ def sensitivity_section(ds: xr.Dataset) -> html.Section:
     tornado.update_layout(
         barmode="group",
         title={"text": f"elasticity d ln y / d ln c ({where})", "x": 0.5},
-        updatemenus=_menu(outputs, len(speeds)),
+        updatemenus=html.menu(outputs, len(speeds)),
         height=160 + 24 * len(names) * len(speeds),
         xaxis={"title": {"text": "elasticity [1]"}},
     )
     curves.update_layout(
         title={"text": f"elasticities against wind speed ({where})", "x": 0.5},
-        updatemenus=_menu(outputs, len(names)),
+        updatemenus=html.menu(outputs, len(names)),
         xaxis={"title": {"text": "speed_m_s"}},
         yaxis={"title": {"text": "elasticity [1]"}},
         height=460,
@@ -386,7 +374,7 @@ def climate_section(ds: xr.Dataset) -> html.Section:
         title={"text": "return level against return period", "x": 0.5},
         height=440,
         xaxis={"type": "log", "title": {"text": "return period [years]"}},
-        updatemenus=_menu(quantities, 4),
+        updatemenus=html.menu(quantities, 4),
     )
     share = (ds["seeds_within_limits"] / ds["seeds"]).transpose("turbulence_intensity", "speed_m_s")
     cond = go.Figure(

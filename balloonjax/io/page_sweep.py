@@ -198,18 +198,11 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
                 },
             )
         )
-    menus = []
-    if len(slices) > 1:
-        buttons = [
-            {"label": n, "method": "update", "args": [{"visible": [j == k for j in range(len(slices))]}]}
-            for k, n in enumerate(names)
-        ]
-        menus = [{"buttons": buttons, "x": 0.0, "xanchor": "left", "y": 1.18, "yanchor": "top", "showactive": True}]
     fig.update_layout(
         title={"text": f"risk_class over {x}" + (f" and {y}" if y else ""), "x": 0.5},
         xaxis={"title": {"text": x}, "type": "category" if ds.sizes[x] < 2 else "-"},
         yaxis={"title": {"text": y or ""}, "visible": y is not None},
-        updatemenus=menus,
+        updatemenus=html.menu(names, 1, y=1.18),
         height=420,
         margin={"t": 90},
     )
@@ -220,6 +213,11 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
         if len(slices) < total:
             note += f"; {len(slices)} of their {total} combinations are on this page (the worst scenario's first)"
     return html.figure(fig, div_id, css_class="bj-map"), note
+
+
+def _nulls(a: np.ndarray) -> list:
+    """Nested lists of ``a`` with NaN as None (JSON null: Plotly shows no number)."""
+    return np.where(np.isfinite(a), a, None).tolist()
 
 
 def _finite(v) -> float | None:
@@ -337,6 +335,63 @@ def tables(ds: xr.Dataset, cols: dict) -> list[str]:
     return blocks
 
 
+def condition_map(st: xr.Dataset) -> str:
+    """The conditions' classes (the seed quantile's, seed_statistics.nc) over the envelope axis and the
+    longest other one, a menu for the rest; hover: the quantile's utilisation and each limit's
+    exceedance probability with its interval."""
+    dims = list(st["risk_class"].dims)
+    x = risk.envelope_dim(st) if dims else None
+    rest = sorted((d for d in dims if d != x), key=lambda d: -st.sizes[d])
+    y, others = (rest[0], rest[1:]) if rest else (None, [])
+    view = st.transpose(*others, *([y] if y else []), x)
+    fields = ["utilisation_quantile", *(f"exceed_{k}" for k in risk.LIMITS)]
+    stack = np.stack(
+        [view[f].values for f in fields] + [view[f"exceed_{k}_{e}"].values for k in risk.LIMITS for e in ("lo", "hi")],
+        axis=-1,
+    )
+    n = len(risk.LIMITS)
+    template = (
+        f"{x}=%{{x}}<br>" + (f"{y}=%{{y}}<br>" if y else "") + "risk_class %{text}<br>utilisation_quantile "
+        "%{customdata[0]:.4f}<br>"
+        + "<br>".join(
+            f"exceed_{k} %{{customdata[{1 + j}]:.3f}} [%{{customdata[{1 + n + 2 * j}]:.3f}}, "
+            f"%{{customdata[{2 + n + 2 * j}]:.3f}}]"
+            for j, k in enumerate(risk.LIMITS)
+        )
+        + "<extra></extra>"
+    )
+    fig, names = go.Figure(), []
+    for idx in np.ndindex(*[st.sizes[d] for d in others]):
+        z = view["risk_class"].values[idx].reshape(-1, st.sizes[x])
+        names.append(_sel_text(st, {d: float(st[d].values[i]) for d, i in zip(others, idx, strict=True)}))
+        fig.add_trace(
+            go.Heatmap(
+                x=st[x].values.tolist(),
+                y=st[y].values.tolist() if y else [0],
+                z=z.tolist(),
+                text=np.array(risk.CLASSES)[z].tolist(),
+                customdata=_nulls(stack[idx].reshape(*z.shape, -1)),
+                hovertemplate=template,
+                colorscale=_class_colourscale(),
+                zmin=-0.5,
+                zmax=len(risk.CLASSES) - 0.5,
+                xgap=1,
+                ygap=1,
+                visible=not fig.data,
+                showscale=False,
+            )
+        )
+    fig.update_layout(
+        title={"text": f"condition class (P{float(st.attrs['seed_quantile']) * 100:g} over seeds)", "x": 0.5},
+        xaxis={"title": {"text": x}},
+        yaxis={"title": {"text": y or ""}, "visible": y is not None},
+        updatemenus=html.menu(names, 1, y=1.18),
+        height=400,
+        margin={"t": 90},
+    )
+    return html.figure(fig, "bj-conditions-map")
+
+
 def seed_blocks(ds: xr.Dataset, st: xr.Dataset, lim: risk.RiskLimits) -> list[str]:
     """Exceedance curves over seeds per condition, and each condition's statistics with intervals."""
     other = [d for d in grid_dims(ds) if d != seeds.SEED_DIM]
@@ -378,6 +433,7 @@ def seed_blocks(ds: xr.Dataset, st: xr.Dataset, lim: risk.RiskLimits) -> list[st
     c["risk_class"] = np.array(risk.CLASSES)[c["risk_class"].astype(int)]
     rows = [[c[k][i] for k in dims + names] for i in range(c["risk_class"].size)]
     return [
+        condition_map(st),
         html.figure(fig, "bj-exceedance"),
         html.heading(
             f"statistics per condition (seed_statistics.nc; P{float(st.attrs['seed_quantile']) * 100:g} "
