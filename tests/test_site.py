@@ -98,6 +98,36 @@ def test_the_site_pipeline_on_a_hand_made_sweep(tmp_path):
     assert f"{a['operability']:.4f}" in text and "9.25 m/s" in text
 
 
+def test_the_design_condition_is_the_largest_response_on_the_contour_inside_the_sweep():
+    # the hand-made sweep's peak tension is 1e4 (1 + 0.1 U + 0.5 I + seed / 100): each condition's Gumbel fit
+    # (method of moments) of the same seed spread, its P90 linear in (U, I), which bilinear interpolation
+    # keeps exactly; so the design level is the largest of that plane over the contour points inside the sweep
+    climate = {
+        "weibull_k": 2.0,
+        "weibull_a_m_s": 3.0,
+        "intensity_model": "lognormal",
+        "intensity": 0.1,
+        "intensity_sd": 0.03,
+        "contour_years": 1.0,
+    }
+    out = site.site_dataset(_sweep(), parse_site({"climate": climate}, "t.toml"), risk.RiskLimits(), 0.1)
+    seed_part = 1e4 * np.arange(N_SEEDS) / 100.0
+    beta = seed_part.std(ddof=1) * np.sqrt(6.0) / np.pi
+    p90 = seed_part.mean() - 0.5772156649015329 * beta - beta * np.log(-np.log(site.DESIGN_FRACTILE))
+    u, i = out["contour_speed_m_s"].values, out["contour_intensity"].values
+    inside = (u >= SPEEDS[0]) & (u <= SPEEDS[-1]) & (i >= INTENSITIES[0]) & (i <= INTENSITIES[-1])
+    assert 0 < inside.sum() < u.size  # the contour leaves the sweep: those points are not extrapolated
+    plane = 1e4 * (1.0 + 0.1 * u + 0.5 * i) + p90
+    along = out["peak_main_tension_n_design_contour"].values
+    np.testing.assert_allclose(along[inside], plane[inside], rtol=1e-12)
+    assert np.isnan(along[~inside]).all()
+    k = np.argmax(np.where(inside, plane, -np.inf))
+    a = out.attrs
+    assert a["peak_main_tension_n_design_level"] == pytest.approx(plane[k], rel=1e-12)
+    assert (a["peak_main_tension_n_design_speed_m_s"], a["peak_main_tension_n_design_intensity"]) == (u[k], i[k])
+    assert a["contour_points_covered"] == inside.sum()
+
+
 @pytest.mark.parametrize(
     ("table", "key"),
     [

@@ -320,6 +320,7 @@ def climate_section(ds: xr.Dataset) -> html.Section:
         ("operating_limit_m_s", a["operating_limit_note"]),
         ("uncovered_mass (climate outside the sweep)", a["uncovered_mass"]),
         *((k, a[k]) for k in a if k.endswith("_life_years")),
+        *((k, a[k]) for k in a if k.endswith("_design_level")),
         ("fatigue_note", a.get("fatigue_note", "")),
     ]
     curves = go.Figure()
@@ -399,6 +400,20 @@ def climate_section(ds: xr.Dataset) -> html.Section:
             name=f"IFORM contour, {a['contour_years']:g} years",
         )
     )
+    for name in (k.removesuffix("_design_level") for k in a if k.endswith("_design_level")):
+        if np.isfinite(a[f"{name}_design_level"]):
+            cond.add_trace(
+                go.Scatter(
+                    x=[a[f"{name}_design_speed_m_s"]],
+                    y=[a[f"{name}_design_intensity"]],
+                    mode="markers",
+                    marker={"symbol": "star", "size": 14},
+                    name=f"design: {name}",
+                    hovertemplate=f"{name}_design_level {a[f'{name}_design_level']:.6g} "
+                    f"{ds[f'{name}_design_contour'].attrs.get('units', '')}<br>speed_m_s %{{x:.3f}}<br>"
+                    "turbulence_intensity %{y:.4f}<extra></extra>",
+                )
+            )
     cond.update_layout(
         title={"text": "share of seeds within every limit, and the environmental contour", "x": 0.5},
         xaxis={"title": {"text": "speed_m_s"}},

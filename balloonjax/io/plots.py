@@ -436,14 +436,19 @@ def contour(
     path: Path,
     *,
     title: str,
+    design: Sequence[tuple[str, float, float]] = (),
 ) -> Path:
-    """An environmental contour (speed, intensity) with the sweep's conditions as points."""
+    """An environmental contour (speed, intensity) with the sweep's conditions as points and the design
+    conditions ``design`` ((label, speed, intensity) each) as stars."""
     fig, ax = _subplots(figsize=(7, 4.8))
     ax.plot(contour_speed, contour_intensity, color="tab:red", label="environmental contour")
     s, i = np.meshgrid(speeds, intensities, indexing="ij")
     ax.plot(s.ravel(), i.ravel(), "ko", ms=4, label="swept conditions")
+    for k, (label, u, ti) in enumerate(design):
+        if np.isfinite(u):
+            ax.plot([u], [ti], marker="*", ms=14 - 3 * k, ls="", label=label)
     ax.set_xlabel("mean wind speed [m/s]")
     ax.set_ylabel("turbulence intensity")
     ax.grid(alpha=0.3)
-    _legend_below(fig, ax, 2)
+    _legend_below(fig, ax, 2 + len(design))
     return _titled(fig, path, title)

@@ -11,6 +11,7 @@ from balloonjax.io import plots, results
 from balloonjax.io.files import atomic_write_text, ensure_dir
 from balloonjax.studies import climate as C
 from balloonjax.studies import labels, risk
+from balloonjax.studies import site as site_study
 from balloonjax.studies.site import SiteConfig
 
 
@@ -91,7 +92,17 @@ def climate_markdown(source: str, sweep_dir: Path, site: xr.Dataset, cfg: SiteCo
         "against the per-seed maxima's own (empirical) curve.",
         f"- environmental contour (IFORM, {cfg.contour_years:g} years, reliability index "
         f"{a['contour_reliability_index']:.3f}): "
-        f"speeds up to {float(np.nanmax(site['contour_speed_m_s'])):.2f} m/s (contour.png, with the sweep's grid)",
+        f"speeds up to {float(np.nanmax(site['contour_speed_m_s'])):.2f} m/s (contour.png, with the sweep's grid); "
+        f"{a['contour_points_covered']} of its {site.sizes['contour_point']} points lie inside the sweep. Design "
+        f"conditions (the P{a['design_fractile'] * 100:g} of the period maximum, largest along the contour inside the "
+        "sweep; ASSUMPTION, docs/model.md §22):",
+        *(
+            f"  - {labels.axis_label(name)}: {a[f'{name}_design_level']:.5g} at {a[f'{name}_design_speed_m_s']:.2f} "
+            f"m/s, intensity {a[f'{name}_design_intensity']:.3f}"
+            if np.isfinite(a[f"{name}_design_level"])
+            else f"  - {labels.axis_label(name)}: not determined (no contour point inside the sweep)"
+            for name in site_study.EXTREMES
+        ),
         "",
         "## Fatigue",
         "",
@@ -165,6 +176,10 @@ def write_site(source: str, sweep_dir: Path, site: xr.Dataset, cfg: SiteConfig, 
             site["turbulence_intensity"].values,
             out / "contour.png",
             title=f"{source}: {cfg.contour_years:g}-year IFORM contour and the swept conditions",
+            design=[
+                (f"design: {name}", site.attrs[f"{name}_design_speed_m_s"], site.attrs[f"{name}_design_intensity"])
+                for name in site_study.EXTREMES
+            ],
         )
     )
     paths.append(

@@ -23,6 +23,9 @@ SAMPLES_PER_PERIOD = 8  # ... with at least this many samples per period (a samp
 AXIAL_MODE_HZ = 4.8  # the first axial mode's cycles need a history of 1 / (4 x this) s
 OPERATING_POINTS = 2001  # speeds along which the operating limit is sought
 BOOTSTRAP = 100  # bootstrap resamples of the seeds for the return levels' intervals
+# ASSUMPTION: the design response on the contour is this fractile of the period maximum (IFORM with the
+# environment alone leaves out the short-term variability: DNV-RP-C205 advises a fractile above the median)
+DESIGN_FRACTILE = 0.9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,6 +207,8 @@ def site_dataset(
         {"units": "m/s", "description": f"IFORM environmental contour of {cfg.contour_years:g} years: mean speed"},
     )
     data["contour_intensity"] = (("contour_point",), contour_i, {"units": "1", "description": "... its intensity"})
+    design = _design_conditions(ds, grid, ok_run, contour_u, contour_i)
+    data.update(design.pop("data"))
     fat = _fatigue(ds, cfg, grid, limits, transient_s)
     data.update(fat.pop("data"))
     coords.update(fat.pop("coords"))
@@ -226,8 +231,36 @@ def site_dataset(
         **{f"downtime_share_{k}": v for k, v in shares.items()},
         "seed_quantile": limits.seed_quantile,
         **fat.pop("attrs"),
+        **design.pop("attrs"),
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _design_conditions(ds, grid: C.Grid, ok_run, contour_u, contour_i) -> dict:
+    """The design condition of each extreme on the IFORM contour: the DESIGN_FRACTILE of its period
+    maximum (the conditions' Gumbel fits, interpolated bilinearly) along the contour points inside the
+    sweep, and the point where it is largest. Points outside the sweep are NaN, never extrapolated."""
+    covered = grid.covers(contour_u, contour_i)
+    data = {}
+    attrs = {"design_fractile": DESIGN_FRACTILE, "contour_points_covered": int(covered.sum())}
+    for name in EXTREMES:
+        maxima = np.where(ok_run, _conditions(ds, name).astype(float), np.nan)
+        q = seeds.gumbel_quantile(*seeds.gumbel_fit(maxima, axis=-1), DESIGN_FRACTILE)
+        along = grid.interpolate(q, contour_u, contour_i)
+        data[f"{name}_design_contour"] = (
+            ("contour_point",),
+            along,
+            {
+                **ds[name].attrs,
+                "description": f"P{DESIGN_FRACTILE * 100:g} of the period maximum on the contour "
+                "(NaN outside the sweep)",
+            },
+        )
+        k = int(np.nanargmax(along)) if np.isfinite(along).any() else -1
+        attrs[f"{name}_design_level"] = float(along[k]) if k >= 0 else math.nan
+        attrs[f"{name}_design_speed_m_s"] = float(contour_u[k]) if k >= 0 else math.nan
+        attrs[f"{name}_design_intensity"] = float(contour_i[k]) if k >= 0 else math.nan
+    return {"data": data, "attrs": attrs}
 
 
 def _fit(maxima):
