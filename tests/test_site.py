@@ -1,6 +1,8 @@
 """The site pipeline (docs/model.md §22) on a hand-made seed sweep: refusals naming the key, the
 conditions gathered right, fatigue of known sines, the operating limit, and the files it writes."""
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -201,3 +203,60 @@ def test_the_climate_command_reads_a_finished_sweep_and_names_what_is_missing(tm
     assert (sweep_dir / "climate.md").is_file() and (sweep_dir / "climate.nc").is_file()
     assert cli.main(["climate", str(climate)]) == 2  # no sweep in the file and no --sweep
     assert "--sweep DIR" in capsys.readouterr().err
+
+
+FATIGUE_SWEEP = {
+    "system": {"preset": "full", "segments": 4},
+    "integration": {"dt_s": 0.01, "duration_s": 100.0, "output_dt_s": 0.5},
+    "wind": {
+        "kind": "turbulence",
+        "speed_m_s": [6.0, 10.0],
+        "ramp_s": 5.0,
+        "start_s": 2.0,
+        "turbulence": {"intensity": 0.1, "seeds": 3, "dt_s": 0.1},
+    },
+    "mechanism": {"enabled": False},
+    "climate": {"weibull_k": 2.0, "weibull_a_m_s": 4.0, "intensity": 0.1},
+}
+
+
+@pytest.mark.slow  # a 6-scenario turbulent sweep of 100 s: ~20 s
+def test_fatigue_counted_where_each_chunk_ran_equals_the_count_of_the_histories(tmp_path):
+    from balloonjax import api
+    from balloonjax.io.store import ZarrStore
+    from balloonjax.studies import sweep
+
+    cfg = api.load(FATIGUE_SWEEP)
+    assert cfg.sweep.fatigue is not None  # a sweep file with [climate] counts per chunk
+    ds = api.run_sweep(cfg, chunk=4, out_dir=tmp_path / "o")  # 2 chunks, each saved and read back
+    w = cfg.sweep.params.wind
+    args = (cfg.risk, 0.1, site.transient_of(w))
+    chunked = site.site_dataset(ds, cfg.site, *args)
+    counts = [k for k in ds.data_vars if k.startswith("fatigue_")]
+    from_histories = site.site_dataset(ds.drop_vars(counts), cfg.site, *args)
+    assert chunked.attrs["fatigue_counted_per_chunk"] == 1 and from_histories.attrs["fatigue_counted_per_chunk"] == 0
+    for name in site.FATIGUE_HISTORIES:
+        k = f"{name}_damage_per_period"
+        np.testing.assert_array_equal(chunked[k].values, from_histories[k].values, err_msg=k)
+        k = f"{name}_cycles"  # kept in float32 by the chunk
+        np.testing.assert_allclose(chunked[k].values, from_histories[k].values, rtol=1e-6, err_msg=k)
+        assert chunked.attrs[f"{name}_life_years"] == from_histories.attrs[f"{name}_life_years"]
+    assert float(chunked["main_tension_n_cycles"].sum()) > 0
+    # a climate file with another T-N curve counts the histories again; without histories it is refused
+    other = dataclasses.replace(cfg.site, fatigue=C.Fatigue(m=5.0, a_d=1e-3))
+    again = site.site_dataset(ds, other, *args)
+    assert again.attrs["fatigue_counted_per_chunk"] == 1  # (the variables are there, not used)
+    np.testing.assert_array_equal(
+        again["main_tension_n_cycles"].values,
+        site.site_dataset(ds.drop_vars(counts), other, *args)["main_tension_n_cycles"].values,
+    )
+    bare = ds.drop_vars([k for k in ds.data_vars if k.startswith("history_")])
+    with pytest.raises(ParameterError, match="counted its cycles with"):
+        site.site_dataset(bare, other, *args)
+    # the Zarr store (a Dask sweep's) keeps the counts as a worker made them
+    with ZarrStore(tmp_path / "z", cfg.sweep, 4) as store:
+        sweep.compute(cfg.sweep, chunk=4, devices=1, store=store)
+        lazy = store.flat()
+    flat = sweep.compute(cfg.sweep, chunk=4, devices=1)
+    for k in ("f_damage_main_tension_n", "f_cycles_anchor_tension_n"):
+        np.testing.assert_allclose(np.asarray(lazy[k]), flat[k], rtol=1e-12, err_msg=k)

@@ -28,6 +28,7 @@ from balloonjax.solve import simulate as S
 from balloonjax.solve.equilibrium import windless_heights_m
 from balloonjax.solve.simulate import DEFAULT_DT_S, SimConfig
 from balloonjax.studies import assumptions as A
+from balloonjax.studies import site as site_study
 from balloonjax.studies.assumptions import AssumptionsConfig
 from balloonjax.studies.calibration import MODES, PEAKS, QUANTITIES, SERIES, CalibrationConfig, Free, Series, Target
 from balloonjax.studies.mechanism import MechanismConfig
@@ -740,6 +741,10 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         chunk_size=chunk,
         memory_budget_mb=budget,
         samples=samples,
+        # with a site climate each chunk counts its own fatigue cycles where it runs (docs/model.md §22)
+        fatigue=(
+            site_study.fatigue_count(site_cfg, risk, site_study.transient_of(p.wind)) if site_cfg is not None else None
+        ),
     )
     return SweepConfig(
         source=source,

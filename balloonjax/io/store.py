@@ -210,6 +210,8 @@ def _zarr_name(key: str) -> str:
     """Store variable of a chunk array: a metric by its name, ``history_<field>``, ``final_node_xy_m``."""
     if key == "nodes":
         return "final_node_xy_m"
+    if key.startswith("f_"):
+        return f"fatigue_{key[2:]}"
     return key[2:] if key.startswith("m_") else f"history_{key[2:]}"
 
 
@@ -401,11 +403,15 @@ def _create_zarr(path: Path, spec: SweepSpec, size: int) -> None:
             desc = METRICS[k[2:]]
         elif kind == "h":
             desc = f"decimated time history of {k[2:]}"
+        elif kind == "f":  # a chunk's rainflow counts (sweep.chunk_fatigue)
+            dims = ("scenario", *(f"fatigue_{a}_bin" for a in ("range", "mean")[: len(shape)]))
+            desc = f"rainflow {k[2:]} per period, counted where the chunk ran"
         else:
             desc = "final cable node positions (x upwind-positive from the winch, y up): winch .. knot"
         name = _zarr_name(k)
         values = da.full((n, *shape), np.nan, chunks=(size, *shape))
-        data[name] = labels.variable(dims, values, k[2:] if kind != "nodes" else name, desc)
+        unit_of = "count" if kind == "f" else (k[2:] if kind != "nodes" else name)  # counts are unitless
+        data[name] = labels.variable(dims, values, unit_of, desc)
     rows = grid(spec)
     coords = {"scenario": ("scenario", np.arange(n), {"description": "grid row, C order over the axes"})}
     for j, a in enumerate(spec.axes):

@@ -389,6 +389,50 @@ def damage(cyc: np.ndarray, breaking_load_n: float, f: Fatigue) -> float:
     return float(np.sum(cyc[:, 2] * r**f.m) / f.a_d)
 
 
+HISTOGRAM_MAX_FRACTION = 0.5  # the range-mean histogram's axes span 0 to this fraction of the breaking load
+
+
+@dataclasses.dataclass(frozen=True)
+class FatigueCount:
+    """How a run's tension histories are counted (docs/model.md §22): after ``transient_s``, scaled to a
+    period of ``period_s``, with the T-N curve ``fatigue`` and the breaking load; the range-mean
+    histogram's edges are fixed (0 to HISTOGRAM_MAX_FRACTION of the breaking load, ``fatigue.range_bins``
+    per axis; a cycle beyond goes in the last bin), so counts made chunk by chunk add up."""
+
+    fatigue: Fatigue
+    breaking_load_n: float
+    transient_s: float
+    period_s: float
+
+    def edges(self) -> np.ndarray:
+        return np.linspace(0.0, HISTOGRAM_MAX_FRACTION * self.breaking_load_n, self.fatigue.range_bins + 1)
+
+    def counted(self, times_s: np.ndarray) -> tuple[np.ndarray, float]:
+        """The samples after the transient and the seconds they span."""
+        t = np.asarray(times_s, dtype=float)
+        keep = t >= self.transient_s
+        return keep, float(t[keep][-1] - t[keep][0]) if keep.sum() >= 2 else 0.0
+
+
+def count_runs(count: FatigueCount, times_s: np.ndarray, histories: np.ndarray, ok: np.ndarray) -> tuple:
+    """Rainflow damage per period and the range-mean cycle histogram per period of each run's history
+    (runs, time) after the transient: ((runs,), (runs, bins, bins)); NaN damage and an empty histogram
+    for a run that is not ``ok`` (it has no load history to count). The same per chunk or per sweep."""
+    keep, seconds = count.counted(times_s)
+    scale = count.period_s / seconds if seconds > 0 else math.nan
+    e = count.edges()
+    top = e[-1] * (1.0 - 1e-12)  # the last bin takes what lies beyond
+    bins = count.fatigue.range_bins
+    dmg = np.full(histories.shape[0], np.nan)
+    hist = np.zeros((histories.shape[0], bins, bins))
+    for k in np.flatnonzero(ok):
+        cyc = cycles(histories[k, keep])
+        dmg[k] = damage(cyc, count.breaking_load_n, count.fatigue) * scale
+        rm = np.minimum(cyc[:, :2], top)
+        hist[k] = np.histogram2d(rm[:, 0], rm[:, 1], [e, e], weights=cyc[:, 2])[0] * scale
+    return dmg, hist
+
+
 def annual_damage(c: Climate, grid: Grid, damage_per_period: np.ndarray) -> float:
     """Expected damage in a year: periods per year x the covered climate's mean damage per period."""
     return c.periods_per_year * float(long_term_mean(c, grid, damage_per_period))

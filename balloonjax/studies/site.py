@@ -12,10 +12,10 @@ import xarray as xr
 
 from balloonjax.errors import ParameterError
 from balloonjax.studies import climate as C
-from balloonjax.studies import risk, seeds
+from balloonjax.studies import risk, seeds, sweep
 
 EXTREMES = ("peak_main_tension_n", "peak_anchor_tension_n", "peak_abs_offset_m")
-FATIGUE_HISTORIES = ("main_tension_n", "anchor_tension_n")
+FATIGUE_HISTORIES = sweep.FATIGUE_HISTORIES
 RETURN_YEARS = (1.0, 10.0, 50.0)
 CURVE_YEARS = np.geomspace(0.1, 1000.0, 25)  # return periods of the return-level curve [years]
 BOUNCE_PERIOD_S = 4.4  # the full system's bounce (docs/model.md §20): the fastest mode a history must resolve
@@ -319,22 +319,55 @@ def transient_of(wind) -> float:
     return float(wind.start_s) + float(wind.ramp_s) + SETTLE_S
 
 
+def fatigue_count(cfg: SiteConfig, limits: risk.RiskLimits, transient_s: float) -> C.FatigueCount:
+    """How a run's tension is counted for this site (the same per chunk and per sweep)."""
+    return C.FatigueCount(cfg.fatigue, limits.breaking_load_n, transient_s, cfg.climate.period_s)
+
+
+def _counted(ds: xr.Dataset, name: str, count: C.FatigueCount, ok_run: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each run's damage per period and cycle histogram of history ``name``: as its chunk counted them
+    (``fatigue_damage_*``, ``fatigue_cycles_*``, made with the same count), else from its history."""
+    if f"fatigue_damage_{name}" in ds:
+        made = {k: ds[f"fatigue_damage_{name}"].attrs.get(k) for k in ("m", "a_d", "breaking_load_n", "transient_s")}
+        want = {
+            "m": count.fatigue.m,
+            "a_d": count.fatigue.a_d,
+            "breaking_load_n": count.breaking_load_n,
+            "transient_s": count.transient_s,
+        }
+        if all(made[k] is not None and math.isclose(float(made[k]), v, rel_tol=1e-12) for k, v in want.items()) and (
+            ds[f"fatigue_cycles_{name}"].shape[-1] == count.fatigue.range_bins
+        ):
+            scale = count.period_s / float(ds[f"fatigue_damage_{name}"].attrs["period_s"])
+            dmg = _conditions(ds, f"fatigue_damage_{name}") * scale
+            return np.where(ok_run, dmg, np.nan), _conditions(ds, f"fatigue_cycles_{name}") * scale
+        if f"history_{name}" not in ds:
+            raise ParameterError(
+                f"fatigue: the sweep counted its cycles with {made}, this [fatigue] asks {want}, and it kept no "
+                "histories to count again: give the sweep's own [fatigue] or run the sweep again"
+            )
+    h = _conditions(ds, f"history_{name}")
+    runs = h.reshape(-1, h.shape[-1])
+    dmg, hist = C.count_runs(count, ds["time_s"].values, runs, ok_run.ravel())
+    return dmg.reshape(h.shape[:3]), hist.reshape(*h.shape[:3], *hist.shape[1:])
+
+
 def _fatigue(ds: xr.Dataset, cfg: SiteConfig, grid: C.Grid, limits: risk.RiskLimits, transient_s: float) -> dict:
-    """Rainflow damage per scenario and history after the transient, scaled to a period (period_s over
-    the counted seconds), its mean per condition over the ok runs, the annual damage, the life, and a
-    range-mean histogram per condition."""
+    """Rainflow damage per scenario after the transient, scaled to a period (period_s over the counted
+    seconds; counted where each chunk ran when the sweep did so), its mean per condition over the ok runs,
+    the annual damage, the life, and a range-mean histogram per condition."""
     t = np.asarray(ds["time_s"].values, dtype=float)
     note = check_histories(float(t[1] - t[0]))
-    counted = t >= transient_s
-    if counted.sum() < 2:
+    count = fatigue_count(cfg, limits, transient_s)
+    _, seconds = count.counted(t)
+    if seconds <= 0.0:
         raise ParameterError(
             f"fatigue: the run ({t[-1]:g} s) ends before its transient does ({transient_s:g} s: the wind's start and "
             f"ramp and {SETTLE_S:g} s): run longer"
         )
-    seconds = float(t[counted][-1] - t[counted][0])
-    scale = cfg.climate.period_s / seconds
-    f, bl = cfg.fatigue, limits.breaking_load_n
+    f = cfg.fatigue
     ok_run = _conditions(ds, "status") == 0
+    chunked = all(f"fatigue_damage_{n}" in ds for n in FATIGUE_HISTORIES)
     data, attrs = (
         {},
         {
@@ -344,20 +377,14 @@ def _fatigue(ds: xr.Dataset, cfg: SiteConfig, grid: C.Grid, limits: risk.RiskLim
             "fatigue_counted_s": seconds,
             "fatigue_transient_s": transient_s,
             "fatigue_runs_left_out": int((~ok_run).sum()),
+            "fatigue_counted_per_chunk": int(chunked),
         },
     )
     cond = ("speed_m_s", "turbulence_intensity")
+    centres = 0.5 * (count.edges()[1:] + count.edges()[:-1])
     coords = {}
     for name in FATIGUE_HISTORIES:
-        h = _conditions(ds, f"history_{name}")[..., counted]  # (speeds, intensities, seeds, time)
-        dmg = np.full(h.shape[:3], np.nan)
-        cyc_all = [[[] for _ in range(h.shape[1])] for _ in range(h.shape[0])]
-        for idx in np.ndindex(*h.shape[:3]):
-            if not ok_run[idx]:  # a run that is not ok has no load history to count
-                continue
-            cyc = C.cycles(h[idx])
-            dmg[idx] = C.damage(cyc, bl, f) * scale
-            cyc_all[idx[0]][idx[1]].append(cyc)
+        dmg, hist = _counted(ds, name, count, ok_run)
         with np.errstate(invalid="ignore"):
             per_period = np.nanmean(dmg, axis=-1)  # NaN where no run of the condition is ok
         annual = C.annual_damage(cfg.climate, grid, per_period)
@@ -368,22 +395,13 @@ def _fatigue(ds: xr.Dataset, cfg: SiteConfig, grid: C.Grid, limits: risk.RiskLim
         )
         attrs[f"{name}_annual_damage"] = annual
         attrs[f"{name}_life_years"] = 1.0 / annual if annual > 0 else (float("inf") if annual == 0 else float("nan"))
-        top = max(float(np.max(c_[:, 0])) if c_.size else 0.0 for row in cyc_all for cell in row for c_ in cell) or 1.0
-        r_edges = np.linspace(0.0, top, f.range_bins + 1)
-        m_edges = np.linspace(0.0, float(np.nanmax(h)) or 1.0, f.range_bins + 1)
-        hist = np.zeros(h.shape[:2] + (f.range_bins, f.range_bins))
-        for a in range(h.shape[0]):
-            for b in range(h.shape[1]):
-                cyc = np.concatenate(cyc_all[a][b]) if cyc_all[a][b] else np.zeros((0, 3))
-                runs = max(len(cyc_all[a][b]), 1)
-                hist[a, b] = (
-                    np.histogram2d(cyc[:, 0], cyc[:, 1], [r_edges, m_edges], weights=cyc[:, 2])[0] * scale / runs
-                )
-        coords[f"{name}_range_bin"] = (f"{name}_range_bin", 0.5 * (r_edges[1:] + r_edges[:-1]), {"units": "N"})
-        coords[f"{name}_mean_bin"] = (f"{name}_mean_bin", 0.5 * (m_edges[1:] + m_edges[:-1]), {"units": "N"})
+        runs = np.maximum(ok_run.sum(axis=-1), 1)[..., None, None]
+        cells = np.where(ok_run[..., None, None], hist, 0.0).sum(axis=2) / runs
+        coords[f"{name}_range_bin"] = (f"{name}_range_bin", centres, {"units": "N"})
+        coords[f"{name}_mean_bin"] = (f"{name}_mean_bin", centres, {"units": "N"})
         data[f"{name}_cycles"] = (
             cond + (f"{name}_range_bin", f"{name}_mean_bin"),
-            hist,
+            cells,
             {"units": "1", "description": "rainflow cycles per period by range and mean (mean over ok seeds)"},
         )
     return {"data": data, "coords": coords, "attrs": attrs}

@@ -28,6 +28,7 @@ from balloonjax.model.params import Params, replace_paths
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
 from balloonjax.solve.devices import batch_devices, blocked_vmap, shard_batch
+from balloonjax.studies import climate as C
 from balloonjax.studies import labels
 
 # Axes that are not fields: ``wind.ramp_rate_m_s2`` sets wind.ramp_s = |(speed, vertical)| / rate.
@@ -73,6 +74,8 @@ class SweepSpec:
     chunk_size: int | None = None
     memory_budget_mb: float = 2048.0
     samples: tuple[tuple[str, tuple[float, ...]], ...] = ()  # SAMPLE_AXIS: each field's value per sample
+    # a site's [fatigue]: each chunk counts its tension histories' cycles where it runs (docs/model.md §22)
+    fatigue: C.FatigueCount | None = None
 
     @property
     def dims(self) -> tuple[str, ...]:
@@ -104,6 +107,7 @@ class SweepSpec:
             "metrics": dataclasses.asdict(self.metrics),
             "params": _params_fingerprint(self.params),
             **({"samples": [list(s) for s in self.samples]} if self.samples else {}),
+            **({"fatigue": dataclasses.asdict(self.fatigue)} if self.fatigue is not None else {}),
         }
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -371,7 +375,8 @@ class ChunkRunner:
                 self.on_compiled(time.perf_counter() - t0)
         out = _flatten(*self._runner(*args))
         out = {k: v[: len(block)] for k, v in out.items()}
-        return self._rerun_inaccurate(block, out) if self.spec.sim.method != "rk4" else out
+        out = self._rerun_inaccurate(block, out) if self.spec.sim.method != "rk4" else out
+        return out | chunk_fatigue(self.spec, out) if self.spec.fatigue is not None else out
 
     def _rerun_inaccurate(self, block: np.ndarray, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Re-run with RK4 (:func:`~balloonjax.solve.simulate.fallback_config` at the smallest axial
@@ -402,6 +407,22 @@ class ChunkRunner:
         return out
 
 
+FATIGUE_HISTORIES = ("main_tension_n", "anchor_tension_n")  # the tensions a chunk counts cycles of
+
+
+def chunk_fatigue(spec: SweepSpec, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A chunk's rainflow counts, made where it ran: per scenario the damage per period and the
+    range-mean histogram of each tension (``f_damage_*``, ``f_cycles_*``), so the site needs none of the
+    histories and nothing it reads grows with the run length."""
+    ok = out["m_status"] == sm.Status.OK
+    counts = {}
+    for name in FATIGUE_HISTORIES:
+        dmg, hist = C.count_runs(spec.fatigue, spec.sim.times_s(), out[f"h_{name}"], ok)
+        # the histogram in float32 (half-cycle counts times a period scale: 7 digits are plenty), half the bytes
+        counts[f"f_damage_{name}"], counts[f"f_cycles_{name}"] = dmg, hist.astype(np.float32)
+    return counts
+
+
 def chunk_rows(spec: SweepSpec, size: int) -> list[tuple[int, int]]:
     """[lo, hi) grid rows of each chunk of ``size`` scenarios (the last one shorter)."""
     n = spec.n_scenarios
@@ -414,6 +435,10 @@ def flat_shapes(spec: SweepSpec) -> dict[str, tuple[int, ...]]:
     shapes = {f"m_{k}": () for k in METRICS}
     shapes.update({f"h_{k}": (n_t,) for k in HISTORY_FIELDS})
     shapes["nodes"] = (spec.params.cable.n_segments + 1, 2)
+    if spec.fatigue is not None:
+        bins = spec.fatigue.fatigue.range_bins
+        shapes.update({f"f_damage_{k}": () for k in FATIGUE_HISTORIES})
+        shapes.update({f"f_cycles_{k}": (bins, bins) for k in FATIGUE_HISTORIES})
     return shapes
 
 
@@ -498,6 +523,8 @@ def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None 
         dims + ["node"], -nodes[..., 0], "final_node_x_downwind_m", "final cable x from the winch, downwind +"
     )
     data["final_node_y_m"] = labels.variable(dims + ["node"], nodes[..., 1], "final_node_y_m", "final cable height")
+    if spec.fatigue is not None:
+        data.update(_fatigue_variables(spec, flat, dims, coords))
     attrs = {
         "title": "balloonjax sweep",
         "config_hash": spec.config_hash(),
@@ -509,6 +536,42 @@ def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None 
         **(attrs or {}),
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _fatigue_variables(spec: SweepSpec, flat: dict, dims: list[str], coords: dict) -> dict:
+    """The chunks' rainflow counts as variables; their attributes say how they were counted."""
+    f = spec.fatigue
+    how = {
+        "m": f.fatigue.m,
+        "a_d": f.fatigue.a_d,
+        "breaking_load_n": f.breaking_load_n,
+        "transient_s": f.transient_s,
+        "period_s": f.period_s,
+    }
+    e = f.edges()
+    for axis in ("range", "mean"):
+        coords[f"fatigue_{axis}_bin"] = (
+            f"fatigue_{axis}_bin",
+            0.5 * (e[1:] + e[:-1]),
+            {"units": "N", "description": f"tension {axis} bin centre"},
+        )
+    data = {}
+    for k in FATIGUE_HISTORIES:
+        data[f"fatigue_damage_{k}"] = (
+            tuple(dims),
+            flat[f"f_damage_{k}"].reshape(spec.shape),
+            {"units": "1", "description": f"Miner sum of {k}'s rainflow cycles per period (NaN: not ok)", **how},
+        )
+        data[f"fatigue_cycles_{k}"] = (
+            (*dims, "fatigue_range_bin", "fatigue_mean_bin"),
+            flat[f"f_cycles_{k}"].reshape(spec.shape + flat[f"f_cycles_{k}"].shape[1:]),
+            {
+                "units": "1",
+                "description": f"{k}'s rainflow cycles per period by range and mean bin",
+                **how,
+            },
+        )
+    return data
 
 
 def grid_batches(
