@@ -338,6 +338,7 @@ def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys):
     peaks = ds["peak_main_tension_n"].transpose("speed_m_s", ...).values.reshape(2, 5)
     np.testing.assert_allclose(st["peak_main_tension_n_p50"].values.ravel(), np.median(peaks, axis=1))
     assert np.ptp(peaks, axis=1).min() > 1.0  # the seeds differ
+    assert np.isnan(ds["settling_time_s"].values).all()  # a turbulent tension never settles into a band
     rows = (out / "seed_statistics.csv").read_text().splitlines()
     assert rows[0].startswith("speed_m_s,") and "exceed_offset_hi" in rows[0] and len(rows) == 1 + 2
     table = pd.read_csv(out / "seed_statistics.csv")  # classes as names, one row per condition

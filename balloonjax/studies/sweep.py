@@ -134,7 +134,8 @@ METRICS = {
     "max_pitch_excursion_deg": "max |theta - theta0|",
     "steady_pitch_deg": "mean pitch over the steady window",
     "peak_rate_deg_s": "peak |omega|",
-    "settling_time_s": "last time the main-node tension is outside the settle band of its steady value",
+    "settling_time_s": "last time the main-node tension is outside the settle band of its steady value (NaN under "
+    "turbulence)",
     "pivot_switch": "rotation point used: 0 only P, 1 P1 (beta < beta1), 2 P2, 3 both",
     "any_slack": "1 if any cable segment went slack",
     "min_segment_tension_n": "smallest tension of any cable segment at any time (0: slack)",
@@ -219,7 +220,8 @@ def scenario_metrics(spec: SweepSpec, y0: dynamics.State | None, values):
         "max_pitch_excursion_deg": jnp.rad2deg(s.max_pitch_excursion_rad),
         "steady_pitch_deg": jnp.rad2deg(steady_mean(fr.pitch_rad)),
         "peak_rate_deg_s": jnp.rad2deg(s.max_abs_rate_rad_s),
-        "settling_time_s": jnp.max(jnp.where(outside, t, 0.0)),
+        # a turbulent tension never settles into a band: no settling time there (NaN)
+        "settling_time_s": jnp.max(jnp.where(outside, t, 0.0)) if p.wind.turbulence == "none" else jnp.nan,
         "pivot_switch": s.any_p1.astype(jnp.float64) + 2.0 * s.any_p2.astype(jnp.float64),
         "any_slack": s.any_slack.astype(jnp.float64),
         "min_segment_tension_n": s.min_segment_tension_n,
