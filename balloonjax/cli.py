@@ -97,14 +97,15 @@ def _parser() -> argparse.ArgumentParser:
         help="do not use the persistent compilation cache ($BALLOONJAX_CACHE_DIR, else $XDG_CACHE_HOME/balloonjax/"
         "xla, else ~/.cache/balloonjax/xla): every run compiles afresh",
     )
-    page = argparse.ArgumentParser(add_help=False)  # every study command writes report.html
-    page.add_argument("--no-report", action="store_true", help="do not write report.html (e.g. for a huge run)")
-    page.add_argument(
+    carried = argparse.ArgumentParser(add_help=False)  # what report.html carries
+    carried.add_argument(
         "--max-histories",
         type=_positive_int("--max-histories"),
         default=None,
         help="scenarios whose histories report.html carries (default: 100, the worst half and a sample)",
     )
+    page = argparse.ArgumentParser(add_help=False, parents=[carried])  # every study command writes report.html
+    page.add_argument("--no-report", action="store_true", help="do not write report.html (e.g. for a huge run)")
     ap = _Parser(prog="balloonjax", description="Tethered-balloon wind-scenario simulator.", parents=[common])
     ap.add_argument("--version", action="version", version=f"balloonjax {_version()}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -210,16 +211,12 @@ def _parser() -> argparse.ArgumentParser:
     k.add_argument("--out", type=Path, default=None, help="where to write (default: the sweep's directory)")
 
     r = sub.add_parser(
-        "report", help="report.html from a finished study's output directory (nothing recomputed or changed)"
+        "report",
+        help="report.html from a finished study's output directory (nothing recomputed or changed)",
+        parents=[carried],
     )
     r.add_argument(
         "dir", type=Path, help="the output directory of a sweep, stability, sensitivity, calibrate or climate run"
-    )
-    r.add_argument(
-        "--max-histories",
-        type=_positive_int("--max-histories"),
-        default=None,
-        help="scenarios whose histories the page carries (default: 100, the worst half and a sample)",
     )
 
     v = sub.add_parser("validate", help="the paper's wind-field claims checked on the four paper sweeps")

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from test_cli import TINY
 
 from balloonjax import api, cli
 from balloonjax.io import html, page_sweep, report, results
@@ -27,14 +28,11 @@ INSTALL = "install Debian's chromium (apt-get install chromium) and playwright (
 SHOTS = Path(os.environ.get("BALLOONJAX_SCREENSHOTS", "")) if os.environ.get("BALLOONJAX_SCREENSHOTS") else None
 HISTORIES = 8  # of the fixture's 18 scenarios: some clicks find no history on the page
 
-SWEEP_TOML = """
-[system]
-preset = "full"
-segments = 4
-[integration]
-dt_s = 0.01
-duration_s = 20.0
-output_dt_s = 0.1
+SYSTEM = '[system]\npreset = "full"\nsegments = 4\n'  # the tiny system of every study here
+# test_cli's 4-segment, 20 s system, its histories every 0.1 s (several samples per map-click check)
+SWEEP_TOML = (
+    TINY.replace("output_dt_s = 0.5", "output_dt_s = 0.1")
+    + """
 [wind]
 kind = "turbulence"
 speed_m_s = [6.0, 10.0, 14.0]
@@ -50,6 +48,7 @@ max_offset_m = 40.0
 [mechanism]
 enabled = false
 """
+)
 
 
 @pytest.fixture(scope="module")
@@ -110,6 +109,12 @@ class Opened:
                 [map_id, x, y],
             )
         )
+
+    def choose(self, div_id: str, k: int, then: str) -> None:
+        """Open the figure's menu and choose its k-th entry (Plotly's own buttons), then wait for ``then``."""
+        self.page.locator(f"#{div_id} .updatemenu-header-group").click()
+        self.page.locator(f"#{div_id} .updatemenu-dropdown-button").nth(k).click()
+        self.page.wait_for_function(then, timeout=5_000)
 
     def click(self, map_id: str, x: float, y: float) -> None:
         """Hover the cell first: Plotly sends a click for the point under its hover label."""
@@ -224,9 +229,7 @@ def test_the_menu_shows_another_slice_of_the_map(browser, sweep_dir):
     ds = _results(sweep_dir)
     o = Opened(browser, sweep_dir / html.PAGE_NAME)
     assert o.js("document.getElementById('bj-map-0').data.map(t => t.visible)") == [True, False, False]
-    o.page.locator("#bj-map-0 .updatemenu-header-group").click()
-    o.page.locator("#bj-map-0 .updatemenu-dropdown-button").nth(2).click()
-    o.page.wait_for_function("document.getElementById('bj-map-0').data[2].visible === true", timeout=5_000)
+    o.choose("bj-map-0", 2, "document.getElementById('bj-map-0').data[2].visible === true")
     assert o.js("document.getElementById('bj-map-0').data.map(t => t.visible)") == [False, False, True]
     x, y, custom = o.js(
         "() => { const t = document.getElementById('bj-map-0').data[2]; return [t.x, t.y, t.customdata]; }"
@@ -433,36 +436,41 @@ def test_the_climate_page_shows_climate_nc(browser, tmp_path):
     np.testing.assert_allclose(share, want)
 
 
+def _study_page(browser, tmp_path: Path, command: str, tables: str, output: str) -> tuple[Opened, xr.Dataset]:
+    """``balloonjax <command>`` on the tiny system with ``tables``; its page open, and its ``output`` file."""
+    toml = tmp_path / f"{command}.toml"
+    toml.write_text(SYSTEM + tables)
+    out = tmp_path / command
+    assert cli.main([command, str(toml), "--out", str(out), "--no-progress"]) == 0
+    o = Opened(browser, out / html.PAGE_NAME, shot=command)
+    assert o.errors == []
+    return o, results.open_results(out / output)
+
+
 @pytest.mark.slow  # a stability and a sensitivity run of 4 segments: ~40 s
 def test_the_stability_and_sensitivity_pages_show_their_files(browser, tmp_path):
-    stab = tmp_path / "stab.toml"
-    stab.write_text(
-        '[system]\npreset = "full"\nsegments = 4\n[wind]\nspeed_m_s = [0.0, 5.0, 10.0]\nvertical_m_s = [0.0, 2.0]\n'
-        '[stability]\nmodes = 4\ntornado_speeds_m_s = [10.0]\nparams = ["cd_scale"]\n'
+    o, m = _study_page(
+        browser,
+        tmp_path,
+        "stability",
+        "[wind]\nspeed_m_s = [0.0, 5.0, 10.0]\nvertical_m_s = [0.0, 2.0]\n"
+        '[stability]\nmodes = 4\ntornado_speeds_m_s = [10.0]\nparams = ["cd_scale"]\n',
+        "modes.nc",
     )
-    assert cli.main(["stability", str(stab), "--out", str(tmp_path / "s"), "--no-progress"]) == 0
-    o = Opened(browser, tmp_path / "s" / html.PAGE_NAME, shot="stability")
-    assert o.errors == []
-    m = results.open_results(tmp_path / "s" / "modes.nc")
     shown = o.js("document.getElementById('bj-root-locus').data.flatMap(t => t.x)")
     np.testing.assert_allclose(sorted(shown), np.sort(m["eigenvalue_real"].values.ravel()))
-    o.page.locator("#bj-damping .updatemenu-header-group").click()
-    o.page.locator("#bj-damping .updatemenu-dropdown-button").nth(1).click()  # the second vertical wind
-    o.page.wait_for_function("document.getElementById('bj-damping').data[0].visible === false", timeout=5_000)
+    o.choose("bj-damping", 1, "document.getElementById('bj-damping').data[0].visible === false")  # vertical 2
     zeta = o.js("document.getElementById('bj-damping').data.find(t => t.visible === true).y")
     np.testing.assert_allclose(zeta, m["damping_ratio"].isel(vertical_m_s=1, mode=0).values)
 
-    sens = tmp_path / "sens.toml"
-    sens.write_text(
-        '[system]\npreset = "full"\nsegments = 4\n[wind]\nspeed_m_s = [6.0, 12.0]\n'
-        '[sensitivity]\nparams = ["cd_scale", "cable_normal_cd"]\ntornado_speeds_m_s = [12.0]\n'
+    o, e = _study_page(
+        browser,
+        tmp_path,
+        "sensitivity",
+        '[wind]\nspeed_m_s = [6.0, 12.0]\n[sensitivity]\nparams = ["cd_scale", "cable_normal_cd"]\n'
+        "tornado_speeds_m_s = [12.0]\n",
+        "sensitivity.nc",
     )
-    assert cli.main(["sensitivity", str(sens), "--out", str(tmp_path / "e"), "--no-progress"]) == 0
-    o = Opened(browser, tmp_path / "e" / html.PAGE_NAME, shot="sensitivity")
-    assert o.errors == []
-    e = results.open_results(tmp_path / "e" / "sensitivity.nc")
-    o.page.locator("#bj-tornado .updatemenu-header-group").click()
-    o.page.locator("#bj-tornado .updatemenu-dropdown-button").nth(1).click()  # the second output
-    o.page.wait_for_function("document.getElementById('bj-tornado').data[2].visible === true", timeout=5_000)
+    o.choose("bj-tornado", 1, "document.getElementById('bj-tornado').data[2].visible === true")  # 2nd output
     bars = o.js("document.getElementById('bj-tornado').data[3].x")  # its bars at the second speed
     np.testing.assert_allclose(bars, e["elasticity_anchor_tension"].sel(speed_m_s=12.0).values.ravel())

@@ -243,6 +243,18 @@ def calibration_section(fit: dict, residuals: pd.DataFrame) -> html.Section:
                 f"{name} %{{customdata[2]:.6g}}<br>(model - value) / sd %{{y:.4g}}<extra></extra>",
             )
         )
+    targets.add_trace(
+        go.Scatter(
+            x=r["target"].tolist(),
+            y=[0.0] * len(r),
+            mode="markers",
+            name="value ± sd",
+            marker={"symbol": "line-ew-open", "size": 16, "color": "#222"},
+            error_y={"type": "constant", "value": 1.0},
+            customdata=np.stack([r["value"], r["sd"]], -1).tolist(),
+            hovertemplate="%{x}<br>value %{customdata[0]:.6g} ± sd %{customdata[1]:.6g}<extra></extra>",
+        )
+    )
     targets.add_hrect(y0=-1.0, y1=1.0, fillcolor="#2e7d32", opacity=0.12, line_width=0)
     targets.update_layout(
         title={"text": f"targets: cost {fit['cost_before']:.6g} before, {fit['cost_after']:.6g} after", "x": 0.5},
@@ -329,29 +341,18 @@ def climate_section(ds: xr.Dataset) -> html.Section:
     for k, q in enumerate(quantities):
         vis = k == 0
         unit = ds[f"{q}_curve"].attrs.get("units", "")
-        curves.add_trace(
-            go.Scatter(
-                x=years,
-                y=ds[f"{q}_curve_hi"].values.tolist(),
-                mode="lines",
-                line={"width": 0},
-                showlegend=False,
-                visible=vis,
-                hoverinfo="skip",
+        for edge, band in (("hi", {"showlegend": False}), ("lo", {"fill": "tonexty", "name": "interval (bootstrap)"})):
+            curves.add_trace(  # the band: the upper edge, then the lower one filled up to it
+                go.Scatter(
+                    x=years,
+                    y=ds[f"{q}_curve_{edge}"].values.tolist(),
+                    mode="lines",
+                    line={"width": 0},
+                    visible=vis,
+                    hoverinfo="skip",
+                    **band,
+                )
             )
-        )
-        curves.add_trace(
-            go.Scatter(
-                x=years,
-                y=ds[f"{q}_curve_lo"].values.tolist(),
-                mode="lines",
-                line={"width": 0},
-                fill="tonexty",
-                name="interval (bootstrap over seeds)",
-                visible=vis,
-                hoverinfo="skip",
-            )
-        )
         curves.add_trace(
             go.Scatter(
                 x=years,

@@ -23,14 +23,8 @@ MAX_HISTORIES = 100  # scenarios whose histories the page carries (the worst, th
 MAX_POINTS = 400  # samples per history on the page (every k-th of results.nc's)
 MAX_MAP_CELLS = 20_000  # cells per risk-map figure: beyond, the slices with the worst cells and a sample
 MAX_ROWS = 50  # rows of the worst-case and flagged tables
-HOVER_METRICS = (  # with the utilisations, what a map cell's hover shows
-    "peak_main_tension_n",
-    "steady_main_tension_n",
-    "peak_anchor_tension_n",
-    "peak_abs_offset_m",
-    "min_knot_height_m",
-    "max_pitch_excursion_deg",
-)
+# with the utilisations, what a map cell's hover shows: risk_table.csv's first metrics, tension to pitch
+HOVER_METRICS = risk.TABLE_METRICS[: risk.TABLE_METRICS.index("max_pitch_excursion_deg") + 1]
 # the history panels: (title, variables); each variable is results.nc's history_<name>, its unit there
 PANELS = (
     ("tension", ("main_tension_n", "anchor_tension_n")),
@@ -139,6 +133,12 @@ def _slices(ds: xr.Dataset, others: list[str], cells: int, severity: np.ndarray)
     return [first] + [c for c in sample if c != first], len(combos)
 
 
+def class_heatmap(**kw) -> go.Heatmap:
+    """A heatmap of risk-class codes in the classes' colours (one per class, a gap between cells)."""
+    style = {"colorscale": _class_colourscale(), "zmin": -0.5, "zmax": len(risk.CLASSES) - 0.5, "xgap": 1, "ygap": 1}
+    return go.Heatmap(**style, **kw)
+
+
 def _class_colourscale() -> list:
     n = len(risk.CLASSES)
     scale = []
@@ -177,18 +177,13 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
         names.append(where)
         custom = [[[int(i), where] + [_finite(f[2][i]) for f in fields] for i in row] for row in idx]
         fig.add_trace(
-            go.Heatmap(
+            class_heatmap(
                 x=ds[x].values.tolist(),
                 y=ds[y].values.tolist() if y else [0],
                 z=cols["class_code"][idx].tolist(),
                 text=[[_cell_text(cols, int(i)) for i in row] for row in idx],
                 customdata=custom,
                 hovertemplate=template,
-                colorscale=_class_colourscale(),
-                zmin=-0.5,
-                zmax=len(risk.CLASSES) - 0.5,
-                xgap=1,
-                ygap=1,
                 visible=not fig.data,
                 name=where,
                 colorbar={
@@ -365,18 +360,13 @@ def condition_map(st: xr.Dataset) -> str:
         z = view["risk_class"].values[idx].reshape(-1, st.sizes[x])
         names.append(_sel_text(st, {d: float(st[d].values[i]) for d, i in zip(others, idx, strict=True)}))
         fig.add_trace(
-            go.Heatmap(
+            class_heatmap(
                 x=st[x].values.tolist(),
                 y=st[y].values.tolist() if y else [0],
                 z=z.tolist(),
                 text=np.array(risk.CLASSES)[z].tolist(),
                 customdata=_nulls(stack[idx].reshape(*z.shape, -1)),
                 hovertemplate=template,
-                colorscale=_class_colourscale(),
-                zmin=-0.5,
-                zmax=len(risk.CLASSES) - 0.5,
-                xgap=1,
-                ygap=1,
                 visible=not fig.data,
                 showscale=False,
             )
