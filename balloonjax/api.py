@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import time
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -129,10 +131,11 @@ def chunk_size(cfg: SweepConfig, chunk: int | None = None, *, devices=None, clie
 
 def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path, *, mechanism: bool = True) -> xr.Dataset:
     """The Dataset of a finished sweep in the Zarr store ``out_dir/results.zarr`` (histories lazy), with
-    each verdict's mechanism (computed again: the store holds the simulation) unless ``mechanism`` is false."""
+    each verdict's mechanism and a [stability] table's damping (computed again: the store holds the
+    simulation) unless ``mechanism`` is false."""
     cfg = load(source)
-    if not mechanism:
-        cfg = dataclasses.replace(cfg, mechanism=dataclasses.replace(cfg.mechanism, enabled=False))
+    if not mechanism:  # (nor the [stability] table's damping: neither is in the store)
+        cfg = dataclasses.replace(cfg, mechanism=dataclasses.replace(cfg.mechanism, enabled=False), stability=None)
     size = stored_chunk_size(out_dir, cfg.sweep)
     if size is None:
         raise ConfigError(f"{out_dir}: holds no store of {cfg.source} (no matching chunks/manifest.json)")
@@ -264,6 +267,32 @@ def _needs(ds, path: Path, names) -> None:
         raise OutputError(f"{path}: has no {', '.join(missing)}: not a finished balloonjax output")
 
 
+def _built(path: Path | str, build, *args) -> html.Section:
+    """``build(*args)``, or one line naming the file when it lacks a variable or attribute the page reads."""
+    try:
+        return build(*args)
+    except KeyError as e:  # xarray's message names the variable first, among suggestions
+        what = re.search(r"'([^']+)'", str(e.args[0] if e.args else e))
+        name = repr(what.group(1)) if what else str(e)
+        raise OutputError(f"{path}: has no {name}: not a finished balloonjax output (run the study again)") from None
+
+
+def _sweep_config(out_dir: Path) -> SweepConfig:
+    """The sweep's copy of its file, for its thresholds; a relative path in it (a means CSV, a record) is
+    read from where the command runs when it is not beside the copy (as the sweep itself read it)."""
+    path = out_dir / "sweep.toml"
+    if not path.is_file():
+        raise OutputError(f"{path}: missing (the sweep's thresholds are read from it)")
+    try:
+        return load(path)
+    except ConfigError as first:
+        text = path.read_text(encoding="utf-8")
+        try:
+            return config.parse(tomllib.loads(text), str(path), text, base_dir=Path.cwd())
+        except (ConfigError, tomllib.TOMLDecodeError):
+            raise OutputError(f"{first}") from None
+
+
 def page_sections(out_dir: Path, max_histories: int = page_sweep.MAX_HISTORIES) -> list[html.Section]:
     """The sections of report.html from what a finished study left in ``out_dir`` (read, never
     recomputed or modified); one line naming what is missing or damaged."""
@@ -275,36 +304,33 @@ def page_sections(out_dir: Path, max_histories: int = page_sweep.MAX_HISTORIES) 
         raise OutputError(f"{out_dir}: holds no study output (none of {', '.join(_PAGE_SOURCES)})")
     sections = []
     if "results.nc" in found or "results.zarr" in found:
-        if not (out_dir / "sweep.toml").is_file():
-            raise OutputError(f"{out_dir / 'sweep.toml'}: missing (the sweep's thresholds are read from it)")
-        cfg = _read(out_dir / "sweep.toml", load)
+        cfg = _sweep_config(out_dir)
+        where = out_dir / ("results.nc" if "results.nc" in found else "results.zarr")
         if "results.nc" in found:
-            ds = _read(out_dir / "results.nc", results.open_results)
+            ds = _read(where, results.open_results)
         else:
             ds = _read(out_dir, lambda d: stored_sweep(cfg, d, mechanism=False))
-        _needs(ds, out_dir / "results.nc", ["risk_class", "status", *(f"margin_{k}" for k in risk.LIMITS)])
+        _needs(ds, where, ["risk_class", "status", "driving_limit", *(f"margin_{k}" for k in risk.LIMITS)])
         st = None
         if seeds.SEED_DIM in ds.dims:
             if not (out_dir / "seed_statistics.nc").is_file():
                 raise OutputError(f"{out_dir / 'seed_statistics.nc'}: missing (the sweep has a seed axis)")
             st = _read(out_dir / "seed_statistics.nc", results.open_results)
-        sections.append(page_sweep.section(ds, cfg.risk, st, max_histories))
-    for name, study, needed in (
-        ("modes.nc", page_studies.stability_section, ["eigenvalue_real", "label", "converged"]),
-        ("sensitivity.nc", page_studies.sensitivity_section, ["residual", "parameter_value"]),
-        ("climate.nc", page_studies.climate_section, ["seeds_within_limits", "curve_years"]),
+        label = where if st is None else f"{where} or {out_dir / 'seed_statistics.nc'}"
+        sections.append(_built(label, page_sweep.section, ds, cfg.risk, st, max_histories))
+    for name, study in (
+        ("modes.nc", page_studies.stability_section),
+        ("sensitivity.nc", page_studies.sensitivity_section),
+        ("climate.nc", page_studies.climate_section),
     ):
         if name in found:
-            ds = _read(out_dir / name, results.open_results)
-            _needs(ds, out_dir / name, needed)
-            sections.append(study(ds))
+            sections.append(_built(out_dir / name, study, _read(out_dir / name, results.open_results)))
     if "calibration.json" in found:
         if not (out_dir / "residuals.csv").is_file():
             raise OutputError(f"{out_dir / 'residuals.csv'}: missing (calibration.json is there)")
         fit = _read(out_dir / "calibration.json", lambda p: json.loads(p.read_text()))
-        _needs(fit, out_dir / "calibration.json", ["parameters", "correlation", "cost_before", "cost_after"])
         table = _read(out_dir / "residuals.csv", pd.read_csv)
-        sections.append(page_studies.calibration_section(fit, table))
+        sections.append(_built(out_dir / "calibration.json", page_studies.calibration_section, fit, table))
     return sections
 
 

@@ -495,18 +495,27 @@ def _page(args, out: Path) -> str:
     if getattr(args, "no_report", False):
         return ""
     from balloonjax import api
-    from balloonjax.io import page_sweep
 
-    n = args.max_histories if args.max_histories is not None else page_sweep.MAX_HISTORIES
-    path = api.write_report(out, n)
+    try:
+        path = api.write_report(out, _histories(args))
+    except UserError as e:  # the study's own results are written: say why the page is not, and go on
+        print(f"balloonjax: warning: report.html not written: {e}", file=sys.stderr)
+        return ""
     return f" and {path}"
 
 
+def _histories(args) -> int:
+    from balloonjax.io import page_sweep
+
+    return args.max_histories if args.max_histories is not None else page_sweep.MAX_HISTORIES
+
+
 def _cmd_report(args) -> int:
+    from balloonjax import api
+
     t0 = time.perf_counter()
-    where = _page(args, args.dir).removeprefix(" and ")
-    size_mb = Path(where).stat().st_size / 1e6
-    print(f"{where}: {size_mb:.1f} MB, written in {time.perf_counter() - t0:.1f} s")
+    path = api.write_report(args.dir, _histories(args))
+    print(f"{path}: {path.stat().st_size / 1e6:.1f} MB, written in {time.perf_counter() - t0:.1f} s")
     return 0
 
 

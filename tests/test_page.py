@@ -123,6 +123,9 @@ class Opened:
         self.page.mouse.click(*self.cell_point(map_id, x, y))
 
     def hover_text(self, map_id: str, x: float, y: float) -> str:
+        label = f"#{map_id} .hoverlayer .hovertext"
+        self.page.mouse.move(0, 0)  # off the figure: the last label goes, so the next one read is new
+        self.page.wait_for_selector(label, state="detached", timeout=5_000)
         self.page.mouse.move(*self.cell_point(map_id, x, y))
         self.page.wait_for_selector(f"#{map_id} .hoverlayer .hovertext", timeout=5_000)
         return self.js(  # one line per tspan of the hover label
@@ -182,9 +185,15 @@ def test_hovering_a_cell_shows_results_nc_values_for_it(browser, sweep_dir):
     o = Opened(browser, sweep_dir / html.PAGE_NAME)
     trace = o.js("() => { const t = document.getElementById('bj-map-0').data[0]; return [t.x, t.y, t.customdata]; }")
     x, y, custom = trace
-    for iy, ix in ((0, 0), (len(y) - 1, len(x) - 1)):
+    xdim, ydim = o.js(
+        "() => { const L = document.getElementById('bj-map-0').layout; "
+        "return [L.xaxis.title.text, L.yaxis.title.text]; }"
+    )
+    for iy, ix in ((0, 0), (len(y) - 1, len(x) - 1), (0, len(x) - 1)):
         i = custom[iy][ix][0]
         sel = _scenario(ds, i)
+        # the cell drawn at (x, y) is the scenario of those coordinates in results.nc
+        assert (float(ds[xdim][sel[xdim]]), float(ds[ydim][sel[ydim]])) == (x[ix], y[iy])
         text = o.hover_text("bj-map-0", x[ix], y[iy])
         for name in page_sweep.HOVER_METRICS:
             assert _hovered(text, name) == pytest.approx(float(ds[name].isel(sel)), rel=1e-5), name
@@ -299,6 +308,7 @@ def test_the_report_command_rebuilds_the_page_and_changes_nothing_else(sweep_dir
         ("drop seed_statistics.nc", "seed_statistics.nc: missing"),
         ("drop sweep.toml", "sweep.toml: missing"),
         ("drop risk_class", "has no risk_class"),
+        ("drop exceed_tension_lo", "has no 'exceed_tension_lo'"),
     ],
 )
 def test_a_damaged_directory_gets_one_line_naming_what_is_missing(sweep_dir, tmp_path, capsys, damage, words):
@@ -312,10 +322,12 @@ def test_a_damaged_directory_gets_one_line_naming_what_is_missing(sweep_dir, tmp
         (d / "results.nc").write_bytes((sweep_dir / "results.nc").read_bytes()[:2000])
     elif damage.startswith("drop") and damage.endswith((".nc", ".toml")):
         (d / damage.split()[1]).unlink()
-    elif damage == "drop risk_class":
-        ds = results.open_results(sweep_dir / "results.nc").drop_vars("risk_class")
-        (d / "results.nc").unlink()
-        results.write_netcdf(ds, d / "results.nc")
+    elif damage.startswith("drop") and " " in damage:  # a variable of results.nc or seed_statistics.nc
+        name = damage.split()[1]
+        file = "results.nc" if name == "risk_class" else "seed_statistics.nc"
+        ds = results.open_results(sweep_dir / file).drop_vars(name)
+        (d / file).unlink()
+        results.write_netcdf(ds, d / file)
     before = _digests(d)
     assert cli.main(["report", str(d)]) == cli.EXIT_USAGE
     err = capsys.readouterr().err.strip()
@@ -474,3 +486,31 @@ def test_the_stability_and_sensitivity_pages_show_their_files(browser, tmp_path)
     o.choose("bj-tornado", 1, "document.getElementById('bj-tornado').data[2].visible === true")  # 2nd output
     bars = o.js("document.getElementById('bj-tornado').data[3].x")  # its bars at the second speed
     np.testing.assert_allclose(bars, e["elasticity_anchor_tension"].sel(speed_m_s=12.0).values.ravel())
+
+
+def test_a_table_sorts_numbers_as_numbers_with_nan_last(browser, tmp_path):
+    rows = [("a", 10.0), ("b", float("nan")), ("c", 9.5), ("d", -1.0)]
+    page = tmp_path / "t.html"
+    page.write_text(
+        html.page("t", [html.Section("t", (html.table(["name", "x"], rows, sortable=True, table_id="t"),))])
+    )
+    o = Opened(browser, page)
+    o.page.locator("#t th").nth(1).click()
+    order = o.js("Array.from(document.querySelectorAll('#t tbody tr')).map(r => r.cells[0].textContent)")
+    assert order == ["d", "c", "a", "b"]  # -1 < 9.5 < 10 (not as text), nan last
+    o.page.locator("#t th").nth(1).click()
+    assert o.js("Array.from(document.querySelectorAll('#t tbody tr')).map(r => r.cells[0].textContent)") == [
+        "b",
+        "a",
+        "c",
+        "d",
+    ]
+
+
+def test_with_room_for_one_history_the_page_carries_the_worst(sweep_dir):
+    ds = _results(sweep_dir)
+    cols = page_sweep.flat(ds)
+    chosen, n_worst = page_sweep.chosen_scenarios(ds, cols, 1)
+    assert n_worst == 1 and chosen[0] == int(np.argmax(np.nan_to_num(cols["severity"], nan=-np.inf)))
+    st = xr.Dataset({"risk_class": ((), 1)}, attrs={"seed_quantile": 0.9})
+    assert "one condition" in page_sweep.condition_map(st)  # a grid of seeds alone

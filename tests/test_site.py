@@ -245,10 +245,18 @@ def test_fatigue_counted_where_each_chunk_ran_equals_the_count_of_the_histories(
     # a climate file with another T-N curve counts the histories again; without histories it is refused
     other = dataclasses.replace(cfg.site, fatigue=C.Fatigue(m=5.0, a_d=1e-3))
     again = site.site_dataset(ds, other, *args)
-    assert again.attrs["fatigue_counted_per_chunk"] == 1  # (the variables are there, not used)
+    assert again.attrs["fatigue_counted_per_chunk"] == 0  # the chunks' counts are there, but not of this curve
     np.testing.assert_array_equal(
         again["main_tension_n_cycles"].values,
         site.site_dataset(ds.drop_vars(counts), other, *args)["main_tension_n_cycles"].values,
+    )
+    # a climate whose period is 300 s: the chunks' counts are rescaled, as the histories' would be
+    half = dataclasses.replace(cfg.site, climate=dataclasses.replace(cfg.site.climate, period_s=300.0))
+    a, b = site.site_dataset(ds, half, *args), site.site_dataset(ds.drop_vars(counts), half, *args)
+    assert a.attrs["fatigue_counted_per_chunk"] == 1
+    np.testing.assert_allclose(a["main_tension_n_damage_per_period"], b["main_tension_n_damage_per_period"], rtol=1e-12)
+    np.testing.assert_allclose(
+        a["main_tension_n_damage_per_period"], 0.5 * chunked["main_tension_n_damage_per_period"], rtol=1e-12
     )
     bare = ds.drop_vars([k for k in ds.data_vars if k.startswith("history_")])
     with pytest.raises(ParameterError, match="counted its cycles with"):

@@ -68,7 +68,10 @@ _SCRIPT = """
       th.addEventListener('click', function(){
         var body = t.tBodies[0], rows = Array.prototype.slice.call(body.rows);
         var up = th.dataset.dir !== 'up'; th.dataset.dir = up ? 'up' : 'down';
-        function key(r){ var s = r.cells[c].textContent, x = parseFloat(s); return isNaN(x) ? s : x; }
+        function key(r){  // numbers as numbers, nan after every number, text as text
+          var s = r.cells[c].textContent, x = parseFloat(s);
+          return s === 'nan' ? Infinity : isNaN(x) ? s : x;
+        }
         rows.sort(function(a, b){ var x = key(a), y = key(b); return (x > y ? 1 : x < y ? -1 : 0) * (up ? 1 : -1); });
         rows.forEach(function(r){ body.appendChild(r); });
       });
@@ -130,8 +133,8 @@ def figure(fig, div_id: str, css_class: str = "") -> str:
     text = pio.to_html(
         fig, full_html=False, include_plotlyjs=False, div_id=div_id, config=FIGURE_CONFIG, validate=False
     )
-    if css_class:  # the glue finds the maps by their class
-        text = text.replace(f'<div id="{div_id}"', f'<div id="{div_id}" class="{css_class}"', 1)
+    if css_class:  # the glue finds the maps by their class (beside Plotly's own)
+        text = text.replace('class="plotly-graph-div"', f'class="plotly-graph-div {css_class}"', 1)
     return text
 
 

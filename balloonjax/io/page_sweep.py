@@ -231,7 +231,7 @@ def chosen_scenarios(ds: xr.Dataset, cols: dict, limit: int) -> tuple[np.ndarray
     order = worst_first(cols)
     if n <= limit:
         return order, n
-    worst = order[: limit // 2]
+    worst = order[: max(1, limit // 2)]
     rest = np.setdiff1d(np.arange(n), worst)
     sample = rest[np.linspace(0, rest.size - 1, limit - worst.size).round().astype(int)]
     return np.concatenate([worst, np.unique(sample)]), worst.size
@@ -335,7 +335,9 @@ def condition_map(st: xr.Dataset) -> str:
     longest other one, a menu for the rest; hover: the quantile's utilisation and each limit's
     exceedance probability with its interval."""
     dims = list(st["risk_class"].dims)
-    x = risk.envelope_dim(st) if dims else None
+    if not dims:  # a grid of seeds alone: one condition, its statistics in the table below
+        return html.paragraph("one condition: its class and statistics are in the table below", note=True)
+    x = risk.envelope_dim(st)
     rest = sorted((d for d in dims if d != x), key=lambda d: -st.sizes[d])
     y, others = (rest[0], rest[1:]) if rest else (None, [])
     view = st.transpose(*others, *([y] if y else []), x)
@@ -390,8 +392,9 @@ def seed_blocks(ds: xr.Dataset, st: xr.Dataset, lim: risk.RiskLimits) -> list[st
     for c, (name, limit) in enumerate(
         (("peak_main_tension_n", lim.allowed_tension_n), ("peak_abs_offset_m", lim.max_offset_m)), start=1
     ):
-        for cond in conds:
-            x, p = seeds.exceedance_points(ds[name].isel(cond).values)
+        for cond in conds:  # the seeds whose run is ok, as the statistics take them
+            ok = ds["status"].isel(cond).values == Status.OK
+            x, p = seeds.exceedance_points(ds[name].isel(cond).values[ok])
             label = _sel_text(ds, {d: float(ds[d].values[i]) for d, i in cond.items()})
             fig.add_trace(
                 go.Scatter(

@@ -389,23 +389,28 @@ def damage(cyc: np.ndarray, breaking_load_n: float, f: Fatigue) -> float:
     return float(np.sum(cyc[:, 2] * r**f.m) / f.a_d)
 
 
-HISTOGRAM_MAX_FRACTION = 0.5  # the range-mean histogram's axes span 0 to this fraction of the breaking load
+# the range-mean histogram's axes span 0 to these fractions of the breaking load (a tether's mean tension
+# stays below about a third of it; its load ranges below a quarter)
+RANGE_MAX_FRACTION = 0.25
+MEAN_MAX_FRACTION = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
 class FatigueCount:
     """How a run's tension histories are counted (docs/model.md §22): after ``transient_s``, scaled to a
     period of ``period_s``, with the T-N curve ``fatigue`` and the breaking load; the range-mean
-    histogram's edges are fixed (0 to HISTOGRAM_MAX_FRACTION of the breaking load, ``fatigue.range_bins``
-    per axis; a cycle beyond goes in the last bin), so counts made chunk by chunk add up."""
+    histogram's edges are fixed (0 to RANGE_MAX_FRACTION / MEAN_MAX_FRACTION of the breaking load,
+    ``fatigue.range_bins`` per axis; a cycle beyond goes in the last bin), so counts made chunk by chunk add up."""
 
     fatigue: Fatigue
     breaking_load_n: float
     transient_s: float
     period_s: float
 
-    def edges(self) -> np.ndarray:
-        return np.linspace(0.0, HISTOGRAM_MAX_FRACTION * self.breaking_load_n, self.fatigue.range_bins + 1)
+    def edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The histogram's (range, mean) bin edges [N]."""
+        n, bl = self.fatigue.range_bins + 1, self.breaking_load_n
+        return np.linspace(0.0, RANGE_MAX_FRACTION * bl, n), np.linspace(0.0, MEAN_MAX_FRACTION * bl, n)
 
     def counted(self, times_s: np.ndarray) -> tuple[np.ndarray, float]:
         """The samples after the transient and the seconds they span."""
@@ -420,16 +425,16 @@ def count_runs(count: FatigueCount, times_s: np.ndarray, histories: np.ndarray, 
     for a run that is not ``ok`` (it has no load history to count). The same per chunk or per sweep."""
     keep, seconds = count.counted(times_s)
     scale = count.period_s / seconds if seconds > 0 else math.nan
-    e = count.edges()
-    top = e[-1] * (1.0 - 1e-12)  # the last bin takes what lies beyond
+    e_range, e_mean = count.edges()
+    top = np.array([e_range[-1], e_mean[-1]]) * (1.0 - 1e-12)  # the last bins take what lies beyond
     bins = count.fatigue.range_bins
     dmg = np.full(histories.shape[0], np.nan)
     hist = np.zeros((histories.shape[0], bins, bins))
     for k in np.flatnonzero(ok):
         cyc = cycles(histories[k, keep])
         dmg[k] = damage(cyc, count.breaking_load_n, count.fatigue) * scale
-        rm = np.minimum(cyc[:, :2], top)
-        hist[k] = np.histogram2d(rm[:, 0], rm[:, 1], [e, e], weights=cyc[:, 2])[0] * scale
+        rm = np.clip(cyc[:, :2], 0.0, top)  # (a tension is never below 0)
+        hist[k] = np.histogram2d(rm[:, 0], rm[:, 1], [e_range, e_mean], weights=cyc[:, 2])[0] * scale
     return dmg, hist
 
 

@@ -324,9 +324,9 @@ def fatigue_count(cfg: SiteConfig, limits: risk.RiskLimits, transient_s: float) 
     return C.FatigueCount(cfg.fatigue, limits.breaking_load_n, transient_s, cfg.climate.period_s)
 
 
-def _counted(ds: xr.Dataset, name: str, count: C.FatigueCount, ok_run: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each run's damage per period and cycle histogram of history ``name``: as its chunk counted them
-    (``fatigue_damage_*``, ``fatigue_cycles_*``, made with the same count), else from its history."""
+def _counted(ds: xr.Dataset, name: str, count: C.FatigueCount, ok_run: np.ndarray) -> tuple:
+    """Each run's damage per period and cycle histogram of history ``name``, and whether they are the
+    chunks' counts (``fatigue_damage_*``, ``fatigue_cycles_*``, made with the same count) or the history's."""
     if f"fatigue_damage_{name}" in ds:
         made = {k: ds[f"fatigue_damage_{name}"].attrs.get(k) for k in ("m", "a_d", "breaking_load_n", "transient_s")}
         want = {
@@ -340,7 +340,7 @@ def _counted(ds: xr.Dataset, name: str, count: C.FatigueCount, ok_run: np.ndarra
         ):
             scale = count.period_s / float(ds[f"fatigue_damage_{name}"].attrs["period_s"])
             dmg = _conditions(ds, f"fatigue_damage_{name}") * scale
-            return np.where(ok_run, dmg, np.nan), _conditions(ds, f"fatigue_cycles_{name}") * scale
+            return np.where(ok_run, dmg, np.nan), _conditions(ds, f"fatigue_cycles_{name}") * scale, True
         if f"history_{name}" not in ds:
             raise ParameterError(
                 f"fatigue: the sweep counted its cycles with {made}, this [fatigue] asks {want}, and it kept no "
@@ -349,7 +349,7 @@ def _counted(ds: xr.Dataset, name: str, count: C.FatigueCount, ok_run: np.ndarra
     h = _conditions(ds, f"history_{name}")
     runs = h.reshape(-1, h.shape[-1])
     dmg, hist = C.count_runs(count, ds["time_s"].values, runs, ok_run.ravel())
-    return dmg.reshape(h.shape[:3]), hist.reshape(*h.shape[:3], *hist.shape[1:])
+    return dmg.reshape(h.shape[:3]), hist.reshape(*h.shape[:3], *hist.shape[1:]), False
 
 
 def _fatigue(ds: xr.Dataset, cfg: SiteConfig, grid: C.Grid, limits: risk.RiskLimits, transient_s: float) -> dict:
@@ -367,7 +367,6 @@ def _fatigue(ds: xr.Dataset, cfg: SiteConfig, grid: C.Grid, limits: risk.RiskLim
         )
     f = cfg.fatigue
     ok_run = _conditions(ds, "status") == 0
-    chunked = all(f"fatigue_damage_{n}" in ds for n in FATIGUE_HISTORIES)
     data, attrs = (
         {},
         {
@@ -377,14 +376,14 @@ def _fatigue(ds: xr.Dataset, cfg: SiteConfig, grid: C.Grid, limits: risk.RiskLim
             "fatigue_counted_s": seconds,
             "fatigue_transient_s": transient_s,
             "fatigue_runs_left_out": int((~ok_run).sum()),
-            "fatigue_counted_per_chunk": int(chunked),
         },
     )
     cond = ("speed_m_s", "turbulence_intensity")
-    centres = 0.5 * (count.edges()[1:] + count.edges()[:-1])
-    coords = {}
+    e_range, e_mean = count.edges()
+    coords, chunked = {}, []
     for name in FATIGUE_HISTORIES:
-        dmg, hist = _counted(ds, name, count, ok_run)
+        dmg, hist, per_chunk = _counted(ds, name, count, ok_run)
+        chunked.append(per_chunk)
         with np.errstate(invalid="ignore"):
             per_period = np.nanmean(dmg, axis=-1)  # NaN where no run of the condition is ok
         annual = C.annual_damage(cfg.climate, grid, per_period)
@@ -397,11 +396,12 @@ def _fatigue(ds: xr.Dataset, cfg: SiteConfig, grid: C.Grid, limits: risk.RiskLim
         attrs[f"{name}_life_years"] = 1.0 / annual if annual > 0 else (float("inf") if annual == 0 else float("nan"))
         runs = np.maximum(ok_run.sum(axis=-1), 1)[..., None, None]
         cells = np.where(ok_run[..., None, None], hist, 0.0).sum(axis=2) / runs
-        coords[f"{name}_range_bin"] = (f"{name}_range_bin", centres, {"units": "N"})
-        coords[f"{name}_mean_bin"] = (f"{name}_mean_bin", centres, {"units": "N"})
+        coords[f"{name}_range_bin"] = (f"{name}_range_bin", 0.5 * (e_range[1:] + e_range[:-1]), {"units": "N"})
+        coords[f"{name}_mean_bin"] = (f"{name}_mean_bin", 0.5 * (e_mean[1:] + e_mean[:-1]), {"units": "N"})
         data[f"{name}_cycles"] = (
             cond + (f"{name}_range_bin", f"{name}_mean_bin"),
             cells,
             {"units": "1", "description": "rainflow cycles per period by range and mean (mean over ok seeds)"},
         )
+    attrs["fatigue_counted_per_chunk"] = int(all(chunked))  # 0: from the histories (another T-N curve, ...)
     return {"data": data, "coords": coords, "attrs": attrs}

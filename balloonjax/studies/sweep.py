@@ -395,7 +395,10 @@ class ChunkRunner:
         runner = self._reruns.get(sim)
         if runner is None:
             size = min(RERUN_BLOCK, self.size)
-            runner = ChunkRunner(dataclasses.replace(self.spec, sim=sim), size, self.devices, self.programs)
+            # (no fatigue count of its own: the chunk counts the re-run histories with the rest)
+            runner = ChunkRunner(
+                dataclasses.replace(self.spec, sim=sim, fatigue=None), size, self.devices, self.programs
+            )
             self._reruns[sim] = runner
         estimate = out["m_max_error_estimate"][bad]
         estimate = np.where(np.isfinite(estimate), estimate, np.inf)
@@ -550,8 +553,7 @@ def _fatigue_variables(spec: SweepSpec, flat: dict, dims: list[str], coords: dic
         "transient_s": f.transient_s,
         "period_s": f.period_s,
     }
-    e = f.edges()
-    for axis in ("range", "mean"):
+    for axis, e in zip(("range", "mean"), f.edges(), strict=True):
         coords[f"fatigue_{axis}_bin"] = (
             f"fatigue_{axis}_bin",
             0.5 * (e[1:] + e[:-1]),
