@@ -268,3 +268,38 @@ def test_fatigue_counted_where_each_chunk_ran_equals_the_count_of_the_histories(
     flat = sweep.compute(cfg.sweep, chunk=4, devices=1)
     for k in ("f_damage_main_tension_n", "f_cycles_anchor_tension_n"):
         np.testing.assert_allclose(np.asarray(lazy[k]), flat[k], rtol=1e-12, err_msg=k)
+
+
+def test_the_empirical_return_levels_are_the_share_of_seeds_above_each_level_summed_over_the_climate():
+    # by definition: per condition the share of its ok seeds above x, weighted by the climate (long_term_mean),
+    # the T-year level the smallest maximum whose exceedance falls below 1 / (T N); ties and NaN seeds included
+    climate = parse_site(
+        {
+            "climate": {
+                "weibull_k": 2.0,
+                "weibull_a_m_s": 6.0,
+                "intensity_model": "lognormal",
+                "intensity": 0.1,
+                "intensity_sd": 0.02,
+            }
+        },
+        "t.toml",
+    ).climate
+    rng = np.random.default_rng(1)
+    grid = C.Grid(np.linspace(2.0, 24.0, 8), np.array([0.05, 0.1, 0.15, 0.2, 0.27]))
+    maxima = 1e4 + 1e3 * rng.gumbel(size=(8, 5, 8)) + 500.0 * grid.speeds_m_s[:, None, None]
+    maxima[0, 0, 3], maxima[2, 1, :], maxima[3, 3, 2] = np.nan, np.nan, maxima[3, 3, 5]
+    levels = np.unique(maxima[np.isfinite(maxima)])
+    finite = np.isfinite(maxima)
+    share = np.stack(
+        [np.sum((maxima > x) & finite, axis=-1) / np.maximum(finite.sum(axis=-1), 1) for x in levels], axis=-1
+    )
+    per_period = C.long_term_mean(climate, grid, share)
+    want = np.full(site.CURVE_YEARS.size, np.nan)
+    for j, y in enumerate(site.CURVE_YEARS):
+        above = np.flatnonzero(per_period >= 1.0 / (y * climate.periods_per_year))
+        if above.size and above[-1] + 1 < levels.size - 1:
+            want[j] = levels[above[-1] + 1]
+    got = site._empirical_levels(climate, grid, maxima, site.CURVE_YEARS)
+    assert np.isfinite(got).sum() >= 10
+    np.testing.assert_array_equal(got, want)

@@ -270,12 +270,19 @@ def _fit(maxima):
 def _empirical_levels(c: C.Climate, grid: C.Grid, maxima: np.ndarray, years: np.ndarray) -> np.ndarray:
     """Return levels from the per-seed maxima themselves (P(X > x | condition) = the share of seeds
     above x, interpolated): the Gumbel fits' check, NaN past the seeds' own range."""
-    levels = np.sort(np.unique(maxima[np.isfinite(maxima)]))
+    # per-period exceedance of x = sum over conditions of weight x share of its ok seeds above x
+    # (long_term_mean of the shares) = sum over every ok seed of its condition's weight / ok seeds, for
+    # the seeds above x: one sort of all maxima, O(n log n), instead of a share per condition and level
     finite = np.isfinite(maxima)
-    share = np.stack(
-        [np.sum((maxima > x) & finite, axis=-1) / np.maximum(finite.sum(axis=-1), 1) for x in levels], axis=-1
-    )  # (speeds, intensities, levels): the share of the ok seeds above x
-    per_period = C.long_term_mean(c, grid, share)
+    u, i, w = C.points(c)
+    per_seed = grid.node_weights(u, i, w) / np.maximum(finite.sum(axis=-1), 1)
+    m = maxima[finite]
+    ws = np.broadcast_to(per_seed[..., None], maxima.shape)[finite]
+    order = np.argsort(m, kind="stable")
+    m, cum = m[order], np.cumsum(ws[order])
+    levels, first = np.unique(m, return_index=True)  # ascending, each level's first seed
+    last = np.concatenate([first[1:], [m.size]]) - 1  # ... and its last
+    per_period = cum[-1] - cum[last] if m.size else np.zeros(0)  # the weight of the seeds above each level
     out = np.full(len(years), np.nan)
     for j, y in enumerate(years):
         above = np.flatnonzero(per_period >= 1.0 / (y * c.periods_per_year))
