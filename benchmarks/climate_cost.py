@@ -50,13 +50,7 @@ def synthetic(n_speeds: int, counted: bool = False) -> xr.Dataset:
     )
     if counted:
         count = site.fatigue_count(CFG, LIMITS, 0.0)
-        how = {
-            "m": count.fatigue.m,
-            "a_d": count.fatigue.a_d,
-            "breaking_load_n": count.breaking_load_n,
-            "transient_s": count.transient_s,
-            "period_s": count.period_s,
-        }
+        how = count.settings()
         bins = count.fatigue.range_bins
         for name in site.FATIGUE_HISTORIES:
             data[f"fatigue_damage_{name}"] = (dims, rng.uniform(0.0, 1e-6, shape), how)

@@ -407,6 +407,17 @@ class FatigueCount:
     transient_s: float
     period_s: float
 
+    def settings(self) -> dict[str, float]:
+        """What a count was made with, as a chunk's count variables carry it (their attributes)."""
+        f = self.fatigue
+        return {
+            "m": f.m,
+            "a_d": f.a_d,
+            "breaking_load_n": self.breaking_load_n,
+            "transient_s": self.transient_s,
+            "period_s": self.period_s,
+        }
+
     def edges(self) -> tuple[np.ndarray, np.ndarray]:
         """The histogram's (range, mean) bin edges [N]."""
         n, bl = self.fatigue.range_bins + 1, self.breaking_load_n

@@ -335,13 +335,9 @@ def _counted(ds: xr.Dataset, name: str, count: C.FatigueCount, ok_run: np.ndarra
     """Each run's damage per period and cycle histogram of history ``name``, and whether they are the
     chunks' counts (``fatigue_damage_*``, ``fatigue_cycles_*``, made with the same count) or the history's."""
     if f"fatigue_damage_{name}" in ds:
-        made = {k: ds[f"fatigue_damage_{name}"].attrs.get(k) for k in ("m", "a_d", "breaking_load_n", "transient_s")}
-        want = {
-            "m": count.fatigue.m,
-            "a_d": count.fatigue.a_d,
-            "breaking_load_n": count.breaking_load_n,
-            "transient_s": count.transient_s,
-        }
+        want = count.settings()
+        del want["period_s"]  # (another period is a rescale)
+        made = {k: ds[f"fatigue_damage_{name}"].attrs.get(k) for k in want}
         if all(made[k] is not None and math.isclose(float(made[k]), v, rel_tol=1e-12) for k, v in want.items()) and (
             ds[f"fatigue_cycles_{name}"].shape[-1] == count.fatigue.range_bins
         ):

@@ -546,13 +546,7 @@ def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None 
 def _fatigue_variables(spec: SweepSpec, flat: dict, dims: list[str], coords: dict) -> dict:
     """The chunks' rainflow counts as variables; their attributes say how they were counted."""
     f = spec.fatigue
-    how = {
-        "m": f.fatigue.m,
-        "a_d": f.fatigue.a_d,
-        "breaking_load_n": f.breaking_load_n,
-        "transient_s": f.transient_s,
-        "period_s": f.period_s,
-    }
+    how = f.settings()
     for axis, e in zip(("range", "mean"), f.edges(), strict=True):
         coords[f"fatigue_{axis}_bin"] = (
             f"fatigue_{axis}_bin",
