@@ -150,11 +150,11 @@ def site_dataset(
         u_q,
         {"units": "1", "description": f"P{limits.seed_quantile * 100:g} over seeds"},
     )
-    dropped = 0.0
+    dropped, fits = 0.0, {}  # each extreme's Gumbel fit per condition (mu, beta)
     for name in EXTREMES:
         maxima = _conditions(ds, name).astype(float)
         maxima = np.where(ok_run, maxima, np.nan)
-        mu, beta = seeds.gumbel_fit(maxima, axis=-1)
+        mu, beta = fits[name] = seeds.gumbel_fit(maxima, axis=-1)
         dropped = max(dropped, mass - C.long_term_mean(c, grid, np.isfinite(mu) & np.isfinite(beta)))  # < 2 ok seeds
         levels = C.return_levels(c, grid, mu, beta, cfg.return_years)
         # the climate above the sweep exceeds 1 / (T N) per period: the sweep cannot tell that level
@@ -207,7 +207,7 @@ def site_dataset(
         {"units": "m/s", "description": f"IFORM environmental contour of {cfg.contour_years:g} years: mean speed"},
     )
     data["contour_intensity"] = (("contour_point",), contour_i, {"units": "1", "description": "... its intensity"})
-    design = _design_conditions(ds, grid, ok_run, contour_u, contour_i)
+    design = _design_conditions(ds, grid, fits, contour_u, contour_i)
     data.update(design.pop("data"))
     fat = _fatigue(ds, cfg, grid, limits, transient_s)
     data.update(fat.pop("data"))
@@ -236,16 +236,15 @@ def site_dataset(
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def _design_conditions(ds, grid: C.Grid, ok_run, contour_u, contour_i) -> dict:
+def _design_conditions(ds, grid: C.Grid, fits: dict, contour_u, contour_i) -> dict:
     """The design condition of each extreme on the IFORM contour: the DESIGN_FRACTILE of its period
-    maximum (the conditions' Gumbel fits, interpolated bilinearly) along the contour points inside the
-    sweep, and the point where it is largest. Points outside the sweep are NaN, never extrapolated."""
+    maximum (the conditions' Gumbel fits ``fits``, interpolated bilinearly) along the contour points inside
+    the sweep, and the point where it is largest. Points outside the sweep are NaN, never extrapolated."""
     covered = grid.covers(contour_u, contour_i)
     data = {}
     attrs = {"design_fractile": DESIGN_FRACTILE, "contour_points_covered": int(covered.sum())}
     for name in EXTREMES:
-        maxima = np.where(ok_run, _conditions(ds, name).astype(float), np.nan)
-        q = seeds.gumbel_quantile(*seeds.gumbel_fit(maxima, axis=-1), DESIGN_FRACTILE)
+        q = seeds.gumbel_quantile(*fits[name], DESIGN_FRACTILE)
         along = grid.interpolate(q, contour_u, contour_i)
         data[f"{name}_design_contour"] = (
             ("contour_point",),
