@@ -53,8 +53,7 @@ def flat(ds: xr.Dataset) -> dict[str, np.ndarray]:
 
 
 def _sel_text(ds: xr.Dataset, sel: dict) -> str:
-    """``axis=value, ...`` without the axes of one value."""
-    return ", ".join(f"{d}={v:g}" for d, v in sel.items() if ds.sizes[d] > 1) or "the only scenario"
+    return labels.selection(ds, sel, empty="the only scenario")
 
 
 def scenario_label(ds: xr.Dataset, cols: dict, i: int) -> str:

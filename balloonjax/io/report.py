@@ -23,8 +23,7 @@ MAX_HISTORIES = 8
 
 
 def _label(ds, sel: dict) -> str:
-    """``axis=value, ...`` of a scenario or condition, without the axes that have one value."""
-    return ", ".join(f"{k}={v:g}" for k, v in sel.items() if ds.sizes.get(k, 2) > 1) or "all"
+    return labels.selection(ds, sel)
 
 
 def utilisation_text(u: float, thresholds: tuple[float, ...]) -> str:

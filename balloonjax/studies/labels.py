@@ -104,6 +104,12 @@ def flat_columns(ds, dims, names) -> dict[str, np.ndarray]:
     return cols
 
 
+def selection(ds, sel: dict, empty: str = "all") -> str:
+    """``axis=value, ...`` of a scenario or condition, without the axes of one value (``empty`` when
+    none is left)."""
+    return ", ".join(f"{k}={v:g}" for k, v in sel.items() if ds.sizes.get(k, 2) > 1) or empty
+
+
 def flag_names(codes, attrs: dict) -> np.ndarray:
     """The CF flag names (``flag_meanings``) of integer ``codes`` of a variable with ``attrs``."""
     meanings = np.array(attrs["flag_meanings"].split())
