@@ -100,6 +100,36 @@ def test_a_damaged_zarr_chunk_is_recomputed_and_a_stale_task_writes_nothing(tmp_
         assert stale.record(0) is None  # and the new sweep's records are not its
 
 
+def test_the_store_keeps_the_verdicts_of_the_file_that_judged_them(tmp_path, cfg):
+    # synthetic chunks: the round trip of what results.nc holds beyond the simulation, with no compile
+    rng = np.random.default_rng(3)
+    spec, out = cfg.sweep, tmp_path / "o"
+    with ZarrStore(out, spec, CHUNK) as store:
+        for i in range(4):
+            arrays = {k: rng.uniform(0.0, 2e4, (CHUNK, *s)) for k, s in sweep.flat_shapes(spec).items()}
+            arrays["m_status"] = np.where(np.arange(CHUNK) == i % 2, 0.0, float(max(risk.Status)))  # two classes
+            arrays["m_ground_contact"] = np.zeros(CHUNK)
+            store.save(i, arrays)
+        ds = risk.classify(sweep.to_dataset(spec, store.flat(), api.file_attrs(cfg)), cfg.risk)
+        ds["least_damped_zeta"] = ds["speed_m_s"] * 0.01  # one grid axis only: stored for every scenario
+        ds.attrs["mechanism_time_s"] = np.float64(1.5)
+        store.save_verdicts(ds, cfg.text)
+        assert store.verdicts("another file") is None  # other thresholds: judged again
+    assert len(set(ds["risk_class"].values.ravel())) > 1
+    stored = open_zarr(out / "results.zarr")
+    assert set(ds.data_vars) <= set(stored.data_vars)  # every variable of results.nc
+    np.testing.assert_array_equal(stored["risk_class"].values, ds["risk_class"].values.ravel())  # C order
+    again = api.stored_sweep(cfg, out, mechanism=False)
+    assert set(again.data_vars) == set(ds.data_vars)
+    for k, v in ds.data_vars.items():
+        w = again[k]
+        assert w.dtype == v.dtype, k
+        np.testing.assert_array_equal(w.values, v.broadcast_like(w).transpose(*w.dims).values, err_msg=k)
+    flags = again["risk_class"].attrs["flag_values"]
+    assert flags.dtype == ds["risk_class"].dtype and flags.tolist() == list(range(len(risk.CLASSES)))
+    assert again.attrs == {**ds.attrs, "mechanism_time_s": 1.5}
+
+
 def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):
     big = {"nthreads": 1, "memory_limit": 64 * 2**30}
     spec = cfg.sweep
@@ -220,6 +250,11 @@ def test_the_sweep_command_on_two_local_workers_writes_the_report_and_export_the
         assert (out / name).exists(), name
     first = results.open_results(out / "results.nc")
     (out / "results.nc").unlink()
+    # the store holds every variable of results.nc, the verdicts and their mechanism included
+    stored = open_zarr(out / "results.zarr")
+    for k in ("risk_class", "driving_limit", "mechanism", "mode_kind", "margin_tension"):
+        np.testing.assert_array_equal(stored[k].values, first[k].values.ravel(), err_msg=k)
+    assert set(first.data_vars) <= set(stored.data_vars)
     # the page again from the Zarr store alone: the same classes as results.nc
     (out / "report.html").unlink()
     assert cli.main(["report", str(out)]) == 0
@@ -229,6 +264,8 @@ def test_the_sweep_command_on_two_local_workers_writes_the_report_and_export_the
     assert cli.main(["export", str(toml)]) == 0
     again = results.open_results(out / "results.nc")
     _assert_same(again, first, rtol=0.0)
+    for k in first.data_vars:  # the export's verdicts are the sweep's, not judged again without the mechanism
+        np.testing.assert_array_equal(again[k].values, first[k].values, err_msg=k)
 
 
 @pytest.mark.slow
@@ -267,6 +304,19 @@ def test_a_worker_killed_mid_chunk_loses_only_that_chunk(tmp_path, client):
     _assert_same(ds, uninterrupted, rtol=0.0)
 
 
+def _wait_until_idle(client, timeout_s=120.0):
+    """Until no worker runs a task, cancelled ones included (a thread cannot be stopped mid-task), twice in a row."""
+
+    def running(dask_worker):
+        return len(dask_worker.state.all_running_tasks)
+
+    deadline, idle = time.monotonic() + timeout_s, 0
+    while idle < 2:
+        assert time.monotonic() < deadline, "workers still busy after the interrupt"
+        idle = idle + 1 if not any(client.run(running).values()) else 0
+        time.sleep(0.2)
+
+
 @pytest.mark.slow
 def test_an_interrupted_client_resumes_from_the_store_without_recomputing(tmp_path, cfg, reference, client):
     out, seen = tmp_path / "o", []
@@ -281,7 +331,9 @@ def test_an_interrupted_client_resumes_from_the_store_without_recomputing(tmp_pa
         )
     finished = e.value.done
     assert 1 <= finished < 4
-    # (a task already running when the client stopped still finishes on its worker and records itself)
+    # (a task already running when the client stopped still finishes on its worker and records itself:
+    # wait for those before reading the store, or the resume may find one more chunk done than was read)
+    _wait_until_idle(client)
     with ZarrStore(out, cfg.sweep, CHUNK) as store:
         recorded = {i for i in range(4) if store.done(i)}
     assert len(recorded) >= finished
@@ -291,7 +343,7 @@ def test_an_interrupted_client_resumes_from_the_store_without_recomputing(tmp_pa
         cfg, out_dir=out, chunk=CHUNK, client=client, on_chunk=lambda n, r: seen.append(r), on_task=tasks.append
     )
     assert seen.count(True) == len(recorded) and seen.count(False) == 4 - len(recorded)
-    # finished chunks are not computed again (tasks of the stopped run still running may finish the rest)
-    computed = {t["chunk"] for t in tasks if not t["skipped"]}
-    assert computed.isdisjoint(recorded) and len(computed) <= 4 - len(recorded)
+    # finished chunks are not computed again, and the rest are computed once each
+    computed = [t["chunk"] for t in tasks if not t["skipped"]]
+    assert sorted(computed) == sorted(set(range(4)) - recorded)
     _assert_same(ds, reference)
