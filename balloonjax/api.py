@@ -94,8 +94,9 @@ def run_sweep(
                 should_stop=should_stop,
                 on_task=on_task,
             )
-            flat = store.flat()
-        return _judged(cfg, flat, on_mechanism)
+            ds = _judged(cfg, store.flat(), on_mechanism)
+            store.save_verdicts(ds, cfg.text)
+        return ds
     store = ChunkStore(out_dir, spec, size, overwrite) if out_dir is not None else None
     try:
         flat = sweep.compute(
@@ -131,8 +132,9 @@ def chunk_size(cfg: SweepConfig, chunk: int | None = None, *, devices=None, clie
 
 def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path, *, mechanism: bool = True) -> xr.Dataset:
     """The Dataset of a finished sweep in the Zarr store ``out_dir/results.zarr`` (histories lazy), with
-    each verdict's mechanism and a [stability] table's damping (computed again: the store holds the
-    simulation) unless ``mechanism`` is false."""
+    the verdicts the store holds when this same file judged them (:meth:`ZarrStore.save_verdicts`); else
+    judged again, with each verdict's mechanism and a [stability] table's damping unless ``mechanism``
+    is false (the store holds the simulation)."""
     cfg = load(source)
     if not mechanism:  # (nor the [stability] table's damping: neither is in the store)
         cfg = dataclasses.replace(cfg, mechanism=dataclasses.replace(cfg.mechanism, enabled=False), stability=None)
@@ -146,7 +148,16 @@ def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path, *, mech
                 f"{out_dir}: {len(missing)} of {store.n_chunks} chunks are not finished (first: {missing[0]}); "
                 "run the sweep again to finish them"
             )
-        return _judged(cfg, store.flat())
+        flat, kept = store.flat(), store.verdicts(cfg.text)
+    if kept is None:
+        return _judged(cfg, flat)
+    spec = cfg.sweep
+    ds = sweep.to_dataset(spec, flat, file_attrs(cfg))
+    for name, (dims, values, attrs) in kept["variables"].items():
+        if name not in ds:  # (the final shape by axis: to_dataset makes it)
+            ds[name] = ((*spec.dims, *dims[1:]), values.reshape(*spec.shape, *values.shape[1:]), attrs)
+    ds.attrs.update(kept["attrs"])
+    return ds
 
 
 def _judged(cfg: SweepConfig, flat, on_mechanism: Callable[[int], None] | None = None) -> xr.Dataset:

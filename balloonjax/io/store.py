@@ -34,6 +34,7 @@ from balloonjax.io.files import OutputError, atomic_write_bytes, atomic_write_te
 from balloonjax.studies import labels
 from balloonjax.studies.sweep import METRICS, SweepSpec, flat_shapes, grid
 
+_VERDICT_TEXT, _VERDICT_ATTRS = "verdict_sweep_toml", "verdict_attrs"  # the store's record of its last judgement
 _IDENTITY = ("format", "config_hash", "chunk_size", "n_scenarios", "n_chunks")  # manifest keys naming the sweep
 
 
@@ -215,6 +216,11 @@ def _zarr_name(key: str) -> str:
     return key[2:] if key.startswith("m_") else f"history_{key[2:]}"
 
 
+def _plain(value):
+    """A NumPy attribute value as JSON."""
+    return value.tolist() if isinstance(value, np.ndarray | np.generic) else str(value)
+
+
 def _digest(arrays: dict[str, np.ndarray]) -> str:
     h = hashlib.sha256()
     for k in sorted(arrays):
@@ -355,6 +361,42 @@ class ZarrStore(_Store):
     def load(self, i: int) -> dict[str, np.ndarray]:
         """Chunk ``i``'s arrays (checked by :meth:`done`)."""
         return self._chunks.read(i, self.n_scenarios)
+
+    def save_verdicts(self, ds, source_text: str) -> None:
+        """The judged Dataset's variables the chunks do not hold (risk class, margins, driving limit,
+        mechanism, damping, the final shape by axis), one row per scenario, and its attributes: the store
+        then holds every variable of results.nc. Written again at each judgement, since the thresholds
+        are not in the config hash; ``source_text`` (the sweep file's text) says which file judged them."""
+        import xarray as xr
+
+        raw = {_zarr_name(k) for k in self._chunks.keys}
+        dims = [d for d in ds["risk_class"].dims]
+        data = {}
+        for name, v in ds.data_vars.items():
+            if name in raw or "time_s" in v.dims:
+                continue
+            v = v.broadcast_like(ds["risk_class"]).transpose(*dims, ...)
+            rest = v.dims[len(dims) :]
+            values = np.asarray(v.values).reshape(self.n_scenarios, *v.shape[len(dims) :])
+            data[name] = xr.Variable(("scenario", *rest), values, dict(v.attrs))
+        attrs = {_VERDICT_TEXT: source_text, _VERDICT_ATTRS: json.dumps(ds.attrs, default=_plain)}
+        xr.Dataset(data, attrs=attrs).to_zarr(self.path, mode="a", zarr_format=3, consolidated=False)
+
+    def verdicts(self, source_text: str) -> dict[str, object] | None:
+        """What :meth:`save_verdicts` wrote, when the same file (``source_text``) judged it:
+        ``{"variables": {name: (dims, values, attrs)}, "attrs": dict}``; else None (judge again)."""
+        stored = open_zarr(self.path)
+        if stored.attrs.get(_VERDICT_TEXT) != source_text:
+            return None
+        raw = {_zarr_name(k) for k in self._chunks.keys}
+        out = {}
+        for name, v in stored.data_vars.items():
+            if name not in raw:
+                values, attrs = np.asarray(v.values), dict(v.attrs)
+                if "flag_values" in attrs:  # (JSON in the store: typed as the variable again, CF)
+                    attrs["flag_values"] = np.asarray(attrs["flag_values"], dtype=values.dtype)
+                out[name] = (v.dims, values, attrs)
+        return {"variables": out, "attrs": json.loads(stored.attrs[_VERDICT_ATTRS])}
 
     def flat(self) -> dict[str, object]:
         """Every chunk array over all scenarios: metrics and cable shapes in memory (one read per Zarr
