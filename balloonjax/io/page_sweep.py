@@ -21,6 +21,7 @@ from balloonjax.studies import labels, risk, seeds
 
 MAX_HISTORIES = 100  # scenarios whose histories the page carries (the worst, then a sample)
 MAX_POINTS = 400  # samples per history on the page (every k-th of results.nc's)
+HISTORY_DIGITS = 6  # significant digits of a history sample on the page
 MAX_MAP_CELLS = 20_000  # cells per risk-map figure: beyond, the slices with the worst cells and a sample
 MAX_ROWS = 50  # rows of the worst-case and flagged tables
 # with the utilisations, what a map cell's hover shows: risk_table.csv's first metrics, tension to pitch
@@ -174,7 +175,7 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
             idx[iy, ix] = np.ravel_multi_index(full, shape)
         where = _sel_text(ds, {d: float(ds[d].values[s[d]]) for d in others})
         names.append(where)
-        custom = [[[int(i), where] + [_finite(f[2][i]) for f in fields] for i in row] for row in idx]
+        custom = [[[int(i), where] + [_json(f[2][i]) for f in fields] for i in row] for row in idx]
         fig.add_trace(
             class_heatmap(
                 x=ds[x].values.tolist(),
@@ -209,14 +210,13 @@ def risk_map(ds: xr.Dataset, cols: dict, x: str, y: str | None, div_id: str) -> 
     return html.figure(fig, div_id, css_class="bj-map"), note
 
 
-def _nulls(a: np.ndarray) -> list:
-    """Nested lists of ``a`` with NaN as None (JSON null: Plotly shows no number)."""
+def _json(a, digits: int | None = None):
+    """``a`` (a number or an array) as JSON values, nested lists for an array, with NaN as None (null:
+    Plotly shows no number); ``digits``: rounded to that many significant digits."""
+    a = np.asarray(a, dtype=float)
+    if digits is not None:
+        a = np.vectorize(lambda x: float(f"{x:.{digits}g}"), otypes=[float])(a)
     return np.where(np.isfinite(a), a, None).tolist()
-
-
-def _finite(v) -> float | None:
-    v = float(v)
-    return v if np.isfinite(v) else None
 
 
 def worst_first(cols: dict) -> np.ndarray:
@@ -242,10 +242,6 @@ def _history_rows(ds: xr.Dataset, name: str, chosen: np.ndarray, stride: int) ->
     shape = [ds.sizes[d] for d in grid_dims(ds)]
     rows = [np.asarray(v[tuple(int(j) for j in np.unravel_index(int(i), shape))].values) for i in chosen]
     return np.stack(rows)[:, ::stride] if rows else np.zeros((0, 0))
-
-
-def _rounded(a: np.ndarray) -> list:
-    return [None if not np.isfinite(x) else float(f"{x:.6g}") for x in a.tolist()]
 
 
 def histories(ds: xr.Dataset, cols: dict, lim: risk.RiskLimits, max_histories: int) -> list[str]:
@@ -281,7 +277,7 @@ def histories(ds: xr.Dataset, cols: dict, lim: risk.RiskLimits, max_histories: i
         "scenarios": {
             str(int(i)): {
                 "title": f"scenario {int(i)}: {scenario_label(ds, cols, int(i))} ({cols['risk_class'][int(i)]})",
-                "y": [_rounded(rows[v][k]) for v in names],
+                "y": [_json(rows[v][k], HISTORY_DIGITS) for v in names],
             }
             for k, i in enumerate(chosen)
         },
@@ -366,7 +362,7 @@ def condition_map(st: xr.Dataset) -> str:
                 y=st[y].values.tolist() if y else [0],
                 z=z.tolist(),
                 text=np.array(risk.CLASSES)[z].tolist(),
-                customdata=_nulls(stack[idx].reshape(*z.shape, -1)),
+                customdata=_json(stack[idx].reshape(*z.shape, -1)),
                 hovertemplate=template,
                 visible=not fig.data,
                 showscale=False,
