@@ -30,15 +30,16 @@ from balloonjax.studies import calibration, mechanism, risk, seeds, sensitivity,
 from balloonjax.studies.site import SiteConfig
 
 
-def load(source: SweepConfig | str | Path | dict) -> SweepConfig:
+def load(source: SweepConfig | str | Path | dict, *, steady_only: bool = False) -> SweepConfig:
     """A validated sweep: a path is read and checked, a dict is taken as the file's parsed TOML tables,
-    a SweepConfig passes through."""
+    a SweepConfig passes through. ``steady_only``: for a study that takes no time step, an RK4 step
+    past its limit is not refused (:func:`balloonjax.io.config.parse`)."""
     if isinstance(source, SweepConfig):
         return source
     if isinstance(source, dict):
-        return config.parse(source, "<dict>")
+        return config.parse(source, "<dict>", steady_only=steady_only)
     if isinstance(source, (str, Path)):
-        return config.load(source)
+        return config.load(source, steady_only=steady_only)
     raise ConfigError(
         f"sweep source = {source!r}: must be a path to a sweep file, a dict of its tables or a SweepConfig"
     )
@@ -79,6 +80,7 @@ def run_sweep(
     are computed (:func:`balloonjax.studies.mechanism.attribute`).
     """
     cfg = load(source)
+    cfg.require_steps()
     spec = cfg.sweep
     if client is not None and out_dir is None:
         raise ConfigError("a sweep on a Dask cluster needs out_dir: its workers write into out_dir/results.zarr")
@@ -208,7 +210,7 @@ def run_sensitivity(
     """Gradients of the steady outputs over the file's grid (its [sensitivity] table, else the defaults:
     every parameter, the tornado at the highest speed); the callbacks:
     see :func:`balloonjax.studies.sensitivity.sensitivity_dataset`."""
-    cfg = with_sensitivity(load(source))
+    cfg = with_sensitivity(load(source, steady_only=True))
     return sensitivity.sensitivity_dataset(
         cfg.sweep, cfg.sensitivity, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
     )
@@ -223,7 +225,7 @@ def run_stability(
     """Modes of the linearised system over the file's steady winds (its [stability] table; without
     one, the defaults of :class:`~balloonjax.studies.stability.StabilityConfig`). Callbacks: as
     :func:`run_sensitivity`."""
-    cfg = with_stability(load(source))
+    cfg = with_stability(load(source, steady_only=True))
     return stability.stability_dataset(
         cfg.sweep, cfg.stability, file_attrs(cfg), on_compiled=on_compiled, on_points=on_points
     )
@@ -249,7 +251,7 @@ def run_calibration(
 ) -> calibration.FitResult:
     """Fit the file's [calibration] free parameters to its targets (Levenberg-Marquardt from each
     start; ``on_start(k, cost)`` after start k)."""
-    cfg = load(source)
+    cfg = load(source, steady_only=True)  # (refused still when a peak target or a series steps in time)
     if cfg.calibration is None:
         raise ConfigError(f"{cfg.source}: [calibration] table missing ([[calibration.free]], [[calibration.target]])")
     sim = cfg.sweep.sim

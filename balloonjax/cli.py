@@ -369,7 +369,9 @@ def _prefetch(module: str):
     return future.result
 
 
-MECHANISM_COMPILE_S = 15.0  # the linearisation program on 2 cores, n = 10 (sweeps/gusts.toml: 14.6 s)
+def _compiling(first_s: float) -> str:
+    """The notice a command prints before it compiles (benchmarks/COMPILE_NOTICE.md checks the estimates)."""
+    return f"compiling ~{_seconds(first_s)} the first time for this system, cached next time"
 
 
 def _cmd_sweep(args) -> int:
@@ -404,7 +406,7 @@ def _sweep_here(args, cfg, report, client=None) -> int:
     from balloonjax.io import files
     from balloonjax.io.programs import ProgramCache
     from balloonjax.solve import devices
-    from balloonjax.studies import risk, sweep
+    from balloonjax.studies import risk, stability, sweep
 
     spec = cfg.sweep
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
@@ -439,7 +441,7 @@ def _sweep_here(args, cfg, report, client=None) -> int:
         bar.close()
         print(
             f"mechanism: the linear modes at {n_points} steady wind(s) for the caution and unsafe verdicts "
-            f"(compiling ~{_seconds(MECHANISM_COMPILE_S)} the first time for this system, cached next time)",
+            f"({_compiling(stability.COMPILE_FIRST_S)})",
             flush=True,
         )
 
@@ -559,10 +561,14 @@ def _cmd_sensitivity(args) -> int:
     from balloonjax.io import files, report
     from balloonjax.studies import sensitivity
 
-    cfg = api.with_sensitivity(api.load(args.config))
+    cfg = api.with_sensitivity(api.load(args.config, steady_only=True))
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     n = int(np.prod([len(a.values) for a in cfg.sweep.axes if a.path not in sensitivity.STEADY_IRRELEVANT]))
-    print(f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {n} steady winds -> {out}", flush=True)
+    print(
+        f"{cfg.source}: {len(cfg.sensitivity.params)} parameters x {n} steady winds -> {out} "
+        f"({_compiling(sensitivity.COMPILE_FIRST_S)})",
+        flush=True,
+    )
     bar = _Progress(not args.no_progress, n, 1, unit="wind", desc="steady winds")
     ds = api.run_sensitivity(cfg, on_compiled=bar.compiled, on_points=lambda k: bar(k, False))
     bar.close()
@@ -580,10 +586,13 @@ def _cmd_stability(args) -> int:
     from balloonjax.io import files, report
     from balloonjax.studies import stability
 
-    cfg = api.with_stability(api.load(args.config))
+    cfg = api.with_stability(api.load(args.config, steady_only=True))
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     n = stability.steady_axes(cfg.sweep).n_scenarios
-    print(f"{cfg.source}: linearising about {n} steady winds -> {out}", flush=True)
+    print(
+        f"{cfg.source}: linearising about {n} steady winds -> {out} ({_compiling(stability.COMPILE_FIRST_S)})",
+        flush=True,
+    )
     bar = _Progress(not args.no_progress, n, 1, unit="wind", desc="steady winds")
     ds = api.run_stability(cfg, on_compiled=bar.compiled, on_points=lambda k: bar(k, False))
     bar.close()
@@ -601,15 +610,16 @@ def _cmd_stability(args) -> int:
 def _cmd_calibrate(args) -> int:
     from balloonjax import api
     from balloonjax.io import files, report
+    from balloonjax.studies import calibration
 
-    cfg = api.load(args.config)
+    cfg = api.load(args.config, steady_only=True)  # (refused still when a peak target or a series steps in time)
     if cfg.calibration is None:
         raise CliError(f"{cfg.source}: no [calibration] table ([[calibration.free]], [[calibration.target]])")
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
     c = cfg.calibration
     print(
         f"{cfg.source}: {len(c.free)} free parameters, {len(c.targets)} targets, {len(c.series)} series, "
-        f"{c.starts} starts -> {out}",
+        f"{c.starts} starts -> {out} ({_compiling(calibration.COMPILE_FIRST_S)})",
         flush=True,
     )
     bar = _Progress(not args.no_progress, c.starts, 1, unit="start", desc="Levenberg-Marquardt")

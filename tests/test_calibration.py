@@ -413,3 +413,14 @@ def test_fitted_toml_is_a_whole_sweep_file_with_the_integration_it_was_fitted_wi
     assert back["system"]["aero"] == {"cl_scale": 1.0} and back["system"]["segments"] == 4
     cfg = config.parse(back, "fitted.toml")  # a sweep file every command accepts
     assert cfg.sweep.sim.dt_s == 0.004 and float(cfg.sweep.params.balloon.ref_area_m2) == 321.5
+    # a calibration file without a wind grid sweeps its targets' winds, and so does its fitted.toml
+    target = {"quantity": "steady_offset_m", "wind": [10.0, 0.0], "over": [5.0, -2.0], "value": 1.0, "sd": 0.1}
+    no_grid = {**parsed, "wind": {"start_s": 2.0}}
+    no_grid["calibration"] = {**parsed["calibration"], "target": [target]}
+    winds = report._target_winds(config.parse(no_grid, "cal.toml"))
+    again = config.parse(tomllib.loads(report.fitted_toml(no_grid, fitted, winds)), "fitted.toml")
+    assert {a.path: a.values for a in again.sweep.axes} == {
+        "wind.speed_m_s": (5.0, 10.0),
+        "wind.ramp_s": (10.0,),
+        "wind.vertical_m_s": (-2.0, 0.0),
+    }

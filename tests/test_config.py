@@ -12,6 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from balloonjax import api
 from balloonjax.io import config
 
 BASE = {
@@ -429,6 +430,7 @@ def _calibration_file(**changes):
             ["calibration.target[0].mode = 'pitch'", "cable_axial"],
         ),
         ({"target": {"mode": "balloon_pitch"}}, ["calibration.target[0].mode", "is for a mode target"]),
+        ({"target": {"over": [10.0, 0.0]}}, ["calibration.target[0].over = [10.0, 0.0]", "the ratio is 1 whatever"]),
     ],
 )
 def test_calibration_tables_are_checked_in_one_line(changes, expect):
@@ -462,3 +464,32 @@ def test_a_swept_gust_must_end_inside_the_run_and_a_short_one_late_in_it_is_acce
     assert 'axes."wind.gust_duration_s" = 30.0' in str(e.value) and "ends at 130 s" in str(e.value)
     # 2-4 s gusts starting 8 s before the end fit (not judged by the default 10.5 s duration)
     assert config.parse(doc([2.0, 4.0], 112.0), "ok.toml").sweep.n_scenarios == 2
+
+
+def test_a_calibration_file_without_a_wind_grid_sweeps_its_targets_winds():
+    d = _calibration_file(target={"over": [5.0, -2.0]})
+    del d["wind"]
+    axes = {a.path: a.values for a in config.parse(d, "cal.toml").sweep.axes}
+    assert axes["wind.speed_m_s"] == (5.0, 10.0) and axes["wind.vertical_m_s"] == (-2.0, 0.0)
+    d["calibration"]["target"] = []  # no target, no grid: the grid is still asked for
+    with pytest.raises(config.ConfigError, match="wind.speed_m_s = null: missing"):
+        config.parse(d, "cal.toml")
+
+
+def test_a_step_past_the_rk4_limit_is_refused_only_where_a_study_steps_in_time():
+    d = mutate(("integration", "dt_s"), 0.05)
+    with pytest.raises(config.ConfigError, match="integration.dt_s = 0.05: exceeds the RK4 stability limit") as e:
+        config.parse(d, "s.toml")
+    steady = config.parse(d, "s.toml", steady_only=True)  # stability, sensitivity: no step is taken
+    assert steady.step_problem == str(e.value) and steady.sweep.sim.dt_s == 0.05
+    with pytest.raises(config.ConfigError) as again:  # a sweep of it still refuses, with the same line
+        api.run_sweep(steady)
+    assert str(again.value) == str(e.value)
+    assert config.parse(mutate(("integration", "dt_s"), 1e-3), "s.toml", steady_only=True).step_problem is None
+    # a calibration steps in time for a peak target only
+    cal = {**_calibration_file(), "integration": {"dt_s": 0.05}}
+    assert config.parse(cal, "cal.toml", steady_only=True).calibration is not None
+    peak = {"quantity": "peak_main_tension_n", "wind": [10.0, 0.0], "value": 1e4, "sd": 1.0, "duration_s": 40.0}
+    cal["calibration"]["target"].append(peak)
+    with pytest.raises(config.ConfigError, match="integration.dt_s = 0.05"):
+        config.parse(cal, "cal.toml", steady_only=True)

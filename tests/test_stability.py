@@ -97,6 +97,10 @@ def test_stability_command_writes_modes_and_flags_windless_modes_neutral(tmp_pat
     assert grows.size == 1 and 11.0 < float(windy["frequency_hz"][grows[0]]) < 12.5
     summary = (out / "summary.md").read_text()
     assert "modes neutral" in summary and "**growing**: mode" in summary
+    # with its caveat: k = omega L / 2V by hand (the scaled hull is 5.6 m long, Table 3)
+    k = 2 * np.pi * float(windy["frequency_hz"][grows[0]]) * 5.6 / (2 * 2.0)
+    assert f"ωL/2V = {k:.3g} lies far outside the quasi-steady aerodynamics" in summary
+    assert summary.count("far outside the quasi-steady") == 1  # growing modes only
     rows = (out / "modes.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * ds.sizes["mode"] and rows[0].startswith("speed_m_s,vertical_m_s,mode,label")
     assert "1 with a growing mode" in capsys.readouterr().out

@@ -60,6 +60,12 @@ class SweepConfig:
     mechanism: MechanismConfig = MechanismConfig()
     assumptions: AssumptionsConfig | None = None
     site: SiteConfig | None = None  # [climate] / [fatigue]: what `balloonjax climate` weights the results with
+    step_problem: str | None = None  # loaded for steady studies only: why its RK4 step cannot be taken (parse)
+
+    def require_steps(self) -> None:
+        """Refuse a run in time of a file loaded for steady studies whose step is past the RK4 limit."""
+        if self.step_problem:
+            raise ConfigError(self.step_problem)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,11 +136,23 @@ _REQUIRED = {"system": {"preset"}}
 
 
 class _Src:
-    def __init__(self, source: str):
+    def __init__(self, source: str, steps: bool = True):
         self.source = source
+        self.steps = steps  # whether the file's time step is checked now (False: for steady studies)
+        self.step_problem: str | None = None  # the first time-step refusal, when not checked now
+
+    def message(self, key: str, value: Any, allowed: str) -> str:
+        return f"{self.source}: {key} = {_show(value)}: {allowed}"
 
     def fail(self, key: str, value: Any, allowed: str):
-        raise ConfigError(f"{self.source}: {key} = {_show(value)}: {allowed}")
+        raise ConfigError(self.message(key, value, allowed))
+
+    def step(self, key: str, value: Any, allowed: str) -> None:
+        """A time step the explicit integrator cannot take: refused now, or kept for whatever steps in time."""
+        if self.steps:
+            self.fail(key, value, allowed)
+        if self.step_problem is None:
+            self.step_problem = self.message(key, value, allowed)
 
 
 def _show(v: Any) -> str:
@@ -433,11 +451,33 @@ _WIND_AXES = (
 )
 
 
+def _target_winds(src: _Src, data: dict, w: dict) -> dict:
+    """A calibration file that gives no wind grid sweeps its targets' winds: the distinct speeds and
+    verticals of their ``wind`` and ``over`` pairs (what ``balloonjax sweep`` of it, or of its
+    fitted.toml, runs); {} when the file gives a grid or has no targets."""
+    cal = data.get("calibration")
+    if any(k in w for k in ("speed_m_s", "vertical_m_s")) or not isinstance(cal, dict):
+        return {}
+    targets = cal.get("target", [])
+    pairs = [
+        _wind_pair(src, f"calibration.target[{i}].{k}", x[k])
+        for i, x in enumerate(targets if isinstance(targets, list) else [])
+        if isinstance(x, dict)
+        for k in ("wind", "over")
+        if k in x
+    ]
+    if not pairs:
+        return {}
+    return {"speed_m_s": sorted({s for s, _ in pairs}), "vertical_m_s": sorted({v for _, v in pairs})}
+
+
 def _legacy_axes(src: _Src, w: dict) -> tuple[Axis, ...]:
     """No [axes] table: [wind] speed_m_s, ramp_s (or ramp_rate_m_s2) and vertical_m_s are the three axes,
     each a number, a list or a range (the sweep files' original form; dims speed, ramp, vertical)."""
     if "speed_m_s" not in w:
-        src.fail("wind.speed_m_s", None, "missing (required unless the grid is given in [axes])")
+        src.fail(
+            "wind.speed_m_s", None, "missing (required unless the grid is given in [axes] or by calibration targets)"
+        )
     if "ramp_s" in w and "ramp_rate_m_s2" in w:
         src.fail("wind.ramp_rate_m_s2", w["ramp_rate_m_s2"], "give either ramp_s or ramp_rate_m_s2, not both")
     ramp_key = "ramp_rate_m_s2" if "ramp_rate_m_s2" in w else "ramp_s"
@@ -550,14 +590,18 @@ def _check_variants(
             src.fail("axes", where, problem)
         problem = S.step_limit_problem(q.cable, sim.dt_s) if sim.method == "rk4" else None
         if problem:
-            src.fail("axes", where, f"integration.dt_s = {sim.dt_s:g} {_toml_keys(problem)}")
+            src.step("axes", where, f"integration.dt_s = {sim.dt_s:g} {_toml_keys(problem)}")
         variants.append((where, q))
     return variants
 
 
-def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None) -> SweepConfig:
-    """Validate a parsed TOML document into a SweepConfig (pure: no files touched)."""
-    src = _Src(source)
+def parse(
+    data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None, *, steady_only: bool = False
+) -> SweepConfig:
+    """Validate a parsed TOML document into a SweepConfig (pure: no files touched). ``steady_only``: for
+    the studies that take no time step (stability, sensitivity, a calibration without peak targets or
+    series), an RK4 step past its stability limit is kept in ``step_problem`` instead of refused."""
+    src = _Src(source, steps=not steady_only)
     if not isinstance(data, dict):
         src.fail("<root>", data, "must be a TOML table")
     _check_keys(src, data, set(_SECTIONS), "")
@@ -577,7 +621,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     dt = _number(src, "integration.dt_s", it.get("dt_s", DEFAULT_DT_S[system]), minimum=0, strict=True)
     problem = S.step_limit_problem(p.cable, dt) if method == "rk4" else None  # the implicit step has none (§19)
     if problem:
-        src.fail("integration.dt_s", dt, _toml_keys(problem))
+        src.step("integration.dt_s", dt, _toml_keys(problem))
     duration = _number(src, "integration.duration_s", it.get("duration_s", 300.0), minimum=0, strict=True)
     out_dt = _number(src, "integration.output_dt_s", it.get("output_dt_s", 0.5), minimum=0, strict=True)
     if out_dt < dt:
@@ -623,7 +667,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
             amp = math.hypot(fixed.get("speed_m_s", 0.0), fixed.get("vertical_m_s", 0.0))
             wind["ramp_s"] = amp / fixed["ramp_rate_m_s2"] if amp > 0 else 1.0
     else:
-        axes = _legacy_axes(src, w)
+        axes = _legacy_axes(src, {**_target_winds(src, data, w), **w})
     for a in axes:
         off = (a.path[5:] in _GUST_FIELDS and wind["gust"] == "none") or (
             a.path[5:] in _TURBULENCE_FIELDS and "turbulence" not in wind
@@ -724,6 +768,8 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
     sens = _sensitivity(src, data["sensitivity"], axes) if "sensitivity" in data else None
     stab = _stability(src, data["stability"], axes, p) if "stability" in data else None
     calib = _calibration(src, data["calibration"], p, sim, base_dir) if "calibration" in data else None
+    if src.step_problem and calib is not None and (calib.series or any(t.dynamic for t in calib.targets)):
+        raise ConfigError(src.step_problem)  # its peak targets and series are runs in time
     mech = _mechanism(src, data.get("mechanism", {}))
     site_cfg = parse_site(data, source, base_dir) if "climate" in data or "fatigue" in data else None
     dist = None
@@ -760,6 +806,7 @@ def parse(data: dict, source: str = "<config>", text: str = "", base_dir: Path |
         mechanism=mech,
         assumptions=assume,
         site=site_cfg,
+        step_problem=src.step_problem,
     )
 
 
@@ -897,12 +944,16 @@ def _calibration(src: _Src, t: dict, p: P.Params, sim: SimConfig, base_dir: Path
         name = x.get("name", f"target {i}")
         if not isinstance(name, str):
             src.fail(f"{key}.name", name, "must be a string")
+        wind = _wind_pair(src, f"{key}.wind", x["wind"])
+        over = _wind_pair(src, f"{key}.over", x["over"]) if "over" in x else None
+        if over == wind:
+            src.fail(f"{key}.over", x["over"], "is the target's own wind: the ratio is 1 whatever the parameters")
         targets.append(
             Target(
                 name=name,
                 quantity=q,
-                wind=_wind_pair(src, f"{key}.wind", x["wind"]),
-                over=_wind_pair(src, f"{key}.over", x["over"]) if "over" in x else None,
+                wind=wind,
+                over=over,
                 value=_number(src, f"{key}.value", x["value"]),
                 sd=_number(src, f"{key}.sd", x["sd"], minimum=0.0, strict=True),
                 **run,
@@ -1062,8 +1113,8 @@ def _stability(src: _Src, t: dict, axes: tuple[Axis, ...], p: P.Params) -> Stabi
     )
 
 
-def load(path: str | Path) -> SweepConfig:
-    """Read and validate a sweep TOML file."""
+def load(path: str | Path, *, steady_only: bool = False) -> SweepConfig:
+    """Read and validate a sweep TOML file (``steady_only``: see :func:`parse`)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -1075,4 +1126,4 @@ def load(path: str | Path) -> SweepConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: TOML syntax error: {e}") from None
-    return parse(data, str(path), text, base_dir=path.parent)
+    return parse(data, str(path), text, base_dir=path.parent, steady_only=steady_only)

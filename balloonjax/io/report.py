@@ -740,10 +740,23 @@ def _mode_line(s: xr.Dataset, j: int) -> str:
     return f"{j} {kind} (ζ = {float(m['damping_ratio']):.3g}, {float(m['frequency_hz']):.4g} Hz{zig})"
 
 
+def _quasi_steady_caveat(s: xr.Dataset, j: int, hull_m: float) -> str:
+    """For a growing mode too fast for the quasi-steady aerodynamics: its reduced frequency and what
+    that means (docs/model.md §17); else ''."""
+    k = stability.reduced_frequency(float(s["frequency_hz"].isel(mode=j)), float(s["speed_m_s"]), hull_m)
+    if not (np.isfinite(k) and k > stability.QUASI_STEADY_MAX_REDUCED_FREQUENCY):  # (no wind: no aerodynamics)
+        return ""
+    return (
+        f" — its reduced frequency ωL/2V = {k:.3g} lies far outside the quasi-steady aerodynamics of §3–4 "
+        "(tables for k below ~1): a limit of the model, not a prediction (docs/model.md §17)"
+    )
+
+
 def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
     """summary.md of a stability run: what was linearised, the fastest mode against the step, and
     one line per grid point with a growing mode or one damped below zeta_min."""
     zmin = float(ds.attrs["zeta_min"])
+    hull_m = float(cfg.sweep.params.balloon.length_m)
     dims = list(ds["converged"].dims)
     flat = ds.stack(point=dims)
     view, where = _stability_view(ds)
@@ -787,7 +800,7 @@ def stability_markdown(cfg: SweepConfig, ds: xr.Dataset) -> str:
             )
 
         coarse = s["under_resolved"].values == 1
-        growing = [_mode_line(s, j) for j in np.nonzero(bad & (z < 0))[0]]
+        growing = [_mode_line(s, j) + _quasi_steady_caveat(s, j, hull_m) for j in np.nonzero(bad & (z < 0))[0]]
         light = np.nonzero(bad & (z >= 0) & ~coarse)[0]
         if growing:
             parts.append("**growing**: mode " + "; ".join(growing))
@@ -1015,17 +1028,27 @@ def _series_files(s: calibration.Series, before: np.ndarray, after: np.ndarray, 
     ]
 
 
-def fitted_toml(parsed: dict, fitted_system: dict) -> str:
+def fitted_toml(parsed: dict, fitted_system: dict, target_winds: dict | None = None) -> str:
     """fitted.toml (tomli-w): the fitted [system], the [integration] it was fitted with and the file's
-    plain [wind] keys (its grid), so that it is a whole sweep file every command accepts."""
+    grid (its [axes], its plain [wind] keys, or, for a file that gives none, ``target_winds``: the
+    speed_m_s and vertical_m_s lists of its targets), so that it is a whole sweep file every command accepts."""
     doc = {"system": fitted_system}
     if "integration" in parsed:
         doc["integration"] = parsed["integration"]
     wind = {k: v for k, v in parsed.get("wind", {}).items() if not isinstance(v, dict)}
+    if "axes" in parsed:
+        doc["axes"] = parsed["axes"]
+    elif "speed_m_s" not in wind:
+        wind.update(target_winds or {})
     if wind:
         doc["wind"] = wind
     head = "# fitted by balloonjax calibrate: standard errors and correlations in calibration.json\n"
     return head + tomli_w.dumps(doc)
+
+
+def _target_winds(cfg: SweepConfig) -> dict[str, list[float]]:
+    """The speeds and verticals the file's grid sweeps (a calibration file without one: its targets')."""
+    return {a.path[5:]: list(a.values) for a in cfg.sweep.axes if a.path in ("wind.speed_m_s", "wind.vertical_m_s")}
 
 
 def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path) -> list[Path]:
@@ -1058,7 +1081,7 @@ def write_calibration(cfg: SweepConfig, result: calibration.FitResult, out: Path
     paths = [
         atomic_write_text(out / "calibration.json", calibration_json(result)),
         atomic_write_text(out / "residuals.csv", results._csv(header, rows)),
-        atomic_write_text(out / "fitted.toml", fitted_toml(parsed, fitted)),
+        atomic_write_text(out / "fitted.toml", fitted_toml(parsed, fitted, _target_winds(cfg))),
         atomic_write_text(out / "summary.md", calibration_markdown(cfg, result)),
     ]
     names = [t.name for t in c.targets] + [f"{s.name} (rms)" for s in c.series]

@@ -429,6 +429,9 @@ class FitResult:
     jacobian: np.ndarray  # (R, P) d normalised residual / d parameter at the optimum
 
 
+COMPILE_FIRST_S = 30.0  # the first start's compile phase on 2 CPU cores (benchmarks/COMPILE_NOTICE.md)
+
+
 def fit(
     base: Params,
     cfg: CalibrationConfig,

@@ -200,6 +200,7 @@ def scan_gradient(p: Params, names: Sequence[str], cfg: sm.SimConfig) -> tuple[j
     return jax.value_and_grad(lambda c: late_time_tension(p, names, c, cfg, y_start))(c0)
 
 
+COMPILE_FIRST_S = 10.0  # compile phase of the steady-gradient program on 2 CPU cores (benchmarks/COMPILE_NOTICE.md)
 PROGRESS_STEPS = 10  # sensitivity_dataset works through its grid in about this many equal batches
 
 

@@ -272,6 +272,9 @@ def _modes_grid(sub: SweepSpec, names, layout, on_compiled, on_points) -> tuple[
     return modes, scalars
 
 
+# compile phase of the linearisation program (modes_at; the stability command and every sweep's mechanism)
+# on 2 CPU cores the first time (benchmarks/COMPILE_NOTICE.md)
+COMPILE_FIRST_S = 15.0
 POINTS_PER_CALL = 8  # linearisations per compiled call of :func:`modes_at` (padded: one program per system)
 
 
@@ -500,6 +503,17 @@ def stability_dataset(
         coords=coords,
         attrs={"zeta_min": cfg.zeta_min, "smooth": int(cfg.smooth), **labels.provenance(), **(attrs or {})},
     )
+
+
+# the hull's quasi-steady tables (§3-4) hold for slow motions: a mode whose reduced frequency is above this is
+# past what the aerodynamics models (reports say so beside a growing one; the scaled preset's is at k ~ 68)
+QUASI_STEADY_MAX_REDUCED_FREQUENCY = 1.0
+
+
+def reduced_frequency(frequency_hz: float, speed_m_s: float, hull_length_m: float) -> float:
+    """k = omega L / (2 V): radians of motion per half hull length the flow travels (inf at V = 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(np.divide(2.0 * np.pi * frequency_hz * hull_length_m, 2.0 * speed_m_s))
 
 
 NEUTRAL_NOTE = (
