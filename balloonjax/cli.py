@@ -231,6 +231,7 @@ def _parser() -> argparse.ArgumentParser:
 def _cmd_simulate(args) -> int:
     from balloonjax.io import files, plots, results
     from balloonjax.solve import simulate as sm
+    from balloonjax.studies import sweep
 
     out = files.ensure_dir(args.out)
     system, params, dt, method = args.system, None, args.dt, "rk4"
@@ -263,11 +264,13 @@ def _cmd_simulate(args) -> int:
     results.write_history_csv(out / "history.csv", hist)
     label = f"{args.params or system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
     plots.time_histories([(label, hist)], out / "history.png", title=label)
-    files.atomic_write_text(out / "summary.json", results.summary_json(hist))
+    settings = sweep.MetricSettings.default(args.duration)  # a sweep's metrics, names and values (one vocabulary)
+    metrics = sweep.run_metrics(sm.stored_summary(hist), hist, hist["time_s"], settings, turbulent=False)
+    files.atomic_write_text(out / "summary.json", results.summary_json(metrics, hist["status"]))
     status = sm.Status(int(hist["status"])).label
     print(
-        f"{label}: peak main-node tension {float(hist['summary_max_main_tension_n']):.1f} N, peak offset "
-        f"{float(hist['summary_max_offset_m']):.1f} m, status {status} -> {out}"
+        f"{label}: peak main-node tension {float(metrics['peak_main_tension_n']):.1f} N, peak offset "
+        f"{float(metrics['peak_abs_offset_m']):.1f} m, status {status} -> {out}"
     )
     return 0
 

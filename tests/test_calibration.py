@@ -206,18 +206,26 @@ def test_a_record_reads_back_what_simulate_writes_and_bad_records_say_where(tmp_
     from balloonjax.io import records, results
 
     t = np.arange(6) * 0.2 + 3.0  # a record need not start at 0: its first sample is the model's start
-    h = {k: np.linspace(1.0, 2.0, t.size) * (i + 1) for i, (k, _, _) in enumerate(records.HISTORY_COLUMNS)}
+    h = {k: np.linspace(1.0, 2.0, t.size) * (i + 1) for i, k in enumerate(records.HISTORY_COLUMNS)}
     h["time_s"] = t
     path = results.write_history_csv(tmp_path / "h.csv", h)
-    t0, dt, wind, value = records.read_record(path, "pitch_rad")
+    t0, dt, wind, value = records.read_record(path, "pitch_deg")
     assert t0 == 3.0 and dt == pytest.approx(0.2, rel=1e-12)
     np.testing.assert_allclose(wind, np.stack([h["wind_x_m_s"], h["wind_y_m_s"]], axis=1), rtol=1e-9)
-    np.testing.assert_allclose(value, h["pitch_rad"], rtol=1e-9)  # the CSV's degrees, back in radians
+    np.testing.assert_allclose(value, h["pitch_deg"], rtol=1e-9)
     text = path.read_text().splitlines()
+    # a record in the columns' earlier names (main_tension_N, wind_x_downwind_m_s, ...) reads the same
+    legacy = {new: old for old, new in records.LEGACY_COLUMNS.items()}
+    (tmp_path / "old.csv").write_text("\n".join([",".join(legacy.get(c, c) for c in text[0].split(",")), *text[1:]]))
+    assert "main_tension_N" in (tmp_path / "old.csv").read_text()
+    for key in ("main_tension_n", "pitch_deg"):
+        old, new = records.read_record(tmp_path / "old.csv", key), records.read_record(path, key)
+        for a, b in zip(old, new, strict=True):
+            np.testing.assert_array_equal(a, b)
     cells = text[2].split(",")
     cells[3] = "x"  # data row 2's pitch_deg
     cases = {
-        "no column main_tension_N": "\n".join(line.replace("main_tension_N", "T") for line in text),
+        "no column main_tension_n": "\n".join(line.replace("main_tension_n", "T") for line in text),
         "data row 2, column pitch_deg": "\n".join(text[:2] + [",".join(cells)] + text[3:]),
         "time_s must increase in even steps": "\n".join(text[:3] + text[4:]),
         "at least 4 are needed": "\n".join(text[:3]),
@@ -225,14 +233,14 @@ def test_a_record_reads_back_what_simulate_writes_and_bad_records_say_where(tmp_
     for message, body in cases.items():
         (tmp_path / "bad.csv").write_text(body + "\n")
         with pytest.raises(records.RecordError, match=message) as e:
-            records.read_record(tmp_path / "bad.csv", "main_tension_n" if "main_tension" in message else "pitch_rad")
+            records.read_record(tmp_path / "bad.csv", "main_tension_n" if "main_tension" in message else "pitch_deg")
         assert "\n" not in str(e.value)
     # a spreadsheet's byte-order mark is not part of the first column's name; a binary file is one line
     (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
-    assert records.read_record(tmp_path / "bom.csv", "pitch_rad")[1] == pytest.approx(0.2)
+    assert records.read_record(tmp_path / "bom.csv", "pitch_deg")[1] == pytest.approx(0.2)
     (tmp_path / "bin.csv").write_bytes(bytes(range(256)))
     with pytest.raises(records.RecordError, match="not a CSV text file"):
-        records.read_record(tmp_path / "bin.csv", "pitch_rad")
+        records.read_record(tmp_path / "bin.csv", "pitch_deg")
 
 
 def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
@@ -240,7 +248,7 @@ def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
     from balloonjax.io import config, records, results
 
     t = np.arange(8) * 0.05
-    h = {k: np.ones(t.size) for k, _, _ in records.HISTORY_COLUMNS} | {"time_s": t}
+    h = {k: np.ones(t.size) for k in records.HISTORY_COLUMNS} | {"time_s": t}
     results.write_history_csv(tmp_path / "r.csv", h)
     results.write_history_csv(tmp_path / "back.csv", h | {"wind_x_m_s": -np.ones(t.size)})
     results.write_history_csv(tmp_path / "storm.csv", h | {"wind_y_m_s": np.full(t.size, 60.0)})
@@ -256,16 +264,18 @@ def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
 
     good = load('file = "r.csv"\nquantity = "pitch_deg"\nsd = 0.5\n')  # relative to the TOML file
     (s,) = good.calibration.series
-    assert s.quantity == "pitch_rad" and s.sd == pytest.approx(np.deg2rad(0.5)) and s.dt_s == pytest.approx(0.05)
+    assert s.quantity == "pitch_deg" and s.sd == 0.5 and s.dt_s == pytest.approx(0.05)  # in the column's unit
     assert s.name == "r pitch_deg"  # the default name: the file and its column
+    (old,) = load('file = "r.csv"\nquantity = "main_tension_N"\nsd = 1.0\n').calibration.series  # an earlier name
+    assert old.quantity == "main_tension_n"
     bad = {
         'file = "r.csv"\nquantity = "tension"\nsd = 1.0\n': "calibration.series[0].quantity = 'tension'",
-        'file = "nope.csv"\nquantity = "main_tension_N"\nsd = 1.0\n': "calibration.series[0].file = 'nope.csv'",
-        'file = "r.csv"\nquantity = "main_tension_N"\nsd = 0.0\n': "calibration.series[0].sd",
-        'file = "r.csv"\nquantity = "main_tension_N"\n': "calibration.series[0].sd",
-        'file = "r.csv"\nquantity = ["main_tension_N"]\nsd = 1.0\n': "calibration.series[0].quantity",
-        'file = "back.csv"\nquantity = "main_tension_N"\nsd = 1.0\n': "calibration.series[0].file = 'back.csv'.*>= 0",
-        'file = "storm.csv"\nquantity = "main_tension_N"\nsd = 1.0\n': "calibration.series[0].file = 'storm.csv'.*60",
+        'file = "nope.csv"\nquantity = "main_tension_n"\nsd = 1.0\n': "calibration.series[0].file = 'nope.csv'",
+        'file = "r.csv"\nquantity = "main_tension_n"\nsd = 0.0\n': "calibration.series[0].sd",
+        'file = "r.csv"\nquantity = "main_tension_n"\n': "calibration.series[0].sd",
+        'file = "r.csv"\nquantity = ["main_tension_n"]\nsd = 1.0\n': "calibration.series[0].quantity",
+        'file = "back.csv"\nquantity = "main_tension_n"\nsd = 1.0\n': "calibration.series[0].file = 'back.csv'.*>= 0",
+        'file = "storm.csv"\nquantity = "main_tension_n"\nsd = 1.0\n': "calibration.series[0].file = 'storm.csv'.*60",
         'file = "r.csv"\nquantity = "pitch_deg"\nsd = 1.0\n[[calibration.series]]\n'
         'file = "r.csv"\nquantity = "pitch_deg"\nsd = 2.0\n': "calibration.series[1].name = 'r pitch_deg'",
     }
@@ -275,7 +285,7 @@ def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
         assert "\n" not in str(e.value)
     # a record sampled every 0.05 s cannot be followed by steps of 0.02 s (the wind's cubic)
     with pytest.raises(ConfigError, match=r"series\[0\]\.file.*whole multiple") as e:
-        load('file = "r.csv"\nquantity = "main_tension_N"\nsd = 1.0\n', dt=0.02)
+        load('file = "r.csv"\nquantity = "main_tension_n"\nsd = 1.0\n', dt=0.02)
 
 
 def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
@@ -284,12 +294,12 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
     from balloonjax.io import config, records, report, results
 
     t = 3.0 + np.arange(8) * 0.008  # a record at 2 dt, from its own t = 3 s
-    h = {k: np.ones(t.size) for k, _, _ in records.HISTORY_COLUMNS} | {"time_s": t, "main_tension_n": 1e4 + t}
+    h = {k: np.ones(t.size) for k in records.HISTORY_COLUMNS} | {"time_s": t, "main_tension_n": 1e4 + t}
     results.write_history_csv(tmp_path / "r.csv", h)
     (tmp_path / "c.toml").write_text(
         '[system]\npreset = "full"\nsegments = 4\n[integration]\ndt_s = 0.004\n[wind]\nspeed_m_s = [10.0]\n'
         '[[calibration.free]]\npath = "balloon.ref_area_m2"\nbounds = [50.0, 600.0]\n'
-        '[[calibration.series]]\nname = "load cell"\nfile = "r.csv"\nquantity = "main_tension_N"\nsd = 2.0\n'
+        '[[calibration.series]]\nname = "load cell"\nfile = "r.csv"\nquantity = "main_tension_n"\nsd = 2.0\n'
     )
     cfg = config.load(tmp_path / "c.toml")
     (s,) = cfg.calibration.series
@@ -307,7 +317,7 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
     t0, dt, _, value = records.read_record(tmp_path / "o" / "series_0.csv", "main_tension_n")
     assert (t0, dt) == pytest.approx((3.0, 0.008)) and np.allclose(value, s.value)
     rows = (tmp_path / "o" / "series_0.csv").read_text().splitlines()
-    assert rows[0].endswith("main_tension_N,main_tension_N_before,main_tension_N_after")
+    assert rows[0].endswith("main_tension_n,main_tension_n_before,main_tension_n_after")
     assert [float(x) for x in rows[1].split(",")[-2:]] == [1e4 + 3.0 + 4.0, 1e4 + 3.0 - 2.0]
     assert "| load cell | 8 | 2 | 1 | 1 |" in (tmp_path / "o" / "summary.md").read_text()
 
@@ -343,8 +353,8 @@ def test_a_series_reproduces_an_independent_run_of_its_record(tmp_path):
     toml.write_text(
         '[system]\npreset = "full"\nsegments = 5\n[integration]\ndt_s = 0.01\n[wind]\nspeed_m_s = [8.0]\n'
         '[[calibration.free]]\npath = "balloon.ref_area_m2"\nbounds = [50.0, 600.0]\n'
-        f'[[calibration.series]]\nfile = "{path.name}"\nquantity = "main_tension_N"\nsd = 50.0\n'
-        f'[[calibration.series]]\nfile = "{path.name}"\nquantity = "main_node_x_downwind_m"\nsd = 0.5\n'
+        f'[[calibration.series]]\nfile = "{path.name}"\nquantity = "main_tension_n"\nsd = 50.0\n'
+        f'[[calibration.series]]\nfile = "{path.name}"\nquantity = "knot_x_downwind_m"\nsd = 0.5\n'
     )
     cfg = config.load(toml)
     prob = cal.Problem(base, cfg.calibration, dt_s=0.01)

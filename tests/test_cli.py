@@ -15,11 +15,11 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from balloonjax import cli
+from balloonjax import api, cli
 from balloonjax.io import config, results
 from balloonjax.model import params as P
 from balloonjax.solve import simulate as sm
-from balloonjax.studies import risk, sensitivity
+from balloonjax.studies import risk, sensitivity, sweep
 
 # the system and integration every tiny grid here shares: 4 segments, 20 s
 TINY = """
@@ -128,14 +128,14 @@ def test_simulate_cli_writes_csv_and_png(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     lines = (out / "history.csv").read_text().splitlines()
-    assert lines[0].split(",")[:7] == [
+    assert lines[0].split(",")[:7] == [  # results.nc's history names and units
         "time_s",
-        "main_tension_N",
-        "anchor_tension_N",
+        "main_tension_n",
+        "anchor_tension_n",
         "pitch_deg",
-        "pitch_rate_deg_s",
-        "main_node_x_downwind_m",
-        "main_node_y_m",
+        "rate_deg_s",
+        "knot_x_downwind_m",
+        "knot_y_m",
     ]
     assert len(lines) == 1 + 201
     assert (out / "history.png").stat().st_size > 10_000
@@ -147,13 +147,22 @@ def test_simulate_cli_writes_csv_and_png(tmp_path):
         raise AssertionError(f"summary.json holds {constant}, which JSON does not allow")
 
     summary = json.loads((out / "summary.json").read_text(), parse_constant=not_json)
-    assert summary["max_main_tension_n"] == pytest.approx(float(ref["summary_max_main_tension_n"]), rel=1e-9)
-    deg = np.rad2deg(float(ref["summary_max_pitch_excursion_rad"]))
-    assert (
-        summary["max_pitch_excursion_deg"] == pytest.approx(deg, rel=1e-12) and "max_pitch_excursion_rad" not in summary
-    )
-    assert summary["status"] == "ok" and summary["first_nonfinite_s"] is None  # never happened: null
-    assert summary["any_slack"] is False and isinstance(summary["any_p1"], bool)
+    # one vocabulary: a sweep's metrics, by name and value, for the same scenario (a one-scenario sweep)
+    one = api.run_sweep(
+        {
+            "system": {"preset": "full", "segments": 4},
+            "integration": {"dt_s": 0.01, "duration_s": 20.0, "output_dt_s": 0.1},
+            "wind": {"speed_m_s": [8.0], "vertical_m_s": [2.0], "ramp_s": 10.0, "start_s": 10.0},
+            "mechanism": {"enabled": False},
+        }
+    ).squeeze()
+    assert set(summary) == set(sweep.METRICS)
+    for k in sweep.METRICS:
+        if k != "status":
+            want = float(one[k])
+            assert (summary[k] is None) if not np.isfinite(want) else summary[k] == pytest.approx(want, rel=1e-9), k
+    assert summary["peak_main_tension_n"] == pytest.approx(float(ref["summary_max_main_tension_n"]), rel=1e-9)
+    assert summary["status"] == "ok" and summary["first_bad_time_s"] is None  # never happened: null
 
 
 DESIGN_TOML = (

@@ -207,7 +207,7 @@ def test_implicit_run_meets_the_gates_against_rk4(ramp):
     assert got["main_tension_n"][-1] == pytest.approx(ref["main_tension_n"][-1], rel=5e-4)
     assert np.abs(got["knot_x_downwind_m"]).max() == pytest.approx(np.abs(ref["knot_x_downwind_m"]).max(), rel=5e-3)
     assert got["knot_y_m"].min() == pytest.approx(ref["knot_y_m"].min(), abs=0.5)
-    excursion = {k: np.ptp(r["pitch_rad"]) for k, r in (("got", got), ("ref", ref))}
+    excursion = {k: np.ptp(r["pitch_deg"]) for k, r in (("got", got), ("ref", ref))}
     assert excursion["got"] == pytest.approx(excursion["ref"], rel=2e-2)
     assert 0.0 < float(got[s + "max_error_estimate"]) < 1e-3  # measured, and small on a smooth case
     assert float(ref[s + "max_error_estimate"]) == 0.0  # RK4 has none
@@ -226,7 +226,7 @@ def test_observed_order_of_the_coupled_model_is_two(smooth_ramp):
     halving. On the smoothstep ramp: the linear ramp's wind acceleration jumps where the ramp ends, and
     every fixed-step method (RK4 too) is first order across that jump (docs/model.md §19)."""
     p, ref = smooth_ramp
-    errs = {k: [] for k in ("knot_x_downwind_m", "pitch_rad", "main_tension_n")}
+    errs = {k: [] for k in ("knot_x_downwind_m", "pitch_deg", "main_tension_n")}
     for dt in (0.1, 0.05, 0.025):
         got = _implicit(p, dt)
         for k, e in errs.items():

@@ -16,7 +16,7 @@ import xarray as xr
 from balloonjax.errors import OutputError
 from balloonjax.io import files, results
 from balloonjax.io.store import ChunkStore
-from balloonjax.studies import risk
+from balloonjax.studies import labels, risk, sweep
 
 
 def _risk_ds():
@@ -77,15 +77,19 @@ def test_risk_table_csv_reads_back_to_the_dataset():
     assert rows[2]["risk_class"] == "unknown" and rows[2]["driving_limit"] == ""
 
 
-def test_history_csv_converts_angles_to_degrees():
+def test_history_csv_has_the_names_and_units_of_results_nc():
     t = np.array([0.0, 0.5])
-    h = {k: np.array([1.0, -2.0]) for k, _, _ in results.HISTORY_COLUMNS}
-    h["time_s"] = t
-    h["pitch_rad"] = np.array([np.pi / 2, -np.pi / 4])
+    h = {k: np.array([1.0, -2.0]) * (i + 1) for i, k in enumerate(results.HISTORY_COLUMNS)} | {"time_s": t}
     rows = list(csv.DictReader(_io.StringIO(results.history_csv(h))))
-    assert [float(r["pitch_deg"]) for r in rows] == pytest.approx([90.0, -45.0], rel=1e-12)
-    assert [float(r["main_tension_N"]) for r in rows] == [1.0, -2.0]
-    assert list(rows[0]) == [c for _, c, _ in results.HISTORY_COLUMNS]
+    assert list(rows[0]) == [
+        *("time_s", "main_tension_n", "anchor_tension_n", "pitch_deg", "rate_deg_s", "knot_x_downwind_m"),
+        *("knot_y_m", "wind_x_m_s", "wind_y_m_s", "beta_deg", "pivot", "min_tension_n"),
+    ]
+    for k in results.HISTORY_COLUMNS:  # the values as they are: no unit changes on the way out
+        assert [float(r[k]) for r in rows] == pytest.approx(list(h[k]), rel=1e-12), k
+    # every history a sweep keeps has the same name (results.nc's history_<name>) and its unit in the name
+    assert set(sweep.HISTORY_FIELDS) <= set(results.HISTORY_COLUMNS)
+    assert {labels.unit(k) for k in ("pitch_deg", "rate_deg_s", "beta_deg")} == {"deg", "deg/s"}
 
 
 def test_chunk_store_round_trip_is_exact(tmp_path):

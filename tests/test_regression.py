@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BEFORE = json.loads((ROOT / "tests" / "data" / "before_refactor.json").read_text())
 # metrics renamed since (same values): the lowest point is not the clearance limit's quantity
 RENAMED = {"min_clearance_m": "min_cable_height_m"}
+IN_DEGREES = {"pitch_rad": "pitch_deg", "rate_rad_s": "rate_deg_s", "beta_rad": "beta_deg"}  # histories
 RTOL = 1e-10
 
 
@@ -66,6 +67,8 @@ def test_simulate_unchanged():
     s = BEFORE["simulate"]
     h = sm.scenario(**s["args"])
     for k, want in s["history"].items():
+        if k in IN_DEGREES:  # an angle's history, in degrees since (the same values)
+            k, want = IN_DEGREES[k], np.rad2deg(want)
         k = RENAMED.get(k.removeprefix("summary_"), k.removeprefix("summary_"))
         k = k if k in h else f"summary_{k}"
         _close(h[k], want, k)

@@ -83,10 +83,8 @@ def test_metrics_match_a_full_resolution_history(cfg, flat):
     assert flat["m_peak_anchor_tension_n"][i] == pytest.approx(np.max(full["anchor_tension_n"]), rel=1e-12)
     assert flat["m_max_offset_m"][i] == pytest.approx(np.max(full["knot_x_downwind_m"]), rel=1e-9)
     assert flat["m_min_knot_height_m"][i] == pytest.approx(np.min(full["knot_y_m"]), rel=1e-12)
-    theta0 = full["pitch_rad"][0]
-    assert flat["m_max_pitch_excursion_deg"][i] == pytest.approx(
-        np.rad2deg(np.max(np.abs(full["pitch_rad"] - theta0))), rel=1e-10
-    )
+    theta0 = full["pitch_deg"][0]
+    assert flat["m_max_pitch_excursion_deg"][i] == pytest.approx(np.max(np.abs(full["pitch_deg"] - theta0)), rel=1e-10)
     t = full["time_s"]
     dec = slice(None, None, cfg.sim.save_every)
     td, tens = t[dec], full["main_tension_n"][dec]
@@ -103,7 +101,7 @@ def test_dataset_labels(cfg, flat):
     assert ds["peak_main_tension_n"].dims == ("speed_m_s", "ramp_s", "vertical_m_s")
     assert ds["peak_main_tension_n"].attrs["units"] == "N"
     assert ds["peak_rate_deg_s"].attrs["units"] == "deg/s"
-    assert ds["history_rate_rad_s"].attrs["units"] == "rad/s"
+    assert ds["history_rate_deg_s"].attrs["units"] == "deg/s" and ds["history_pitch_deg"].attrs["units"] == "deg"
     assert ds["speed_m_s"].attrs == {"units": "m/s", "parameter_path": "wind.speed_m_s"}
     assert ds["status"].attrs["flag_meanings"] == "ok nan diverged inaccurate"
     assert ds.attrs["config_hash"] == cfg.config_hash() and ds.attrs["sweep_file"] == "test.toml"

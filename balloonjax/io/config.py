@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from balloonjax.errors import ConfigError, SimulationError
-from balloonjax.io.records import RecordError, read_record, record_columns
+from balloonjax.io.records import LEGACY_COLUMNS, RecordError, read_record
 from balloonjax.io.site import parse_site
 from balloonjax.model import params as P
 from balloonjax.model import turbulence
@@ -702,14 +702,17 @@ def parse(
         src.fail("axes", f"{n} scenarios", f"grid too large: must be <= {MAX_SCENARIOS} scenarios")
 
     start = wind["start_s"]
-    window = _number(src, "metrics.steady_window_s", m.get("steady_window_s", duration / 10), minimum=0, strict=True)
+    default = MetricSettings.default(duration)
+    window = m.get("steady_window_s", default.steady_window_s)
+    window = _number(src, "metrics.steady_window_s", window, minimum=0, strict=True)
     if window > duration - start:
         src.fail("metrics.steady_window_s", window, f"must be <= duration_s - start_s = {duration - start:g}")
     variants = _check_variants(src, p, axes, sim, window, samples)
     # checked in file order (messages cite the file's index), stored ascending: results, maps and
     # tables read in order whatever order the file gave
     axes = tuple(dataclasses.replace(a, values=tuple(sorted(a.values))) for a in axes)
-    band = _number(src, "metrics.settle_band", m.get("settle_band", 0.02), minimum=0, strict=True, maximum=1.0)
+    band = m.get("settle_band", default.settle_band)
+    band = _number(src, "metrics.settle_band", band, minimum=0, strict=True, maximum=1.0)
 
     r = data.get("risk", {})
     bounds = {
@@ -982,18 +985,18 @@ def _series(src: _Src, key: str, x: dict, sim: SimConfig, base_dir: Path | None)
     for need in ("file", "quantity", "sd"):
         if need not in x:
             src.fail(f"{key}.{need}", None, "missing")
-    columns = record_columns(SERIES)
     q = x["quantity"]
-    if not isinstance(q, str) or q not in columns:
-        close = difflib.get_close_matches(str(q), columns, n=1)
+    q = LEGACY_COLUMNS.get(q, q) if isinstance(q, str) else q  # (a column's earlier name reads as before)
+    if not isinstance(q, str) or q not in SERIES:
+        close = difflib.get_close_matches(str(q), SERIES, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        src.fail(f"{key}.quantity", q, f"must be a history.csv column: one of {', '.join(columns)}{hint}")
+        src.fail(f"{key}.quantity", x["quantity"], f"must be a history.csv column: one of {', '.join(SERIES)}{hint}")
     if not isinstance(x["file"], str) or not x["file"]:
         src.fail(f"{key}.file", x["file"], "must be the path of a CSV record")
     path = Path(x["file"])
     if not path.is_absolute() and base_dir is not None:
         path = base_dir / path
-    quantity, scale = columns[q]
+    quantity = q
     try:
         t0, dt, wind, value = read_record(path, quantity)
     except RecordError as e:
@@ -1003,7 +1006,7 @@ def _series(src: _Src, key: str, x: dict, sim: SimConfig, base_dir: Path | None)
     if np.max(np.abs(wind)) > P.MAX_WIND_M_S:
         top = np.max(np.abs(wind))
         src.fail(f"{key}.file", x["file"], f"its wind reaches {top:g} m/s: at most {P.MAX_WIND_M_S:g} (the model)")
-    sd = _number(src, f"{key}.sd", x["sd"], minimum=0.0, strict=True) / scale
+    sd = _number(src, f"{key}.sd", x["sd"], minimum=0.0, strict=True)
     name = x.get("name", f"{path.stem} {q}")
     if not isinstance(name, str):
         src.fail(f"{key}.name", name, "must be a string")

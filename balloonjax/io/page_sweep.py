@@ -31,7 +31,7 @@ PANELS = (
     ("tension", ("main_tension_n", "anchor_tension_n")),
     ("offset", ("knot_x_downwind_m",)),
     ("height", ("knot_y_m",)),
-    ("pitch", ("pitch_rad",)),
+    ("pitch", ("pitch_deg",)),
     ("wind", ("wind_x_m_s", "wind_y_m_s")),
 )
 TABLE_COLUMNS = ("status", "risk_class", "driving_limit", "mechanism", "mode_kind", "response_period_s")

@@ -20,8 +20,8 @@ from balloonjax.studies import seeds
 # Figure 10 panels: F, theta, omega, X, Y, and both wind components (top to bottom)
 HISTORY_PANELS = (
     ("main_tension_n", "F [kN]", 1e-3),
-    ("pitch_rad", "θ [deg]", 180 / np.pi),
-    ("rate_rad_s", "ω [deg/s]", 180 / np.pi),
+    ("pitch_deg", "θ [deg]", 1.0),
+    ("rate_deg_s", "ω [deg/s]", 1.0),
     ("knot_x_downwind_m", "X downwind [m]", 1.0),
     ("knot_y_m", "Y [m]", 1.0),
     ("wind_x_m_s", "wind Vx downwind [m/s]", 1.0),

@@ -8,20 +8,22 @@ from pathlib import Path
 
 import numpy as np
 
-# (history key, CSV column with unit, scale)
-HISTORY_COLUMNS = (
-    ("time_s", "time_s", 1.0),
-    ("main_tension_n", "main_tension_N", 1.0),
-    ("anchor_tension_n", "anchor_tension_N", 1.0),
-    ("pitch_rad", "pitch_deg", 180.0 / np.pi),
-    ("rate_rad_s", "pitch_rate_deg_s", 180.0 / np.pi),
-    ("knot_x_downwind_m", "main_node_x_downwind_m", 1.0),
-    ("knot_y_m", "main_node_y_m", 1.0),
-    ("wind_x_m_s", "wind_x_downwind_m_s", 1.0),
-    ("wind_y_m_s", "wind_y_up_m_s", 1.0),
-    ("beta_rad", "beta_deg", 180.0 / np.pi),
-    ("pivot", "pivot_index", 1.0),
-)
+from balloonjax.solve.simulate import HISTORIES
+
+# history.csv's columns: the time, then every history of a run, named and in units as results.nc's
+# history_<name> (solve.simulate.HISTORIES)
+HISTORY_COLUMNS = ("time_s", *HISTORIES)
+# the columns' earlier names: a record written with them is read as before
+LEGACY_COLUMNS = {
+    "main_tension_N": "main_tension_n",
+    "anchor_tension_N": "anchor_tension_n",
+    "pitch_rate_deg_s": "rate_deg_s",
+    "main_node_x_downwind_m": "knot_x_downwind_m",
+    "main_node_y_m": "knot_y_m",
+    "wind_x_downwind_m_s": "wind_x_m_s",
+    "wind_y_up_m_s": "wind_y_m_s",
+    "pivot_index": "pivot",
+}
 
 
 RECORD_WIND = ("wind_x_m_s", "wind_y_m_s")  # the history keys of a record's wind columns
@@ -33,18 +35,13 @@ class RecordError(ValueError):
     """A record that cannot be read: the message says where (row, column) and what is allowed."""
 
 
-def record_columns(keys) -> dict[str, tuple[str, float]]:
-    """{CSV column: (history key, scale)} of history.csv's columns for the history ``keys``."""
-    return {col: (k, scale) for k, col, scale in HISTORY_COLUMNS if k in keys}
-
-
 def read_record(path: Path, key: str) -> tuple[float, float, np.ndarray, np.ndarray]:
-    """A measured record in history.csv's columns (a header row names them, in any order; others are
-    ignored; # comments): time_s, the wind's and the history ``key``'s column, evenly spaced in time.
-    Returns (first time [s], sample spacing dt_s [s], wind (n, 2) (downwind, up) [m/s], values (n,) in
-    the key's units: a *_deg column is read back into radians). A ``balloonjax simulate`` history.csv is one."""
-    columns = {k: (col, scale) for col, (k, scale) in record_columns(("time_s", *RECORD_WIND, key)).items()}
-    need = [columns[k] for k in ("time_s", *RECORD_WIND, key)]
+    """A measured record in history.csv's columns (a header row names them, in any order, the earlier
+    names of LEGACY_COLUMNS too; others are ignored; # comments): time_s, the wind's and the history
+    ``key``'s column, evenly spaced in time. Returns (first time [s], sample spacing dt_s [s], wind
+    (n, 2) (downwind, up) [m/s], values (n,) in the column's units). A ``balloonjax simulate``
+    history.csv is one."""
+    need = ["time_s", *RECORD_WIND, key]
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:  # -sig: a spreadsheet's byte-order mark
             rows = list(csv.reader(line for line in f if line.strip() and not line.lstrip().startswith("#")))
@@ -52,20 +49,21 @@ def read_record(path: Path, key: str) -> tuple[float, float, np.ndarray, np.ndar
         raise RecordError(f"cannot read {str(path)!r}: {e.strerror or e}") from None
     except (UnicodeDecodeError, csv.Error) as e:
         raise RecordError(f"{path}: not a CSV text file ({e})") from None
-    header = [h.strip() for h in rows[0]] if rows else []
-    missing = [col for col, _ in need if col not in header]
+    written = [h.strip() for h in rows[0]] if rows else []
+    header = [LEGACY_COLUMNS[h] if LEGACY_COLUMNS.get(h, h) not in written else h for h in written]
+    missing = [col for col in need if col not in header]
     if missing:
         raise RecordError(
-            f"{path}: no column {', '.join(missing)} (header: {', '.join(header) or 'none'}; "
-            f"needed: {', '.join(col for col, _ in need)})"
+            f"{path}: no column {', '.join(missing)} (header: {', '.join(written) or 'none'}; "
+            f"needed: {', '.join(need)})"
         )
-    index = [header.index(col) for col, _ in need]
+    index = [header.index(col) for col in need]
     data = np.empty((len(rows) - 1, len(need)))
     for r, row in enumerate(rows[1:]):
-        for j, ((col, scale), i) in enumerate(zip(need, index, strict=True)):
+        for j, (col, i) in enumerate(zip(need, index, strict=True)):
             cell = row[i].strip() if i < len(row) else ""
             try:
-                data[r, j] = float(cell) / scale
+                data[r, j] = float(cell)
             except ValueError:
                 data[r, j] = np.nan
             if not np.isfinite(data[r, j]):

@@ -1008,22 +1008,21 @@ def _series_rms(c: calibration.CalibrationConfig, pred: np.ndarray) -> list[floa
 def _series_files(s: calibration.Series, before: np.ndarray, after: np.ndarray, stem: Path, source: str) -> list[Path]:
     """series_<k>.csv and .png of one record: time, wind, the record and the model before and after
     the fit, in the record's columns (history.csv's)."""
-    column, scale = next((col, sc) for col, (k, sc) in records.record_columns((s.quantity,)).items())
+    column = s.quantity
     t = s.start_s + np.arange(s.value.size) * s.dt_s
-    time_wind = list(records.record_columns(("time_s", *records.RECORD_WIND)))  # a record itself
-    header = time_wind + [column, f"{column}_before", f"{column}_after"]
-    cols = (t, s.wind[:, 0], s.wind[:, 1], s.value * scale, before * scale, after * scale)
+    header = ["time_s", *records.RECORD_WIND, column, f"{column}_before", f"{column}_after"]  # a record itself
+    cols = (t, s.wind[:, 0], s.wind[:, 1], s.value, before, after)
     rows = ([f"{v:.10g}" for v in row] for row in zip(*cols, strict=True))
     return [
         atomic_write_text(stem.with_suffix(".csv"), results._csv(header, rows)),
         plots.record_fit(
             t,
             s.wind,
-            s.value * scale,
-            {"model before": before * scale, "model after": after * scale},
+            s.value,
+            {"model before": before, "model after": after},
             stem.with_suffix(".png"),
             ylabel=column,
-            title=f"{source}: {s.name} (sd {s.sd * scale:.3g})",
+            title=f"{source}: {s.name} (sd {s.sd:.3g})",
         ),
     ]
 

@@ -16,7 +16,7 @@ import xarray as xr
 from balloonjax.io import files
 from balloonjax.io.files import atomic_write_text
 from balloonjax.io.records import HISTORY_COLUMNS
-from balloonjax.solve.simulate import SUMMARY_FIELDS, Status
+from balloonjax.solve.simulate import Status
 from balloonjax.studies import labels, risk, sensitivity
 from balloonjax.studies.stability import SHARES
 
@@ -29,20 +29,14 @@ def _csv(header, rows) -> str:
     return buf.getvalue()
 
 
-_FLAGS = ("any_slack", "any_p1", "any_p2")  # Summary fields that are yes / no
-
-
-def summary_json(history: Mapping[str, np.ndarray]) -> str:
-    """Strict JSON of a run's summary: angles in degrees (``*_deg``, ``*_deg_s``), yes/no fields as
-    booleans, "never happened" times (inf) as null, and the run's status label."""
-    out: dict[str, object] = {"status": Status(int(history["status"])).label}
-    for k in SUMMARY_FIELDS:
-        v = float(history[f"summary_{k}"])
-        if k in _FLAGS:
-            out[k] = bool(v)
-        elif k.endswith("_rad") or k.endswith("_rad_s"):
-            out[k.replace("_rad", "_deg")] = math.degrees(v)
-        else:
+def summary_json(metrics: Mapping[str, object], status: int) -> str:
+    """Strict JSON of one run's metrics (``balloonjax simulate``): results.nc's metric names, units and
+    values (studies.sweep.run_metrics), "never happened" times (inf) and undefined values as null, and the
+    run's status label."""
+    out: dict[str, object] = {"status": Status(int(status)).label}
+    for k, v in metrics.items():
+        if k != "status":
+            v = float(v)
             out[k] = v if math.isfinite(v) else None
     return json.dumps(out, indent=2, allow_nan=False) + "\n"
 
@@ -117,9 +111,9 @@ def open_results(path: Path) -> xr.Dataset:
 
 
 def history_csv(history: Mapping[str, np.ndarray]) -> str:
-    """CSV text of a time history (units in the column names; angles in degrees)."""
-    cols = [np.asarray(history[k]) * s + 0.0 for k, _, s in HISTORY_COLUMNS]  # + 0.0: no '-0'
-    return _csv([col for _, col, _ in HISTORY_COLUMNS], ([f"{v:.10g}" for v in row] for row in zip(*cols, strict=True)))
+    """CSV text of a time history: results.nc's history names and units (angles in degrees)."""
+    cols = [np.asarray(history[k]) + 0.0 for k in HISTORY_COLUMNS]  # + 0.0: no '-0'
+    return _csv(list(HISTORY_COLUMNS), ([f"{v:.10g}" for v in row] for row in zip(*cols, strict=True)))
 
 
 def write_history_csv(path: Path, history: Mapping[str, np.ndarray]) -> Path:

@@ -32,7 +32,7 @@ import numpy as np
 
 from balloonjax.io.files import OutputError, atomic_write_bytes, atomic_write_text, ensure_dir
 from balloonjax.studies import labels
-from balloonjax.studies.sweep import METRICS, SweepSpec, flat_shapes, grid
+from balloonjax.studies.sweep import METRICS, SweepSpec, flat_shapes, grid, history_description
 
 _VERDICT_TEXT, _VERDICT_ATTRS = "verdict_sweep_toml", "verdict_attrs"  # the store's record of its last judgement
 _IDENTITY = ("format", "config_hash", "chunk_size", "n_scenarios", "n_chunks")  # manifest keys naming the sweep
@@ -444,7 +444,7 @@ def _create_zarr(path: Path, spec: SweepSpec, size: int) -> None:
         if kind == "m":
             desc = METRICS[k[2:]]
         elif kind == "h":
-            desc = f"decimated time history of {k[2:]}"
+            desc = history_description(k[2:])
         elif kind == "f":  # a chunk's rainflow counts (sweep.chunk_fatigue)
             dims = ("scenario", *(f"fatigue_{a}_bin" for a in ("range", "mean")[: len(shape)]))
             desc = f"rainflow {k[2:]} per period, counted where the chunk ran"

@@ -11,6 +11,7 @@ import enum
 import functools
 import math
 import time
+import types
 from collections.abc import Callable
 
 import jax
@@ -439,6 +440,34 @@ def segments(cfg: SimConfig) -> int:
     return max(k for k in range(1, MAX_SEGMENTS + 1) if cfg.n_saves % k == 0)
 
 
+# A run's history: one name and one unit in every output (results.nc's history_<name>, results.zarr,
+# history.csv's columns, calibration's series): name -> (description, the frames' values). Angles in
+# degrees, as every metric; x downwind-positive, as the paper plots it.
+HISTORIES = {
+    "main_tension_n": ("main-node (knot) tension", lambda f: f.main_tension_n),
+    "anchor_tension_n": ("winch reaction (anchor tension)", lambda f: f.anchor_tension_n),
+    "pitch_deg": ("balloon pitch", lambda f: jnp.rad2deg(f.pitch_rad)),
+    "rate_deg_s": ("balloon pitch rate", lambda f: jnp.rad2deg(f.rate_rad_s)),
+    "knot_x_downwind_m": ("knot (main node) position downwind of the winch", lambda f: -f.knot_pos_m[:, 0]),
+    "knot_y_m": ("knot (main node) height", lambda f: f.knot_pos_m[:, 1]),
+    "wind_x_m_s": ("horizontal wind at the hull, downwind-positive", lambda f: -f.wind_m_s[:, 0]),
+    "wind_y_m_s": ("vertical wind at the hull, up-positive", lambda f: f.wind_m_s[:, 1]),
+    "beta_deg": ("flow angle at the hull", lambda f: jnp.rad2deg(f.beta_rad)),
+    "pivot": ("rotation point: 0 P, 1 P1, 2 P2 (§6)", lambda f: f.pivot),
+    "min_tension_n": ("smallest segment tension", lambda f: f.min_tension_n),
+}
+
+
+def stored_summary(out: dict) -> types.SimpleNamespace:
+    """The Summary fields of a :func:`run`'s output (its summary_<field> arrays) as attributes."""
+    return types.SimpleNamespace(**{k: out[f"summary_{k}"] for k in SUMMARY_FIELDS})
+
+
+def history(frames: dynamics.Diagnostics, names=tuple(HISTORIES)) -> dict:
+    """The named :data:`HISTORIES` of a run's frames (stacked Diagnostics; traceable)."""
+    return {k: HISTORIES[k][1](frames) for k in names}
+
+
 def run(
     p: Params,
     cfg: SimConfig,
@@ -449,11 +478,10 @@ def run(
 ) -> dict[str, np.ndarray]:
     """Validated eager entry point: one scenario -> dict of NumPy arrays (time history + summary).
 
-    Keys: time_s, main_tension_n, anchor_tension_n, pitch_rad, rate_rad_s, knot_x_downwind_m,
-    knot_y_m, wind_x_m_s, wind_y_m_s, beta_rad, pivot, min_tension_n, summary_<field> and status
-    (a :class:`Status` code). Integrated in :func:`segments` equal parts of the scan (one compiled
-    program, the state and Summary carried over): ``on_compiled(seconds)`` after compiling,
-    ``on_progress(simulated seconds)`` after each part.
+    Keys: time_s, every :data:`HISTORIES` name, summary_<field> and status (a :class:`Status` code).
+    Integrated in :func:`segments` equal parts of the scan (one compiled program, the state and
+    Summary carried over): ``on_compiled(seconds)`` after compiling, ``on_progress(simulated seconds)``
+    after each part.
     """
     check_step(p, cfg)
     if y0 is not None:
@@ -474,21 +502,7 @@ def run(
         if on_progress is not None:
             on_progress((k + 1) * span_s)
     frames = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *pieces)
-    out = {
-        "time_s": cfg.times_s(),
-        "main_tension_n": frames.main_tension_n,
-        "anchor_tension_n": frames.anchor_tension_n,
-        "pitch_rad": frames.pitch_rad,
-        "rate_rad_s": frames.rate_rad_s,
-        "knot_x_downwind_m": -frames.knot_pos_m[:, 0],
-        "knot_y_m": frames.knot_pos_m[:, 1],
-        "wind_x_m_s": -frames.wind_m_s[:, 0],  # downwind-positive horizontal wind, as the paper plots it
-        "wind_y_m_s": frames.wind_m_s[:, 1],
-        "beta_rad": frames.beta_rad,
-        "pivot": frames.pivot,
-        "min_tension_n": frames.min_tension_n,
-    }
-    out = {k: np.asarray(v) for k, v in out.items()}
+    out = {"time_s": cfg.times_s(), **{k: np.asarray(v) for k, v in history(frames).items()}}
     out.update({f"summary_{k}": np.asarray(getattr(summary, k)) for k in SUMMARY_FIELDS})
     out["status"] = np.asarray(status_code(summary))
     return out

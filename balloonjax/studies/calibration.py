@@ -46,8 +46,8 @@ PEAKS = {
 }
 # quantities of one mode of the linearised system at a steady wind (docs/model.md §17), named by its label
 MODES = ("mode_period_s", "mode_damping_ratio")
-# quantities of a measured history (a series target), as simulate.run names its history
-SERIES = ("main_tension_n", "anchor_tension_n", "knot_x_downwind_m", "knot_y_m", "pitch_rad")
+# quantities of a measured history (a series target): history.csv's columns (simulate.HISTORIES)
+SERIES = ("main_tension_n", "anchor_tension_n", "knot_x_downwind_m", "knot_y_m", "pitch_deg")
 IDENTIFIABLE_RCOND = 1e-6  # singular value of the normalised Jacobian below this x the largest: not separable
 AT_BOUND = 1e-3  # a fitted value within this fraction of its range from a bound is "at the bound"
 
@@ -271,14 +271,7 @@ class Problem:
             raise SimulationError(f"series {s.name!r}: {cfg.n_saves + 1} frames for {n} samples")
         field = turbulence.tabulated(s.wind - first, spacing, lead=1)
         frames = sm.simulate(q, cfg, y0, t0=spacing, field=field)[2]
-        histories = {
-            "main_tension_n": frames.main_tension_n,
-            "anchor_tension_n": frames.anchor_tension_n,
-            "knot_x_downwind_m": -frames.knot_pos_m[:, 0],
-            "knot_y_m": frames.knot_pos_m[:, 1],
-            "pitch_rad": frames.pitch_rad,
-        }
-        return histories, resid
+        return sm.history(frames, SERIES), resid
 
     def _peaks(self, p: Params):
         """PEAKS of each dynamic run (runs, 4): RK4 from the windless start, runs of one duration vmapped."""

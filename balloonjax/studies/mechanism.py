@@ -46,7 +46,7 @@ DRIVERS = {
     "tension": ("main_tension_n", 1),
     "clearance": ("knot_y_m", -1),
     "offset": ("knot_x_downwind_m", 0),
-    "pitch": ("pitch_rad", 0),
+    "pitch": ("pitch_deg", 0),
     "slack": ("anchor_tension_n", -1),
 }
 BAND_FRACTION = 0.8  # lines are sought below this fraction of the history's Nyquist frequency

@@ -58,6 +58,11 @@ class MetricSettings:
     steady_window_s: float
     settle_band: float = 0.02
 
+    @classmethod
+    def default(cls, duration_s: float) -> MetricSettings:
+        """A file's [metrics] without keys: the steady window is the run's last tenth."""
+        return cls(steady_window_s=duration_s / 10)
+
 
 @dataclasses.dataclass(frozen=True)
 class SweepSpec:
@@ -105,6 +110,7 @@ class SweepSpec:
             "sim": dataclasses.asdict(self.sim),
             "axes": [(a.path, a.values) for a in self.axes],
             "metrics": dataclasses.asdict(self.metrics),
+            "arrays": [*METRICS, *HISTORY_FIELDS],  # what a chunk holds: a store of another layout is not reused
             "params": _params_fingerprint(self.params),
             **({"samples": [list(s) for s in self.samples]} if self.samples else {}),
             **({"fatigue": dataclasses.asdict(self.fatigue)} if self.fatigue is not None else {}),
@@ -149,16 +155,20 @@ METRICS = {
     "status": sm.Status.describe(),
     "first_bad_time_s": "first time of non-finite or runaway state (inf if none)",
 }
-HISTORY_FIELDS = (
+HISTORY_FIELDS = (  # the run's histories a sweep keeps (solve.simulate.HISTORIES: names, units, meaning)
     "main_tension_n",
     "anchor_tension_n",
-    "pitch_rad",
+    "pitch_deg",
     "knot_x_downwind_m",
     "knot_y_m",
-    "rate_rad_s",
+    "rate_deg_s",
     "wind_x_m_s",
     "wind_y_m_s",
 )
+
+
+def history_description(name: str) -> str:
+    return f"decimated time history: {sm.HISTORIES[name][0]}"
 
 
 def grid(spec: SweepSpec) -> np.ndarray:
@@ -196,56 +206,54 @@ def scenario_metrics(spec: SweepSpec, y0: dynamics.State | None, values):
     ``y0`` None: the scenario's own windless equilibrium (design axes change it)."""
     p = scenario_params(spec, values)
     y_final, s, fr = sm.simulate(p, spec.sim, y0)
-    t = jnp.asarray(spec.sim.times_s())
-    steady = t >= t[-1] - spec.metrics.steady_window_s
+    history = sm.history(fr, HISTORY_FIELDS)
+    metrics = run_metrics(s, history, spec.sim.times_s(), spec.metrics, p.wind.turbulence != "none")
+    return metrics, history, dynamics.node_positions(p, y_final)
+
+
+def run_metrics(s, history: dict, times_s, settings: MetricSettings, turbulent: bool) -> dict:
+    """The METRICS of one run from its Summary ``s`` (its fields as attributes) and its histories
+    (HISTORY_FIELDS at ``times_s``): the one reduction of every sweep's scenarios and of ``balloonjax
+    simulate``'s summary.json. Traceable; NumPy arrays in give the same values."""
+    t = jnp.asarray(times_s)
+    steady = t >= t[-1] - settings.steady_window_s
 
     def steady_mean(x):
         return jnp.sum(jnp.where(steady, x, 0.0)) / jnp.sum(steady).astype(jnp.float64)
 
-    offset = -(fr.knot_pos_m[:, 0] - fr.knot_pos_m[0, 0])
-    t_steady = steady_mean(fr.main_tension_n)
-    outside = jnp.abs(fr.main_tension_n - t_steady) > spec.metrics.settle_band * jnp.abs(t_steady)
-    metrics = {
+    x = history["knot_x_downwind_m"]
+    t_steady = steady_mean(history["main_tension_n"])
+    outside = jnp.abs(history["main_tension_n"] - t_steady) > settings.settle_band * jnp.abs(t_steady)
+    return {
         "peak_main_tension_n": s.max_main_tension_n,
         "steady_main_tension_n": t_steady,
         "peak_anchor_tension_n": s.max_anchor_tension_n,
-        "steady_anchor_tension_n": steady_mean(fr.anchor_tension_n),
+        "steady_anchor_tension_n": steady_mean(history["anchor_tension_n"]),
         "max_offset_m": s.max_offset_m,
         "min_offset_m": s.min_offset_m,
         "peak_abs_offset_m": jnp.maximum(jnp.abs(s.max_offset_m), jnp.abs(s.min_offset_m)),
-        "steady_offset_m": steady_mean(offset),
+        "steady_offset_m": steady_mean(x - x[0]),
         "min_knot_height_m": s.min_knot_height_m,
-        "steady_knot_height_m": steady_mean(fr.knot_pos_m[:, 1]),
+        "steady_knot_height_m": steady_mean(history["knot_y_m"]),
         "min_cable_height_m": s.min_cable_height_m,
         "max_pitch_excursion_deg": jnp.rad2deg(s.max_pitch_excursion_rad),
-        "steady_pitch_deg": jnp.rad2deg(steady_mean(fr.pitch_rad)),
+        "steady_pitch_deg": steady_mean(history["pitch_deg"]),
         "peak_rate_deg_s": jnp.rad2deg(s.max_abs_rate_rad_s),
         # a turbulent tension never settles into a band: no settling time there (NaN)
-        "settling_time_s": jnp.max(jnp.where(outside, t, 0.0)) if p.wind.turbulence == "none" else jnp.nan,
-        "pivot_switch": s.any_p1.astype(jnp.float64) + 2.0 * s.any_p2.astype(jnp.float64),
-        "any_slack": s.any_slack.astype(jnp.float64),
+        "settling_time_s": jnp.max(jnp.where(outside, t, 0.0)) if not turbulent else jnp.nan,
+        "pivot_switch": jnp.asarray(s.any_p1, jnp.float64) + 2.0 * jnp.asarray(s.any_p2, jnp.float64),
+        "any_slack": jnp.asarray(s.any_slack, jnp.float64),
         "min_segment_tension_n": s.min_segment_tension_n,
         "slack_time_s": s.slack_time_s,
         "slack_episodes": s.slack_episodes,
         "snap_events": s.snap_events,
         "max_snap_tension_n": s.max_snap_tension_n,
-        "ground_contact": (s.min_cable_height_m <= 0.0).astype(jnp.float64),
+        "ground_contact": jnp.asarray(s.min_cable_height_m <= 0.0, jnp.float64),
         "max_error_estimate": s.max_error_estimate,
         "rerun": jnp.zeros(()),  # set by ChunkRunner on the host
-        "status": sm.status_code(s).astype(jnp.float64),
+        "status": jnp.asarray(sm.status_code(s), jnp.float64),
         "first_bad_time_s": jnp.minimum(s.first_nonfinite_s, s.first_runaway_s),
     }
-    history = {
-        "main_tension_n": fr.main_tension_n,
-        "anchor_tension_n": fr.anchor_tension_n,
-        "pitch_rad": fr.pitch_rad,
-        "knot_x_downwind_m": -fr.knot_pos_m[:, 0],
-        "knot_y_m": fr.knot_pos_m[:, 1],
-        "rate_rad_s": fr.rate_rad_s,
-        "wind_x_m_s": -fr.wind_m_s[:, 0],
-        "wind_y_m_s": fr.wind_m_s[:, 1],
-    }
-    return metrics, history, dynamics.node_positions(p, y_final)
 
 
 def batched_runner(spec: SweepSpec, devices=None, block: int | None = None):
@@ -521,7 +529,7 @@ def to_dataset(spec: SweepSpec, flat: dict[str, np.ndarray], attrs: dict | None 
     data["status"] = (dims_s, values_s.astype(np.int8), {**attrs_s, **sm.Status.flag_attrs()})  # codes
     for k in HISTORY_FIELDS:
         data[f"history_{k}"] = labels.variable(
-            dims + ["time_s"], flat[f"h_{k}"].reshape(shape + (-1,)), k, f"decimated time history of {k}"
+            dims + ["time_s"], flat[f"h_{k}"].reshape(shape + (-1,)), k, history_description(k)
         )
     nodes = flat["nodes"].reshape(shape + flat["nodes"].shape[1:])
     data["final_node_x_downwind_m"] = labels.variable(
