@@ -104,7 +104,9 @@ def test_per_condition_statistics_match_numpy_and_the_class_uses_the_quantile():
         np.testing.assert_allclose(st[f"{t}_p{pct}"], np.percentile(peaks, pct, axis=1, method="higher"))
     np.testing.assert_allclose(st[f"{t}_p90"], np.sort(peaks, axis=1)[:, 18])
     # the lowest knot height's bad tail is its low end: P90 of the minimum = its 2nd smallest of 20
-    np.testing.assert_allclose(st["min_knot_height_m_p90"], np.sort(1000 - 2e-3 * peaks, axis=1)[:, 1])
+    # a minimum's bad tail is low, and named by its level: the 10 % quantile, the 2nd lowest of 20
+    np.testing.assert_allclose(st["min_knot_height_m_p10"], np.sort(1000 - 2e-3 * peaks, axis=1)[:, 1])
+    assert "min_knot_height_m_p90" not in st and "min_knot_height_m_gumbel_p10" in st
     slack = np.where(peaks > 2e4, peaks / 1e3, 0.0)  # zero in most seeds of the calm condition
     np.testing.assert_allclose(st["slack_time_s_mean"], slack.mean(1))
     np.testing.assert_allclose(st["slack_time_s_p90"], np.sort(slack, axis=1)[:, 18])

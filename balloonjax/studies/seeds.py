@@ -57,6 +57,12 @@ def exceedance_points(values) -> tuple[np.ndarray, np.ndarray]:
     return v, np.arange(1, v.size + 1) / (v.size + 1)
 
 
+def tail(pct: int, high_is_bad: bool) -> int:
+    """The quantile level [%] of the bad tail's ``pct``: itself for a maximum, 100 - pct for a minimum (the
+    lowest knot height's bad P90 is its 10 % quantile, named ``_p10``)."""
+    return pct if high_is_bad else 100 - pct
+
+
 def seed_quantile(x: xr.DataArray, q: float) -> xr.DataArray:
     """The q-quantile over seeds as an order statistic, rank ceil((n - 1) q) + 1 of the n finite
     values (numpy's "higher": with 10 seeds P90 is the largest, with 20 the 19th): never below the
@@ -83,7 +89,8 @@ def exceedance_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarra
 
 def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -> xr.Dataset:
     """Per condition: ``<metric>_mean``, ``_p50`` / ``_p90`` / ``_p99`` (PEAKS and SLACK), ``_gumbel_mode``
-    and ``_gumbel_p90`` (PEAKS: of the per-seed maxima, or minima for a height); ``exceed_<limit>`` with
+    and ``_gumbel_p90`` (PEAKS: of the per-seed maxima, or minima for a height, whose bad tail is low and
+    named by its level: ``_p50`` / ``_p10`` / ``_p1``, ``_gumbel_p10``); ``exceed_<limit>`` with
     ``_lo`` / ``_hi``; ``risk_class`` from the ``quantile`` of the seeds' largest utilisation.
     ``ds`` is a classified sweep (:func:`risk.classify`) with a seed dimension."""
     if SEED_DIM not in ds.dims:
@@ -103,14 +110,14 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
         attrs = dict(ds[name].attrs)
         sign = 1.0 if high_is_bad else -1.0
         out[f"{name}_mean"] = x.mean(SEED_DIM).assign_attrs(attrs)
-        for pct in PERCENTILES:  # the bad tail: the P90 of a minimum is its low end
-            out[f"{name}_p{pct}"] = (sign * seed_quantile(sign * x, pct / 100)).assign_attrs(attrs)
+        for pct in PERCENTILES:  # the bad tail, named by its level: the bad P90 of a minimum is its P10
+            out[f"{name}_p{tail(pct, high_is_bad)}"] = (sign * seed_quantile(sign * x, pct / 100)).assign_attrs(attrs)
         if name in SLACK:
             continue
         mu, beta = gumbel_fit(sign * x.values, axis=-1)
         dims = x.dims[:-1]
         out[f"{name}_gumbel_mode"] = (dims, sign * mu, {**attrs, "description": "most probable extreme (Gumbel fit)"})
-        out[f"{name}_gumbel_p90"] = (
+        out[f"{name}_gumbel_p{tail(90, high_is_bad)}"] = (
             dims,
             sign * gumbel_quantile(mu, beta, 0.9),
             {**attrs, "description": "90 % quantile of the per-seed extreme (Gumbel fit)"},
