@@ -22,8 +22,8 @@ import xarray as xr
 from balloonjax.errors import OutputError, UserError
 from balloonjax.io import cluster, config, html, page_studies, page_sweep, results
 from balloonjax.io.config import ConfigError, SweepConfig
+from balloonjax.io.config.site import load_site
 from balloonjax.io.files import atomic_write_text
-from balloonjax.io.site import load_site
 from balloonjax.io.store import ChunkStore, ZarrStore, stored_chunk_size
 from balloonjax.solve.devices import batch_devices
 from balloonjax.studies import calibration, mechanism, risk, seeds, sensitivity, site, stability, sweep

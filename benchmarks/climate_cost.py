@@ -18,7 +18,7 @@ import numpy as np
 import xarray as xr
 
 from balloonjax import api
-from balloonjax.io.site import parse_site
+from balloonjax.io.config.site import parse_site
 from balloonjax.studies import risk, seeds, site, sweep
 
 HERE = Path(__file__).parent

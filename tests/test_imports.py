@@ -4,9 +4,10 @@ inside a function (except the CLI's deferred command imports), and every module 
 Layers, bottom to top (docs/architecture in the README): errors / tree / constants / kernels ->
 params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
 simulate -> {labels, analysis, climate} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability}
--> {calibration, mechanism, assumptions, site} -> files -> {plots, records, io.site} -> {config, store,
-results} -> {report, cluster, site_report} -> api -> cli. An import must go to a strictly lower rank, so a
-cycle is impossible.
+-> {calibration, mechanism, assumptions, site} -> files -> config.fields -> {plots, records, config.site}
+-> the other config tables (system, wind, sensitivity, calibration, mechanism; then grid, stability,
+assumptions) -> {config, store, results} -> {report, cluster, site_report} -> api -> cli. An import must go
+to a strictly lower rank, so a cycle is impossible.
 """
 
 import ast
@@ -50,7 +51,19 @@ RANK = {
     "io.files": 13,
     "io.plots": 14,
     "io.records": 14,
-    "io.site": 14,
+    "io.config.fields": 13.5,
+    "io.config.site": 14,
+    "io.config.system": 14.1,
+    "io.config.integration": 14.1,
+    "io.config.output": 14.1,
+    "io.config.risk": 14.2,
+    "io.config.wind": 14.1,
+    "io.config.sensitivity": 14.1,
+    "io.config.calibration": 14.1,
+    "io.config.mechanism": 14.1,
+    "io.config.grid": 14.2,
+    "io.config.stability": 14.2,
+    "io.config.assumptions": 14.2,
     "io.config": 15,
     "io.store": 15,
     "io.programs": 15,

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from balloonjax.io import config
+from balloonjax.model import params as P
 from balloonjax.model.constants import G_M_S2
 from balloonjax.solve import equilibrium
 from balloonjax.solve import simulate as sm
@@ -215,7 +216,7 @@ def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_class
     }
     runs = {}
     for n in (20, 40):
-        limit = sm.max_stable_dt_s(config.P.full_system(n).cable)
+        limit = sm.max_stable_dt_s(P.full_system(n).cable)
         dt = 1.0 / np.ceil(1.0 / (limit / 3))
         table = {
             "system": {"preset": "full", "segments": n},
@@ -230,7 +231,7 @@ def test_a_snap_case_agrees_between_20_and_40_segments_and_the_slack_limit_class
     assert float(a["slack_time_s"].mean()) == pytest.approx(float(b["slack_time_s"].mean()), rel=0.01)
     for k in ("peak_main_tension_n", "max_snap_tension_n"):
         assert float(a[k].mean()) == pytest.approx(float(b[k].mean()), rel=0.08)
-    lift = float(config.P.net_lift_n(config.P.full_system(20).balloon))
+    lift = float(P.net_lift_n(P.full_system(20).balloon))
     assert float(b["max_snap_tension_n"].min()) > 3 * lift
     for ds in (a, b):  # tension, offset and pitch allow it: slack alone makes it unsafe
         assert np.all(ds["risk_class"] == risk.UNSAFE)

@@ -427,7 +427,7 @@ def test_the_climate_page_shows_climate_nc(browser, tmp_path):
     from test_site import TABLE, _sweep
 
     from balloonjax.io import site_report
-    from balloonjax.io.site import parse_site
+    from balloonjax.io.config.site import parse_site
     from balloonjax.studies import site
 
     cfg = parse_site({"climate": TABLE, "fatigue": {"m": 3.0, "a_d": 1e-3}}, "t.toml")

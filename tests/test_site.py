@@ -10,7 +10,7 @@ import xarray as xr
 
 from balloonjax.errors import ConfigError, ParameterError
 from balloonjax.io import site_report
-from balloonjax.io.site import parse_site
+from balloonjax.io.config.site import parse_site
 from balloonjax.studies import climate as C
 from balloonjax.studies import risk, seeds, site
 
