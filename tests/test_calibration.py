@@ -427,7 +427,7 @@ def test_fitted_toml_is_a_whole_sweep_file_with_the_integration_it_was_fitted_wi
     target = {"quantity": "steady_offset_m", "wind": [10.0, 0.0], "over": [5.0, -2.0], "value": 1.0, "sd": 0.1}
     no_grid = {**parsed, "wind": {"start_s": 2.0}}
     no_grid["calibration"] = {**parsed["calibration"], "target": [target]}
-    winds = report._target_winds(config.parse(no_grid, "cal.toml"))
+    winds = report.calibration._target_winds(config.parse(no_grid, "cal.toml"))
     again = config.parse(tomllib.loads(report.fitted_toml(no_grid, fitted, winds)), "fitted.toml")
     assert {a.path: a.values for a in again.sweep.axes} == {
         "wind.speed_m_s": (5.0, 10.0),

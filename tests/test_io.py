@@ -252,7 +252,7 @@ def test_a_long_safe_envelope_is_compact_in_summary_and_whole_in_its_csv():
         assert (np.isnan(row["largest_safe_speed_m_s"]) and n_safe == 0) or row["largest_safe_speed_m_s"] == speeds[
             n_safe - 1
         ]
-    lines = report._envelope_lines(judged, "")
+    lines = report.sweep._envelope_lines(judged, "")
     body = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| ramp_s")]
     assert len(body) == report.ENVELOPE_ROWS and any("safe_envelope.csv" in ln for ln in lines)
     shown = [-np.inf if ln.split("|")[2].strip() == "none" else float(ln.split("|")[2]) for ln in body]

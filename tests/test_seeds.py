@@ -154,7 +154,7 @@ def test_with_seeds_as_the_only_axis_the_report_judges_one_condition():
     from balloonjax.io import report
 
     one = _sweep(np.linspace(1e4, 2e4, 10)[None].repeat(2, 0)).isel(speed_m_s=0, drop=True)
-    judged, note, _ = report._judged(types.SimpleNamespace(risk=LIMITS), one)
+    judged, note, _ = report.sweep._judged(types.SimpleNamespace(risk=LIMITS), one)
     assert judged["risk_class"].dims == () and note == " (P90 over 10 seeds)"
     assert float(judged["peak_main_tension_n"]) == 2e4  # the 10th of 10: the largest
 
