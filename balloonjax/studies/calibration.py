@@ -21,6 +21,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.stats import qmc
 
 from balloonjax.errors import SimulationError
 from balloonjax.model import turbulence
@@ -390,11 +391,8 @@ def _nominal_eigenvalue(base: Params, key: tuple[float, float, str]) -> complex:
 
 
 def latin_hypercube(lower: np.ndarray, upper: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """n points (n, d) in the box, one per stratum of every coordinate (seeded numpy)."""
-    rng = np.random.default_rng(seed)
-    d = lower.size
-    u = (np.stack([rng.permutation(n) for _ in range(d)], axis=1) + rng.random((n, d))) / n
-    return lower + (upper - lower) * u
+    """n points (n, d) in the box, one per stratum of every coordinate (scipy.stats.qmc, ``seed``)."""
+    return lower + (upper - lower) * qmc.LatinHypercube(d=lower.size, seed=seed).random(n)
 
 
 @dataclasses.dataclass(frozen=True)

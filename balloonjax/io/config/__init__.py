@@ -135,7 +135,9 @@ _REQUIRED = {"system": {"preset"}}
 def parse(
     data: dict, source: str = "<config>", text: str = "", base_dir: Path | None = None, *, steady_only: bool = False
 ) -> SweepConfig:
-    """Validate a parsed TOML document into a SweepConfig (pure: no files touched). ``steady_only``: for
+    """Validate a parsed TOML document into a SweepConfig. Not pure: it reads the files the document names
+    (a calibration series' record, a climate's CSV of measured means, relative to ``base_dir``), and
+    nothing else; it writes nothing. ``steady_only``: for
     the studies that take no time step (stability, sensitivity, a calibration without peak targets or
     series), an RK4 step past its stability limit is kept in ``step_problem`` instead of refused."""
     src = Src(source, steps=not steady_only)
