@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from balloonjax import api
 from balloonjax.io import config
+from balloonjax.studies import sweep
 
 BASE = {
     "system": {"preset": "full", "segments": 10},
@@ -493,3 +494,12 @@ def test_a_step_past_the_rk4_limit_is_refused_only_where_a_study_steps_in_time()
     cal["calibration"]["target"].append(peak)
     with pytest.raises(config.ConfigError, match="integration.dt_s = 0.05"):
         config.parse(cal, "cal.toml", steady_only=True)
+
+
+def test_a_scenario_larger_than_the_memory_budget_is_refused_before_anything_is_allocated():
+    d = mutate(("integration",), {"dt_s": 0.005, "duration_s": 20000.0, "output_dt_s": 0.005})  # 4e6 frames
+    d["run"] = {"memory_budget_mb": 256.0}
+    with pytest.raises(config.ConfigError) as e:
+        config.parse(d, "big.toml")
+    need = sweep.bytes_per_scenario(config.parse({**d, "run": {"memory_budget_mb": 1e6}}, "big.toml").sweep) / 2**20
+    assert f"run.memory_budget_mb = 256.0: one scenario needs ~{need:.0f} MB" in str(e.value) and need > 256

@@ -35,7 +35,7 @@ from balloonjax.studies.risk import RiskLimits
 from balloonjax.studies.sensitivity import SensitivityConfig
 from balloonjax.studies.site import SiteConfig
 from balloonjax.studies.stability import StabilityConfig
-from balloonjax.studies.sweep import MetricSettings, SweepSpec
+from balloonjax.studies.sweep import MetricSettings, SweepSpec, bytes_per_scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -208,6 +208,14 @@ def parse(
             site_study.fatigue_count(site_cfg, risk, site_study.transient_of(p.wind)) if site_cfg is not None else None
         ),
     )
+    need_mb = bytes_per_scenario(spec) / 2**20  # refused before anything is allocated
+    if need_mb > budget:
+        src.fail(
+            "run.memory_budget_mb",
+            budget,
+            f"one scenario needs ~{need_mb:.0f} MB (its frames every integration.output_dt_s and any turbulence "
+            "field): raise the budget if the machine has it, or lengthen output_dt_s or shorten duration_s",
+        )
     return SweepConfig(
         source=source,
         text=text,
