@@ -6,7 +6,8 @@ Every command that compiles says so before it starts: "compiling ~N s the first 
 cached next time" (the sweep: "+ compilation (~N s, ~M s once cached)"). Here each command runs twice
 on its preset, in child processes sharing one new cache directory (BALLOONJAX_CACHE_DIR). The
 first run compiles; the second finds the compiled programs. The compile time is the first wall time
-less the second, and it is set against the notice's estimate. The sweep's estimate of its whole wall
+less the second, and it is set against the sum of the notices' estimates (a sweep prints two: its
+runner's and the mechanism's linearisation). The sweep's estimate of its whole wall
 time (the simulation + the first compile) is checked too. Writes benchmarks/COMPILE_NOTICE.md;
 nothing is asserted (the goal: each estimate within a factor of 2 on 2 cores).
 """
@@ -53,11 +54,10 @@ def measure(command: str, preset: str) -> dict:
         first, text = _run(command, preset, tmp / "cache", tmp / "a")
         second, _ = _run(command, preset, tmp / "cache", tmp / "b")
     row = {"command": command, "preset": preset, "first_s": first, "second_s": second, "compile_s": first - second}
+    # every notice the run printed (a sweep: its runner's, then the mechanism's linearisation)
+    row["estimate_s"] = sum(_seconds(m) for m in re.finditer(r"compil(?:ing |ation \()~" + _SECONDS, text))
     if command == "sweep":
-        row["estimate_s"] = _seconds(re.search(r"compilation \(~" + _SECONDS, text))
         row["wall_estimate_s"] = _seconds(re.search(r"estimated ~" + _SECONDS, text)) + row["estimate_s"]
-    else:
-        row["estimate_s"] = _seconds(re.search(r"compiling ~" + _SECONDS, text))
     return row
 
 
