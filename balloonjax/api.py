@@ -256,7 +256,12 @@ def run_calibration(
         raise ConfigError(f"{cfg.source}: [calibration] table missing ([[calibration.free]], [[calibration.target]])")
     sim = cfg.sweep.sim
     return calibration.fit(
-        cfg.sweep.params, cfg.calibration, dt_s=sim.dt_s, output_dt_s=sim.output_dt_s, on_start=on_start
+        cfg.sweep.params,
+        cfg.calibration,
+        dt_s=sim.dt_s,
+        output_dt_s=sim.output_dt_s,
+        method=sim.method,
+        on_start=on_start,
     )
 
 

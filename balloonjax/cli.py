@@ -622,7 +622,7 @@ def _cmd_calibrate(args) -> int:
     c = cfg.calibration
     print(
         f"{cfg.source}: {len(c.free)} free parameters, {len(c.targets)} targets, {len(c.series)} series, "
-        f"{c.starts} starts -> {out} ({_compiling(calibration.COMPILE_FIRST_S)})",
+        f"{c.starts} starts -> {out} ({_compiling(calibration.compile_first_s(c))})",
         flush=True,
     )
     bar = _Progress(not args.no_progress, c.starts, 1, unit="start", desc="Levenberg-Marquardt")

@@ -61,6 +61,24 @@ def measure(command: str, preset: str) -> dict:
     return row
 
 
+def _kept_rows() -> list[dict]:
+    """The rows of the last COMPILE_NOTICE.md (the sweep's wall estimate from its closing sentence)."""
+    path = ROOT / "benchmarks" / "COMPILE_NOTICE.md"
+    text = path.read_text() if path.exists() else ""
+    rows = []
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 7 and cells[0] in COMMANDS:
+            first, second, compile_s, notice = (float(c) for c in cells[2:6])
+            row = {"command": cells[0], "preset": cells[1], "first_s": first, "second_s": second}
+            rows.append(row | {"compile_s": compile_s, "estimate_s": notice})
+    wall = re.search(r"compilation\): (\d+) s against", text)
+    for r in rows:
+        if r["command"] == "sweep" and wall:
+            r["wall_estimate_s"] = float(wall.group(1))
+    return rows
+
+
 def markdown(rows: list[dict]) -> str:
     lines = [
         "# Compile notices against the measured compile time",
@@ -91,11 +109,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", nargs="+", choices=sorted(COMMANDS), default=list(COMMANDS))
     args = ap.parse_args()
-    rows = []
+    rows = {r["command"]: r for r in _kept_rows()}  # a run of --only keeps the other commands' rows
     for command in args.only:
-        rows.append(measure(command, COMMANDS[command]))
-        print(rows[-1], flush=True)
-    text = markdown(rows)
+        rows[command] = measure(command, COMMANDS[command])
+        print(rows[command], flush=True)
+    text = markdown([rows[c] for c in COMMANDS if c in rows])
     (ROOT / "benchmarks" / "COMPILE_NOTICE.md").write_text(text)
     print(text)
 

@@ -153,6 +153,14 @@ def test_a_peak_target_jacobian_matches_central_differences():
         # costs the difference quotient ~1e-5 (relative); the steady row is smooth
         np.testing.assert_allclose(jac[0, k], fd[0], rtol=1e-4)
         np.testing.assert_allclose(jac[1, k], fd[1], rtol=1e-6)
+    # the same fit problem with the implicit step at 5x RK4's step (the file's [integration] method): the
+    # peak within the implicit gate's 0.5 % of RK4's, its Jacobian against central differences of its own
+    implicit = cal.Problem(base, prob.cfg, dt_s=0.05, output_dt_s=0.5, method="trbdf2")
+    pred_i, _, _, jac_i = implicit.evaluate(at)
+    assert pred_i[0] == pytest.approx(pred[0], rel=5e-3) and pred_i[0] != pred[0]
+    r_i = jax.jit(implicit.residuals)
+    for k in range(at.size):
+        np.testing.assert_allclose(jac_i[:, k], richardson_column(r_i, at, k), rtol=1e-4)
 
 
 @pytest.mark.slow

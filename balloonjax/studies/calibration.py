@@ -171,9 +171,16 @@ def _steady_quantities(p: Params) -> jnp.ndarray:
 class Problem:
     """The residual function of one calibration file (host-built index arrays, traceable maps)."""
 
-    def __init__(self, base: Params, cfg: CalibrationConfig, dt_s: float = 5e-3, output_dt_s: float = 0.5):
+    def __init__(
+        self,
+        base: Params,
+        cfg: CalibrationConfig,
+        dt_s: float = 5e-3,
+        output_dt_s: float = 0.5,
+        method: str = "rk4",
+    ):
         self.base, self.cfg = base, cfg
-        self.dt_s, self.output_dt_s = dt_s, output_dt_s
+        self.dt_s, self.output_dt_s, self.method = dt_s, output_dt_s, method  # the runs' integrator (§19)
         self.winds = winds(cfg)
         self.runs = dynamic_runs(cfg)
         self.modes = mode_keys(cfg)
@@ -195,7 +202,7 @@ class Problem:
         self._num = np.array([index(k[0], t) for k, t in zip(keys, cfg.targets, strict=True)], dtype=int)
         self._den = np.array([index(k[1], t) if len(k) > 1 else -1 for k, t in zip(keys, cfg.targets, strict=True)])
         for s in cfg.series:
-            problem = s.problem(dt_s)
+            problem = s.problem(dt_s, sm.MIN_STEPS_PER_PIECE[method])
             if problem:
                 raise SimulationError(f"series {s.name!r}: its sample spacing {s.dt_s:g} s {problem}")
         # residuals: the targets', then every series' samples
@@ -267,7 +274,7 @@ class Problem:
         q = q.replace(wind=dataclasses.replace(q.wind, **uniform))
         y0, resid = equilibrium.steady_state(q)
         n = s.value.shape[0]
-        cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=(n - 1) * spacing, output_dt_s=spacing)
+        cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=(n - 1) * spacing, output_dt_s=spacing, method=self.method)
         if cfg.n_saves + 1 != n:  # a guard on the float arithmetic of the frame count
             raise SimulationError(f"series {s.name!r}: {cfg.n_saves + 1} frames for {n} samples")
         field = turbulence.tabulated(s.wind - first, spacing, lead=1)
@@ -279,7 +286,7 @@ class Problem:
         out = [None] * len(self.runs)
         for duration in dict.fromkeys(r[4] for r in self.runs):
             group = [i for i, r in enumerate(self.runs) if r[4] == duration]
-            cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=duration, output_dt_s=self.output_dt_s)
+            cfg = sm.SimConfig(dt_s=self.dt_s, duration_s=duration, output_dt_s=self.output_dt_s, method=self.method)
             keys = jnp.asarray([self.runs[i][:4] for i in group], dtype=jnp.float64)
 
             def run(k, cfg=cfg):
@@ -420,7 +427,15 @@ class FitResult:
     jacobian: np.ndarray  # (R, P) d normalised residual / d parameter at the optimum
 
 
-COMPILE_FIRST_S = 30.0  # the first start's compile phase on 2 CPU cores (benchmarks/COMPILE_NOTICE.md)
+# the first start's compile phase on 2 CPU cores: steady and mode targets (benchmarks/COMPILE_NOTICE.md), and
+# with a peak target or a series (their runs and tangents; sweeps/calibrate_paper.toml, TR-BDF2 at 0.1 s: ~200 s)
+COMPILE_FIRST_S = 30.0
+COMPILE_RUNS_FIRST_S = 200.0
+
+
+def compile_first_s(cfg: CalibrationConfig) -> float:
+    """The compile estimate of a fit of ``cfg`` the first time (its runs in time cost most of it)."""
+    return COMPILE_RUNS_FIRST_S if cfg.series or any(t.dynamic for t in cfg.targets) else COMPILE_FIRST_S
 
 
 def fit(
@@ -429,12 +444,14 @@ def fit(
     *,
     dt_s: float = 5e-3,
     output_dt_s: float = 0.5,
+    method: str = "rk4",
     on_start: Callable[[int, float], None] | None = None,
 ) -> FitResult:
     """Levenberg-Marquardt from each start (the nominal values clipped into the box, then a Latin
-    hypercube); the lowest cost wins. dt_s, output_dt_s: the RK4 step and stride of the peak
-    targets' runs. ``on_start(k, cost)`` after each start."""
-    prob = Problem(base, cfg, dt_s, output_dt_s)
+    hypercube); the lowest cost wins. dt_s, output_dt_s, method: the step, stride and integrator
+    (simulate.METHODS: forward-mode tangents go through either) of the peak targets' and the series'
+    runs. ``on_start(k, cost)`` after each start."""
+    prob = Problem(base, cfg, dt_s, output_dt_s, method)
     inside = np.clip(prob.nominal, prob.lower, prob.upper)
     starts = [inside]
     if cfg.starts > 1:
