@@ -1,4 +1,5 @@
-"""[sensitivity] (docs/model.md §11), and the speed and parameter checks it shares with [stability]."""
+"""[sensitivity]: the steady outputs' gradients (the README's sensitivity section), and the speed and parameter
+checks it shares with [stability]."""
 
 from __future__ import annotations
 

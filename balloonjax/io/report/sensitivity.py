@@ -1,5 +1,4 @@
-"""A sensitivity run's report: sensitivity.nc, sensitivity.csv, tornado and elasticity plots (docs/model.md
-§11)."""
+"""A sensitivity run's report: sensitivity.nc, sensitivity.csv, tornado and elasticity plots."""
 
 from __future__ import annotations
 
