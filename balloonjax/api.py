@@ -9,6 +9,7 @@ stability`` and ``balloonjax calibrate`` run. Call
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import re
 import time
@@ -97,7 +98,7 @@ def run_sweep(
                 on_task=on_task,
             )
             ds = _judged(cfg, store.flat(), on_mechanism)
-            store.save_verdicts(ds, cfg.text)
+            store.save_verdicts(ds, _verdict_key(cfg))
         return ds
     store = ChunkStore(out_dir, spec, size, overwrite) if out_dir is not None else None
     try:
@@ -138,6 +139,7 @@ def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path, *, mech
     judged again, with each verdict's mechanism and a [stability] table's damping unless ``mechanism``
     is false (the store holds the simulation)."""
     cfg = load(source)
+    key = _verdict_key(cfg)  # (the file's own settings, before any is switched off here)
     if not mechanism:  # (nor the [stability] table's damping: neither is in the store)
         cfg = dataclasses.replace(cfg, mechanism=dataclasses.replace(cfg.mechanism, enabled=False), stability=None)
     size = stored_chunk_size(out_dir, cfg.sweep)
@@ -150,7 +152,7 @@ def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path, *, mech
                 f"{out_dir}: {len(missing)} of {store.n_chunks} chunks are not finished (first: {missing[0]}); "
                 "run the sweep again to finish them"
             )
-        flat, kept = store.flat(), store.verdicts(cfg.text)
+        flat, kept = store.flat(), store.verdicts(key)
     if kept is None:
         return _judged(cfg, flat)
     spec = cfg.sweep
@@ -160,6 +162,14 @@ def stored_sweep(source: SweepConfig | str | Path | dict, out_dir: Path, *, mech
             ds[name] = ((*spec.dims, *dims[1:]), values.reshape(*spec.shape, *values.shape[1:]), attrs)
     ds.attrs.update(kept["attrs"])
     return ds
+
+
+def _verdict_key(cfg: SweepConfig) -> str:
+    """What judges a sweep's results: the file's text and its thresholds, mechanism and stability settings
+    (a dict or an edited config has no text of its own; the file's path is left out: `balloonjax report`
+    reads the output directory's copy of it)."""
+    judge = (cfg.text, cfg.risk, cfg.mechanism, cfg.stability)
+    return hashlib.sha256(repr(judge).encode()).hexdigest()[:16]
 
 
 def _judged(cfg: SweepConfig, flat, on_mechanism: Callable[[int], None] | None = None) -> xr.Dataset:

@@ -234,7 +234,7 @@ def _cmd_simulate(args) -> int:
     from balloonjax.studies import sweep
 
     out = files.ensure_dir(args.out)
-    system, params, dt, method = args.system, None, args.dt, "rk4"
+    system, params, dt, method, file_metrics = args.system, None, args.dt, "rk4", None
     if args.params is not None:
         from balloonjax import api
 
@@ -244,6 +244,7 @@ def _cmd_simulate(args) -> int:
         system, params = cfg.sweep.system, cfg.sweep.params
         dt = dt if dt is not None else cfg.sweep.sim.dt_s
         method = cfg.sweep.sim.method  # the file's integrator (docs/model.md §19)
+        file_metrics = cfg.sweep.metrics  # ... and its [metrics], where its steady window fits this run
     bar = _TimeBar(not args.no_progress, args.duration)
     hist = sm.scenario(
         system,
@@ -265,6 +266,8 @@ def _cmd_simulate(args) -> int:
     label = f"{args.params or system}: wind {args.wind:g} m/s, vertical {args.updraft:+g} m/s, ramp {args.ramp:g} s"
     plots.time_histories([(label, hist)], out / "history.png", title=label)
     settings = sweep.MetricSettings.default(args.duration)  # a sweep's metrics, names and values (one vocabulary)
+    if file_metrics is not None and file_metrics.steady_window_s <= args.duration - args.start:
+        settings = file_metrics
     metrics = sweep.run_metrics(sm.stored_summary(hist), hist, hist["time_s"], settings, turbulent=False)
     files.atomic_write_text(out / "summary.json", results.summary_json(metrics, hist["status"]))
     status = sm.Status(int(hist["status"])).label

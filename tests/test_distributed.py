@@ -4,6 +4,8 @@ loses only its chunk, an interrupted client resumes from the store, bad cluster 
 The cluster tests (slow) start a two-process LocalCluster once; its workers inherit the test session's
 XLA cache (conftest), so they compile each program once between them."""
 
+import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -113,11 +115,19 @@ def test_the_store_keeps_the_verdicts_of_the_file_that_judged_them(tmp_path, cfg
         ds = risk.classify(sweep.to_dataset(spec, store.flat(), api.file_attrs(cfg)), cfg.risk)
         ds["least_damped_zeta"] = ds["speed_m_s"] * 0.01  # one grid axis only: stored for every scenario
         ds.attrs["mechanism_time_s"] = np.float64(1.5)
-        store.save_verdicts(ds, cfg.text)
-        assert store.verdicts("another file") is None  # other thresholds: judged again
+        store.save_verdicts(ds.assign(stale=ds["risk_class"] * 0), api._verdict_key(cfg))  # an earlier judgement
+        store.save_verdicts(ds, api._verdict_key(cfg))
+        assert store.verdicts("another judgement") is None
+        # other thresholds in the same (text-less) dict config: another key, so judged again
+        stricter = dataclasses.replace(cfg, risk=dataclasses.replace(cfg.risk, safety_factor=4.0))
+        assert api._verdict_key(stricter) != api._verdict_key(cfg)
+        assert store.verdicts(api._verdict_key(stricter)) is None
     assert len(set(ds["risk_class"].values.ravel())) > 1
     stored = open_zarr(out / "results.zarr")
-    assert set(ds.data_vars) <= set(stored.data_vars)  # every variable of results.nc
+    assert set(ds.data_vars) <= set(stored.data_vars) and "stale" not in stored  # every variable of results.nc
+    # the store still names its sweep (its own attributes kept)
+    assert stored.attrs["config_hash"] == spec.config_hash()
+    assert json.loads(stored.attrs["grid_dims"]) == list(spec.dims)
     np.testing.assert_array_equal(stored["risk_class"].values, ds["risk_class"].values.ravel())  # C order
     again = api.stored_sweep(cfg, out, mechanism=False)
     assert set(again.data_vars) == set(ds.data_vars)
@@ -128,6 +138,9 @@ def test_the_store_keeps_the_verdicts_of_the_file_that_judged_them(tmp_path, cfg
     flags = again["risk_class"].attrs["flag_values"]
     assert flags.dtype == ds["risk_class"].dtype and flags.tolist() == list(range(len(risk.CLASSES)))
     assert again.attrs == {**ds.attrs, "mechanism_time_s": 1.5}
+    with ZarrStore(out, spec, CHUNK) as store:  # ... so a chunk can be written again (a damaged one recomputed)
+        store.save(0, arrays)
+        assert store.done(0)
 
 
 def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):

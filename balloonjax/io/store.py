@@ -34,7 +34,8 @@ from balloonjax.io.files import OutputError, atomic_write_bytes, atomic_write_te
 from balloonjax.studies import labels
 from balloonjax.studies.sweep import METRICS, SweepSpec, flat_shapes, grid, history_description
 
-_VERDICT_TEXT, _VERDICT_ATTRS = "verdict_sweep_toml", "verdict_attrs"  # the store's record of its last judgement
+# the store's record of its last judgement: what judged it, its variables, the judged Dataset's attributes
+_VERDICT_KEY, _VERDICT_NAMES, _VERDICT_ATTRS = "verdict_key", "verdict_variables", "verdict_attrs"
 _IDENTITY = ("format", "config_hash", "chunk_size", "n_scenarios", "n_chunks")  # manifest keys naming the sweep
 
 
@@ -362,12 +363,14 @@ class ZarrStore(_Store):
         """Chunk ``i``'s arrays (checked by :meth:`done`)."""
         return self._chunks.read(i, self.n_scenarios)
 
-    def save_verdicts(self, ds, source_text: str) -> None:
+    def save_verdicts(self, ds, key: str) -> None:
         """The judged Dataset's variables the chunks do not hold (risk class, margins, driving limit,
         mechanism, damping, the final shape by axis), one row per scenario, and its attributes: the store
         then holds every variable of results.nc. Written again at each judgement, since the thresholds
-        are not in the config hash; ``source_text`` (the sweep file's text) says which file judged them."""
+        are not in the config hash; ``key`` names what judged them (the file and its settings), and the
+        previous judgement's variables that this one lacks are removed. The store's own attributes stay."""
         import xarray as xr
+        import zarr
 
         raw = {_zarr_name(k) for k in self._chunks.keys}
         dims = [d for d in ds["risk_class"].dims]
@@ -379,23 +382,28 @@ class ZarrStore(_Store):
             rest = v.dims[len(dims) :]
             values = np.asarray(v.values).reshape(self.n_scenarios, *v.shape[len(dims) :])
             data[name] = xr.Variable(("scenario", *rest), values, dict(v.attrs))
-        attrs = {_VERDICT_TEXT: source_text, _VERDICT_ATTRS: json.dumps(ds.attrs, default=_plain)}
-        xr.Dataset(data, attrs=attrs).to_zarr(self.path, mode="a", zarr_format=3, consolidated=False)
+        group = zarr.open_group(self.path, mode="r+")
+        kept = dict(group.attrs)  # (to_zarr's append replaces a group's attributes with the Dataset's)
+        for name in json.loads(kept.get(_VERDICT_NAMES, "[]")):
+            if name not in data and name in group:
+                del group[name]
+        kept.update({_VERDICT_KEY: key, _VERDICT_NAMES: json.dumps(sorted(data))})
+        kept[_VERDICT_ATTRS] = json.dumps(ds.attrs, default=_plain)
+        xr.Dataset(data, attrs=kept).to_zarr(self.path, mode="a", zarr_format=3, consolidated=False)
 
-    def verdicts(self, source_text: str) -> dict[str, object] | None:
-        """What :meth:`save_verdicts` wrote, when the same file (``source_text``) judged it:
+    def verdicts(self, key: str) -> dict[str, object] | None:
+        """What :meth:`save_verdicts` wrote, when the same ``key`` judged it:
         ``{"variables": {name: (dims, values, attrs)}, "attrs": dict}``; else None (judge again)."""
         stored = open_zarr(self.path)
-        if stored.attrs.get(_VERDICT_TEXT) != source_text:
+        if stored.attrs.get(_VERDICT_KEY) != key:
             return None
-        raw = {_zarr_name(k) for k in self._chunks.keys}
         out = {}
-        for name, v in stored.data_vars.items():
-            if name not in raw:
-                values, attrs = np.asarray(v.values), dict(v.attrs)
-                if "flag_values" in attrs:  # (JSON in the store: typed as the variable again, CF)
-                    attrs["flag_values"] = np.asarray(attrs["flag_values"], dtype=values.dtype)
-                out[name] = (v.dims, values, attrs)
+        for name in json.loads(stored.attrs[_VERDICT_NAMES]):
+            v = stored[name]
+            values, attrs = np.asarray(v.values), dict(v.attrs)
+            if "flag_values" in attrs:  # (JSON in the store: typed as the variable again, CF)
+                attrs["flag_values"] = np.asarray(attrs["flag_values"], dtype=values.dtype)
+            out[name] = (v.dims, values, attrs)
         return {"variables": out, "attrs": json.loads(stored.attrs[_VERDICT_ATTRS])}
 
     def flat(self) -> dict[str, object]:

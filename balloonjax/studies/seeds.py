@@ -120,7 +120,7 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
         out[f"{name}_gumbel_p{tail(90, high_is_bad)}"] = (
             dims,
             sign * gumbel_quantile(mu, beta, 0.9),
-            {**attrs, "description": "90 % quantile of the per-seed extreme (Gumbel fit)"},
+            {**attrs, "description": f"{tail(90, high_is_bad)} % quantile of the per-seed extreme (Gumbel fit)"},
         )
     for k in risk.LIMITS:
         count = ((ds[f"margin_{k}"] <= 0) & ok).sum(SEED_DIM)
