@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from balloonjax.errors import ConfigError
+from balloonjax.io.config.fields import Src, check_keys
 from balloonjax.studies import climate as C
 from balloonjax.studies.site import RETURN_YEARS, SiteConfig
 
@@ -35,7 +36,7 @@ PROBABILITY_TOLERANCE = 1e-6  # a table's probabilities must sum to 1 within thi
 
 
 def _fail(source: str, key: str, value, allowed: str):
-    raise ConfigError(f"{source}: {key} = {value!r}: {allowed}")
+    Src(source).fail(key, value, allowed)
 
 
 def _positive(source: str, key: str, v, *, maximum: float = math.inf) -> float:
@@ -50,9 +51,7 @@ def parse_site(data: dict, source: str, base_dir: Path | None = None) -> SiteCon
         _fail(source, "climate", data.get("climate"), "missing: a [climate] table (docs/model.md §22)")
     t, f = data["climate"], data.get("fatigue", {})
     for table, allowed, where in ((t, CLIMATE_KEYS, "climate"), (f, FATIGUE_KEYS, "fatigue")):
-        for k in table:
-            if k not in allowed:
-                _fail(source, f"{where}.{k}", table[k], f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        check_keys(Src(source), table, allowed, f"{where}.")
     given = [k for k in ("weibull_k", "speeds_m_s", "means_csv") if k in t]
     if len(given) != 1:
         _fail(
