@@ -23,6 +23,7 @@ import study_report  # benchmarks/ is on the path of a script run from it
 from balloonjax.io import config
 from balloonjax.solve import devices
 from balloonjax.studies import sweep
+from balloonjax.studies.seeds import PEAKS
 
 DURATION_S, OUTPUT_DT_S, SEGMENTS, REFERENCE_DT_S = 150.0, 0.5, 20, 2.5e-3
 IMPLICIT_DT_S = (0.05, 0.1)
@@ -33,6 +34,15 @@ CASES = {
     "1-cosine gusts": {
         "wind": {"kind": "1-cosine", "speed_m_s": 5.0, "ramp_s": 10.0, "gust": {"start_s": 60.0, "duration_s": 10.5}},
         "axes": {"wind.gust_vertical_m_s": [-6.0, 6.0]},
+    },
+    "turbulence": {
+        "wind": {
+            "kind": "turbulence",
+            "ramp_s": 10.0,
+            "turbulence": {"spectrum": "von-karman", "intensity": 0.15, "coherence": "iec", "seeds": 5},
+        },
+        "axes": {"wind.speed_m_s": [8.0, 16.0]},
+        "integration": {"duration_s": 600.0, "output_dt_s": 1.0},
     },
 }
 # metric: (label, bound, relative?) -- docs/validation.md's gates
@@ -46,13 +56,30 @@ GATES = {
 
 
 def spec(case: str, method: str, dt_s: float):
+    integration = {"duration_s": DURATION_S, "output_dt_s": OUTPUT_DT_S, **CASES[case].get("integration", {})}
     table = {
         "system": {"preset": "full", "segments": SEGMENTS},
-        "integration": {"dt_s": dt_s, "duration_s": DURATION_S, "output_dt_s": OUTPUT_DT_S, "method": method},
         **{k: v for k, v in CASES[case].items()},
+        "integration": {**integration, "dt_s": dt_s, "method": method},
     }
     table["wind"] = {"start_s": 10.0, **table["wind"]}
     return config.parse(table, f"{case}.toml").sweep
+
+
+def bad_tail(values: np.ndarray, high_is_bad: bool, q: float) -> np.ndarray:
+    """The sweep's seed quantile of the bad tail (seeds.seed_quantile: the order statistic "higher",
+    of -x for a minimum) over the last axis."""
+    sign = 1.0 if high_is_bad else -1.0
+    return sign * np.quantile(sign * values, q, axis=-1, method="higher")
+
+
+def seed_noise(got: np.ndarray, ref: np.ndarray, high_is_bad: bool, q: float = 0.9, draws: int = 4000) -> float:
+    """Largest |P90(got) - P90(ref)| over the conditions (rows) in units of the seeds' own sampling noise:
+    the bootstrap standard deviation of the reference's P90 over resampled seeds (columns)."""
+    rng = np.random.default_rng(0)
+    picks = rng.integers(0, ref.shape[-1], size=(draws, ref.shape[-1]))
+    noise = np.std(bad_tail(ref[:, picks], high_is_bad, q), axis=-1)
+    return float(np.max(np.abs(bad_tail(got, high_is_bad, q) - bad_tail(ref, high_is_bad, q)) / noise))
 
 
 def deviations(case: str, dt_s: float) -> dict[str, float]:
@@ -65,6 +92,14 @@ def deviations(case: str, dt_s: float) -> dict[str, float]:
     for key, (_, _, relative) in GATES.items():
         a, b = got[f"m_{key}"], ref[f"m_{key}"]
         out[key] = float(np.max(np.abs(a - b) / (np.abs(b) if relative else 1.0)))
+    out["p90_noise"] = np.nan
+    if "seeds" in CASES[case]["wind"].get("turbulence", {}):  # the seed axis is the grid's last
+        seeds = CASES[case]["wind"]["turbulence"]["seeds"]
+        high = dict(PEAKS)
+        out["p90_noise"] = max(
+            seed_noise(got[f"m_{k}"].reshape(-1, seeds), ref[f"m_{k}"].reshape(-1, seeds), high.get(k, True))
+            for k in GATES
+        )
     flagged = got["m_rerun"] == 1.0
     out["rerun"] = int(flagged.sum())
     out["flagged_peak"] = 0.0
@@ -85,14 +120,16 @@ def main() -> int:
     head = " | ".join(f"{label} (gate {bound:g})" for label, bound, _ in GATES.values())
     lines = [
         *study_report.preamble("Implicit TR-BDF2 against RK4: the gates", __file__, __doc__),
-        f"| case | dt [s] | {head} | re-run with RK4 | their implicit peak tension |",
-        "|---|---|" + "---|" * (len(GATES) + 2),
+        f"| case | dt [s] | {head} | P90 over seeds / seeds' noise (gate 1) | re-run with RK4 "
+        "| their implicit peak tension |",
+        "|---|---|" + "---|" * (len(GATES) + 3),
     ]
     for case in CASES:
         for dt in IMPLICIT_DT_S:
             d = deviations(case, dt)
             cells = " | ".join(f"{d[k]:.2e}{'' if d[k] <= bound else ' (over)'}" for k, (_, bound, _) in GATES.items())
-            lines.append(f"| {case} | {dt:g} | {cells} | {d['rerun']} | {d['flagged_peak']:.2e} |")
+            p90 = "-" if np.isnan(d["p90_noise"]) else f"{d['p90_noise']:.2e}{'' if d['p90_noise'] <= 1 else ' (over)'}"
+            lines.append(f"| {case} | {dt:g} | {cells} | {p90} | {d['rerun']} | {d['flagged_peak']:.2e} |")
             print(lines[-1], flush=True)
     return study_report.publish(args.out, lines)
 

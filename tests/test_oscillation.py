@@ -80,6 +80,20 @@ def test_periods_match_the_independent_simulator(swings, case):
     assert got["mean_tension_n"] == pytest.approx(34.5, rel=0.1)
 
 
+@pytest.mark.slow  # three compiled TR-BDF2 release runs: ~1 min
+@pytest.mark.parametrize("case", sorted(REF))
+def test_trbdf2_flags_the_scaled_release_it_cannot_follow(case):
+    # a known limit of the implicit step (docs/validation.md): on the scaled system's release (axial step
+    # limit 0.08-0.27 ms) one Newton correction per stage diverges at 0.05 s, the recommended step, within
+    # a second; the run must say so (non-finite or inaccurate), never report a period
+    ref = REF[case]
+    p = bj.scaled_system(ref["cable_length_m"], ref["segments"])
+    cfg = sm.SimConfig(dt_s=0.05, duration_s=ref["record_s"], output_dt_s=0.05, method="trbdf2")
+    _, summary, frames = sm.simulate(p, cfg, equilibrium.released_state(p, ref["release_angle_deg"]))
+    assert sm.Status(int(sm.status_code(summary))) != sm.Status.OK, "a diverged implicit run must be flagged"
+    assert not np.all(np.isfinite(np.asarray(frames.pitch_rad))) or float(summary.max_error_estimate) > cfg.tolerance
+
+
 @pytest.mark.slow
 def test_trends_of_section_3_1(swings):
     five, ten30, ten20 = swings["5m30"], swings["10m30"], swings["10m20"]

@@ -181,6 +181,72 @@ def test_small_perturbations_follow_the_eigenvalues(linearise, which):
     assert omega == pytest.approx(np.imag(lam[k]), rel=0.02)
 
 
+def _damped_fit(t, q):
+    """(sigma, omega) of q(t) = c + e^(sigma t) (a cos omega t + b sin omega t) by least squares (scipy),
+    the linear coefficients projected out; started from the record's own spectral line and the decay of
+    its rms from the first to the last third, not from the eigenvalue it is compared with."""
+    from scipy import optimize
+
+    from balloonjax.studies import analysis
+
+    def residual(x):
+        e = np.exp(x[0] * t)
+        a = np.stack([np.ones_like(t), e * np.cos(x[1] * t), e * np.sin(x[1] * t)], axis=1)
+        return a @ np.linalg.lstsq(a, q, rcond=None)[0] - q
+
+    w0 = 2 * np.pi / analysis.dominant_period_s(t, q)
+    third = len(t) // 3
+    s0 = np.log(np.std(q[-third:]) / np.std(q[:third])) / (t[-third // 2] - t[third // 2])
+    x = optimize.least_squares(residual, [s0, w0], x_scale=[0.1 * w0, w0], xtol=1e-14, ftol=1e-14).x
+    return x[0], abs(x[1])
+
+
+# each slow mode and the observable its fit reads (RK4 at 2.5 ms fits the heavily damped pitch mode's
+# period 0.55 % long too: fit and nonlinearity, not the step; docs/validation.md)
+SLOW_MODES = {
+    "pendulum": lambda f: f.knot_pos_m[..., 0],
+    "bounce": lambda f: f.main_tension_n,
+    "pitch": lambda f: f.pitch_rad,
+}
+
+
+@pytest.mark.slow  # two compiled 210 s runs of three starts and the n = 20 linearisation: ~2 min
+@pytest.mark.parametrize("dt_s", [0.05, 0.1])
+def test_trbdf2_reproduces_the_slow_modes_damping_and_period(linearise, dt_s):
+    # the implicit step's gate (docs/validation.md): full system, n = 20, 10 m/s; each start is
+    # x* + eps Re(v) of the pendulum, bounce or pitch mode (each kind's longest-period one, as the
+    # mechanism matches them); a damped sinusoid fitted to its first three periods of one observable
+    # gives the decay rate and period within 1 % of the eigenvalue
+    from balloonjax.solve import equilibrium
+    from balloonjax.studies import mechanism
+
+    p = replace_paths(bj.full_system(20), {"wind.speed_m_s": 10.0})
+    lin = _host(linearise(p, ()))
+    layout = stability.state_layout(p)
+    modes = stability.modes_of(lin, layout)
+    lam, v, _, _ = _modes(lin, p)
+    kind = mechanism.kind_of(lin, modes)
+    y, _ = equilibrium.steady_state(p)
+    x0, unravel, _ = stability._flat(p, y)
+    picks, starts = [], []
+    for name in SLOW_MODES:
+        osc = np.flatnonzero((np.imag(lam) > 0) & (kind == mechanism.KINDS.index(name)) & ~modes["under_resolved"])
+        k = osc[np.argmax(-np.imag(lam[osc]))]  # the kind's longest period
+        picks.append(k)
+        starts.append(x0 + 0.05 / np.max(np.abs(np.real(v[layout["pos_m"], k]))) * np.real(v[:, k]))  # 5 cm
+    periods = 2 * np.pi / np.imag(lam[picks])
+    cfg = sm.SimConfig(dt_s=dt_s, duration_s=float(np.ceil(3 * periods.max())), output_dt_s=0.1, method="trbdf2")
+    t0 = wind.steady_time_s(p.wind)
+    run = jax.jit(jax.vmap(lambda x: sm.simulate(p, cfg, unravel(x), t0=t0)[2]))
+    frames = run(jnp.asarray(np.stack(starts)))
+    t = cfg.times_s()
+    for i, (name, observe) in enumerate(SLOW_MODES.items()):
+        window = t <= 3 * periods[i]
+        sigma, omega = _damped_fit(t[window], np.asarray(observe(frames))[i][window])
+        assert sigma == pytest.approx(np.real(lam[picks[i]]), rel=0.01), (name, "decay rate")
+        assert 2 * np.pi / omega == pytest.approx(periods[i], rel=0.01), (name, "period")
+
+
 @pytest.mark.slow
 def test_eigenvalue_derivatives_match_finite_differences(linearise):
     names = ("cd_scale", "rate_factor", "cable_normal_cd")
