@@ -27,6 +27,15 @@ TOML = {
     "wind": {"speed_m_s": [4.0, 8.0, 12.0, 16.0], "vertical_m_s": [-2.0, 2.0], "start_s": 1.0, "ramp_s": 3.0},
 }
 CHUNK = 2  # 8 scenarios: 4 chunks
+# the same grid on the TR-BDF2 step (docs/model.md §19) at 2.5x the RK4 step, a 1 s ramp and +-6 m/s: the
+# downdrafts go slack, and their error estimates (measured 1.9e-2 to 2.4e-2) are over the tolerance, the
+# updrafts' (2.2e-3) under it, a factor > 2 either side; vertical is the fastest axis, so every chunk holds
+# one scenario that ChunkRunner re-runs with RK4 (rerun = 1) and one it keeps
+IMPLICIT = {
+    **TOML,
+    "integration": {**TOML["integration"], "dt_s": 0.05, "method": "trbdf2", "tolerance": 5e-3},
+    "wind": {**TOML["wind"], "vertical_m_s": [-6.0, 6.0], "ramp_s": 1.0},
+}
 
 
 @pytest.fixture(scope="module")
@@ -40,9 +49,28 @@ def reference(cfg):
     return api.run_sweep(cfg, chunk=CHUNK, devices=1)
 
 
-def _assert_same(ds, ref, rtol=1e-12):
+@pytest.fixture(scope="module")
+def implicit_cfg():
+    return config.parse(IMPLICIT, "implicit.toml")
+
+
+@pytest.fixture(scope="module")
+def implicit_reference(implicit_cfg):
+    """The single-process TR-BDF2 sweep (one device), its flagged scenarios re-run with RK4, no store."""
+    return api.run_sweep(implicit_cfg, chunk=CHUNK, devices=1)
+
+
+def _assert_same(ds, ref, rtol=1e-12, atol=1e-12):
     for k in [*sweep.METRICS, *(f"history_{h}" for h in sweep.HISTORY_FIELDS), "final_node_y_m"]:
-        np.testing.assert_allclose(np.asarray(ds[k]), np.asarray(ref[k]), rtol=rtol, atol=1e-12, err_msg=k)
+        np.testing.assert_allclose(np.asarray(ds[k]), np.asarray(ref[k]), rtol=rtol, atol=atol, err_msg=k)
+
+
+def _assert_reruns_some(ds, cfg):
+    """Both paths ran: the scenarios over the tolerance (and only those) were re-run, each chunk has one."""
+    rerun, estimate = ds["rerun"].values.ravel(), ds["max_error_estimate"].values.ravel()
+    np.testing.assert_array_equal(rerun, np.tile([1.0, 0.0], rerun.size // 2))
+    np.testing.assert_array_equal(rerun == 1.0, estimate > cfg.sweep.sim.tolerance)
+    np.testing.assert_array_equal(ds["status"].values, 0)  # the re-runs are OK (RK4's status)
 
 
 # -- the store, in one process ---------------------------------------------------------------------
@@ -243,6 +271,22 @@ def test_two_worker_sweep_equals_the_single_process_sweep(tmp_path, cfg, referen
     assert sum(t["compile_s"] > 0 for t in tasks) <= 2  # each worker compiled once, then reused its runner
     np.testing.assert_array_equal(ds["risk_class"].values, reference["risk_class"].values)
     _assert_same(api.stored_sweep(cfg, tmp_path / "o"), reference)  # what `balloonjax export` writes
+
+
+@pytest.mark.slow
+def test_two_worker_implicit_sweep_reruns_on_the_workers_as_the_single_process_sweep(
+    tmp_path, implicit_cfg, implicit_reference, client
+):
+    # every chunk's implicit run flags one scenario, and the worker re-runs it with RK4 in the same
+    # compiled programs as one process: the same numbers to the last bit, rerun and the estimates included
+    tasks = []
+    ds = api.run_sweep(implicit_cfg, out_dir=tmp_path / "o", chunk=CHUNK, client=client, on_task=tasks.append)
+    _assert_reruns_some(implicit_reference, implicit_cfg)
+    _assert_reruns_some(ds, implicit_cfg)
+    assert sorted(t["chunk"] for t in tasks) == [0, 1, 2, 3] and not any(t["skipped"] for t in tasks)
+    _assert_same(ds, implicit_reference, rtol=0.0, atol=0.0)
+    np.testing.assert_array_equal(ds["risk_class"].values, implicit_reference["risk_class"].values)
+    _assert_same(api.stored_sweep(implicit_cfg, tmp_path / "o"), implicit_reference, rtol=0.0, atol=0.0)
 
 
 @pytest.mark.slow
