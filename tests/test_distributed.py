@@ -108,6 +108,31 @@ def test_zarr_store_resumes_skips_recorded_chunks_and_recomputes_a_half_written_
         ChunkStore(out, spec, CHUNK)
 
 
+@pytest.mark.slow  # compiling the implicit program takes ~40 s on two cores, the RK4 re-run's ~10 s more
+def test_an_interrupted_implicit_sweep_resumes_to_the_numbers_of_an_uninterrupted_one(
+    tmp_path, implicit_cfg, implicit_reference
+):
+    # stopped after two chunks (each with a re-run scenario), resumed from the chunk store: the two
+    # stored chunks are read back, the other two computed, and every value is the uninterrupted sweep's
+    out, seen = tmp_path / "o", []
+    with pytest.raises(sweep.SweepInterrupted) as e:
+        api.run_sweep(
+            implicit_cfg,
+            out_dir=out,
+            chunk=CHUNK,
+            devices=1,
+            should_stop=lambda: len(seen) >= 2,
+            on_chunk=lambda n, r: seen.append(r),
+        )
+    assert (e.value.done, e.value.total) == (2, 4)
+    seen.clear()
+    ds = api.run_sweep(implicit_cfg, out_dir=out, chunk=CHUNK, devices=1, on_chunk=lambda n, r: seen.append(r))
+    assert seen == [True, True, False, False]
+    _assert_reruns_some(ds, implicit_cfg)
+    _assert_same(ds, implicit_reference, rtol=0.0, atol=0.0)
+    np.testing.assert_array_equal(ds["risk_class"].values, implicit_reference["risk_class"].values)
+
+
 def test_a_damaged_zarr_chunk_is_recomputed_and_a_stale_task_writes_nothing(tmp_path, cfg):
     spec, out = cfg.sweep, tmp_path / "o"
     arrays = {k: np.full((CHUNK, *s), float(i)) for i, (k, s) in enumerate(sweep.flat_shapes(spec).items())}
@@ -273,7 +298,7 @@ def test_two_worker_sweep_equals_the_single_process_sweep(tmp_path, cfg, referen
     _assert_same(api.stored_sweep(cfg, tmp_path / "o"), reference)  # what `balloonjax export` writes
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # a LocalCluster, and each worker compiles the implicit program (~40 s here) and the RK4 re-run's
 def test_two_worker_implicit_sweep_reruns_on_the_workers_as_the_single_process_sweep(
     tmp_path, implicit_cfg, implicit_reference, client
 ):
