@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -24,9 +25,10 @@ HISTORY_PANELS = (
     ("rate_deg_s", "ω [deg/s]", 1.0),
     ("knot_x_downwind_m", "X downwind [m]", 1.0),
     ("knot_y_m", "Y [m]", 1.0),
-    ("wind_x_m_s", "wind Vx downwind [m/s]", 1.0),
-    ("wind_y_m_s", "wind Vy up [m/s]", 1.0),
+    ("wind_x_m_s", "wind Vx\ndownwind [m/s]", 1.0),  # two lines: one is taller than its panel
+    ("wind_y_m_s", "wind Vy\nup [m/s]", 1.0),
 )
+DPI = 110  # the pngs' resolution (layout is checked at it: glyph extents do not scale exactly with dpi)
 MAX_ANNOTATED_CELLS = 144  # heatmaps print each cell's value up to this many cells
 
 
@@ -37,10 +39,24 @@ def _subplots(*grid, figsize, **kw):
     return fig, fig.subplots(*grid, **kw)
 
 
+GLYPH_EM = 0.6  # a generous average glyph width [em] of the default font: lines wrapped at it fit
+
+
+def _text_in(text: str, fontsize: float) -> float:
+    """About how wide [in] the longest line of ``text`` is at ``fontsize`` [pt]."""
+    return max((len(line) for line in text.split("\n")), default=0) * GLYPH_EM * fontsize / 72
+
+
+def _wrap(text: str, width_in: float, fontsize: float) -> str:
+    """``text`` broken at spaces into lines of at most about ``width_in`` inches at ``fontsize``."""
+    chars = max(12, int(width_in * 72 / (GLYPH_EM * fontsize)))
+    return "\n".join(textwrap.fill(line, chars, break_long_words=False) or line for line in text.split("\n"))
+
+
 def _titled(fig, path: Path, title: str) -> Path:
-    """:func:`_save` with ``title`` above the panels (if any)."""
+    """:func:`_save` with ``title`` above the panels (if any), wrapped to the figure's width."""
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(_wrap(title, 0.95 * fig.get_figwidth(), 10), fontsize=10)
     return _save(fig, path)
 
 
@@ -48,7 +64,7 @@ def _save(fig, path: Path) -> Path:
     """The figure as a png, written atomically."""
     path = Path(path)
     with files.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)  # every figure has a constrained layout: no second "tight" draw
+        fig.savefig(tmp, dpi=DPI)  # every figure has a constrained layout: no second "tight" draw
     return path
 
 
@@ -63,10 +79,25 @@ def _plain_ticks(ax) -> None:
     ax.ticklabel_format(axis="y", useOffset=False, style="plain")
 
 
+LEGEND_PT = 7  # legends' font size
+
+
+def _few_ticks(axis, n: int = 5) -> None:
+    """At most ``n`` + 1 ticks on ``axis``: long labels (0.0125, 0.0150, ...) of a narrow panel stay apart."""
+    axis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=n))
+
+
 def _legend_below(fig, ax, n: int) -> None:
-    """The lines' legend under the figure's panels (constrained layout keeps room for it)."""
+    """The lines' legend under the figure's panels: two columns where two fit the figure's width, and
+    the figure grown by the legend's height, so that the panels keep theirs (constrained layout puts
+    it below them)."""
     handles, names = ax.get_legend_handles_labels()
-    fig.legend(handles, names, loc="outside lower center", fontsize=7, ncol=min(2, n), frameon=False)
+    entry_in = max((_text_in(name, LEGEND_PT) for name in names), default=0.0) + 0.7  # + the line sample
+    ncol = max(1, min(2, n, int(0.95 * fig.get_figwidth() // entry_in)))
+    lines = [name.count("\n") + 1 for name in names]
+    column_lines = max(sum(lines[k::ncol]) for k in range(ncol)) if lines else 0
+    fig.set_figheight(fig.get_figheight() + (column_lines * 1.25 + len(lines) / ncol * 0.5) * LEGEND_PT / 72)
+    fig.legend(handles, names, loc="outside lower center", fontsize=LEGEND_PT, ncol=ncol, frameon=False)
 
 
 def time_histories(
@@ -89,6 +120,7 @@ def time_histories(
         ax.grid(alpha=0.3)
         _plain_ticks(ax)
     axes[-1].set_xlabel("time [s]")
+    fig.align_ylabels(axes)
     if len(runs) > 1 or limits:
         if limits:
             axes[-1].plot([], [], color="tab:red", ls="--", lw=1.0, label="limit")
@@ -190,8 +222,7 @@ def heatmap(
     ax.set_yticks(ys[::ky], [f"{v:g}" for v in y[::ky]])
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    return _save(fig, path)
+    return _titled(fig, path, title)
 
 
 def cable_profiles(profiles: Sequence[tuple[str, np.ndarray]], path: Path, title: str = "") -> Path:
@@ -206,36 +237,43 @@ def cable_profiles(profiles: Sequence[tuple[str, np.ndarray]], path: Path, title
     ax.grid(alpha=0.3)
     _plain_ticks(ax)
     _legend_below(fig, ax, len(profiles))
-    if title:
-        ax.set_title(title)
-    return _save(fig, path)
+    return _titled(fig, path, title)
+
+
+TORNADO_COLUMNS = 3  # at most this many panels a row of a tornado plot (four: two rows of two)
+BAR_IN = 0.22  # a bar's height [in]: its 10 pt name clear of its neighbours'
 
 
 def tornado(
     panels: Mapping[str, Mapping[str, float]], path: Path, *, xlabel: str, title: str, zero: float = 1e-12
 ) -> Path:
     """One bar chart per output ({output: {parameter: value}}), bars sorted by |value|, coloured by sign
-    with a legend; values with |v| <= ``zero`` are dropped from the bars and named in a note."""
-    fig, axes = _subplots(1, len(panels), figsize=(4.2 * len(panels), 5), squeeze=False)
-    dropped = set()
+    with a legend; values with |v| <= ``zero`` are dropped from the bars and named in a note. At most
+    TORNADO_COLUMNS panels a row; the rows as tall as their most bars need."""
+    kept = {o: {k: v for k, v in values.items() if abs(v) > zero} for o, values in panels.items()}
+    dropped = set().union(*(set(values) - set(kept[o]) for o, values in panels.items()))
+    cols = len(panels) if len(panels) <= TORNADO_COLUMNS else min(TORNADO_COLUMNS, math.ceil(math.sqrt(len(panels))))
+    rows = math.ceil(len(panels) / cols)
+    bars = max((len(k) for k in kept.values()), default=1)
+    fig, axes = _subplots(rows, cols, figsize=(4.2 * cols, rows * max(4.0, 1.4 + BAR_IN * bars)), squeeze=False)
     colours = {True: "tab:red", False: "tab:blue"}
-    for ax, (output, values) in zip(axes[0], panels.items(), strict=True):
-        kept = {k: v for k, v in values.items() if abs(v) > zero}
-        dropped |= set(values) - set(kept)
-        names = sorted(kept, key=lambda k: abs(kept[k]))
-        ax.barh(names, [kept[k] for k in names], color=[colours[kept[k] > 0] for k in names])
+    for ax, (output, values) in zip(axes.ravel(), kept.items(), strict=False):
+        names = sorted(values, key=lambda k: abs(values[k]))
+        ax.barh(names, [values[k] for k in names], color=[colours[values[k] > 0] for k in names])
         ax.axvline(0, color="k", lw=0.8)
-        ax.set_title(output, fontsize=9)
-        ax.set_xlabel(xlabel)
+        ax.set_title(_wrap(output, 3.0, 9), fontsize=9)
+        ax.set_xlabel(_wrap(xlabel, 2.2, 10))
+        _few_ticks(ax.xaxis, 4)
         ax.grid(alpha=0.3, axis="x")
+    for ax in axes.ravel()[len(panels) :]:
+        ax.set_visible(False)
     handles = [
         matplotlib.patches.Patch(color=colours[up], label=text)
         for up, text in ((True, "raises it"), (False, "lowers it"))
     ]
     fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
     note = f"zero for every output here (not shown): {', '.join(sorted(dropped))}" if dropped else ""
-    fig.suptitle(title + (f"\n{note}" if note else ""), fontsize=10)
-    return _save(fig, path)
+    return _titled(fig, path, title + (f"\n{note}" if note else ""))
 
 
 def curves(
@@ -247,10 +285,9 @@ def curves(
         ax.plot(x, y, marker="o", ms=3, label=label)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
-    return _save(fig, path)
+    ax.legend(fontsize=LEGEND_PT, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    return _titled(fig, path, title)
 
 
 MAX_LEGEND_LINES = 12  # more conditions than this: lines without a legend (the title says so)
@@ -315,12 +352,11 @@ def modes_vs_wind(
     bottom.set_ylabel("damping ratio ζ")
     bottom.set_yscale("symlog", linthresh=1e-3)  # growing (< 0) and lightly damped modes stay visible
     bottom.set_xlabel("wind speed [m/s]")
-    bottom.legend(fontsize=7, frameon=False)
+    bottom.legend(fontsize=LEGEND_PT, frameon=False)
     for ax in (top, bottom):
         ax.grid(alpha=0.3, which="both")
-    top.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
-    top.set_title(title, fontsize=10)
-    return _save(fig, path)
+    top.legend(fontsize=LEGEND_PT, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    return _titled(fig, path, title)
 
 
 def root_locus(speed: np.ndarray, eigenvalues: np.ndarray, path: Path, *, zeta_min: float, title: str) -> Path:
@@ -343,8 +379,11 @@ def root_locus(speed: np.ndarray, eigenvalues: np.ndarray, path: Path, *, zeta_m
         ax.set_ylabel("Im λ [rad/s]")
         ax.set_title(name, fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, frameon=False, loc="lower left")
     axes[0][0].set_xscale("symlog", linthresh=1e-2)
+    # a label every few decades: the rates span up to 6 of them (2 c / l_u of a short cable's segments)
+    axes[0][0].xaxis.set_major_locator(matplotlib.ticker.SymmetricalLogLocator(base=10, linthresh=1e-2))
+    axes[0][0].xaxis.get_major_locator().set_params(numticks=5)
+    _legend_below(fig, axes[0][0], 1)  # the ray is the same in both panels; below them, off the points
     fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[0].tolist(), label="wind speed [m/s]")
     return _titled(fig, path, title)
 
@@ -371,6 +410,7 @@ def scatter_panels(
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
+        _few_ticks(ax.xaxis)
     for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
     if n_series <= MAX_LEGEND_LINES:
