@@ -163,20 +163,14 @@ def test_documented_ranges_are_valid_for_both_presets():
 
 def test_an_assumption_sweep_writes_its_table_plot_and_summary(tmp_path, monkeypatch):
     import pandas as pd
+    from layout import capture, check
 
-    from balloonjax.io import plots, report, results
-
-    figures = {}
-
-    def keep(fig, path):  # capture each figure instead of writing it
-        fig.draw_without_rendering()
-        figures[path.name] = fig
-        return path
+    from balloonjax.io import report, results
 
     data = _with({"samples": 4, "aero.cable_normal_cd": [1.0, 1.3], "aero.cable_friction_cd": "documented"})
     cfg = api.load(data)
     ds = api.run_sweep(cfg)
-    monkeypatch.setattr(plots, "_save", keep)
+    figures = capture(monkeypatch)
     report.write_sweep(cfg, ds, tmp_path)
     table = pd.read_csv(tmp_path / "assumptions.csv")
     assert len(table) == 1 and {"rho_aero_cable_normal_cd", "rho_aero_cable_friction_cd", "share_unsafe"} <= set(table)
@@ -187,8 +181,9 @@ def test_an_assumption_sweep_writes_its_table_plot_and_summary(tmp_path, monkeyp
     assert "## Assumptions" in text and "Latin hypercube of 4 samples" in text
     fig = figures["assumptions.png"]
     assert len([a for a in fig.axes if a.get_visible()]) == 2
-    box = fig.legends[0].get_window_extent()
-    assert all(not box.overlaps(a.get_window_extent()) for a in fig.axes if a.get_visible())
+    assert fig.legends
+    for name, f in figures.items():  # assumptions.png, and the maps and histories beside it
+        check(f, name)
     back = results.open_results(results.write_netcdf(ds, tmp_path / "again.nc"))
     np.testing.assert_array_equal(
         back[labels.sample_name("aero.cable_normal_cd")].values, dict(cfg.sweep.samples)["aero.cable_normal_cd"]

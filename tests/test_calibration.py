@@ -296,9 +296,12 @@ def test_a_series_table_is_validated_with_one_line_naming_its_key(tmp_path):
         load('file = "r.csv"\nquantity = "main_tension_n"\nsd = 1.0\n', dt=0.02)
 
 
-def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
+def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path, monkeypatch):
     # the report's series files from a fit result: series_0.csv is itself a record (the measured
-    # column, the model before and after), summary.md gives the rms of the normalised residuals
+    # column, the model before and after), summary.md gives the rms of the normalised residuals; its
+    # figures are laid out readably (tests/layout.py)
+    from layout import capture, check
+
     from balloonjax.io import config, records, report, results
 
     t = 3.0 + np.arange(8) * 0.008  # a record at 2 dt, from its own t = 3 s
@@ -319,9 +322,13 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
         start_values=181.2 * one[:, None], start_fits=200.0 * one[:, None], start_costs=4.0 * one,
         at_bound=np.zeros(1, bool), unidentified=[], converged=True, jacobian=np.ones((t.size, 1)),
     )  # fmt: skip
+    figures = capture(monkeypatch, write=True)
     report.write_calibration(cfg, fit, tmp_path / "o")
     for name in ("series_0.csv", "series_0.png", "residuals.png", "summary.md"):
         assert (tmp_path / "o" / name).stat().st_size > 0, name
+    assert set(figures) == {"series_0.png", "residuals.png"}
+    for name, fig in figures.items():
+        check(fig, name)
     t0, dt, _, value = records.read_record(tmp_path / "o" / "series_0.csv", "main_tension_n")
     assert (t0, dt) == pytest.approx((3.0, 0.008)) and np.allclose(value, s.value)
     rows = (tmp_path / "o" / "series_0.csv").read_text().splitlines()

@@ -149,27 +149,21 @@ def test_summary_worst_cases_are_their_scenarios(written):
     assert util[0] == pytest.approx(float(np.max(risk.severity(ds.stack(s=ds["risk_class"].dims)))), abs=0.005)
 
 
-def test_plots_keep_legends_off_the_axes_and_show_the_worst_scenario(written, tmp_path, monkeypatch):
-    from balloonjax.io import config, plots, report
+def test_plots_are_laid_out_readably_and_show_the_worst_scenario(written, tmp_path, monkeypatch):
+    # every figure of the sweep report (maps, histories, cable shapes) through tests/layout.py
+    from layout import capture, check
 
-    figures = {}
+    from balloonjax.io import config, report
 
-    def keep(fig, path):  # capture each figure instead of writing it
-        fig.draw_without_rendering()  # lays out as savefig does
-        figures[path.name] = fig
-        return path
-
-    monkeypatch.setattr(plots, "_save", keep)
+    figures = capture(monkeypatch)
     cfg = config.load(written / "sweep.toml")
     ds = results.open_results(written / "results.nc")
     report.write_sweep(cfg, ds, tmp_path)
+    assert {"histories.png", "cable_profiles.png"} <= set(figures) and any(k.startswith("map_") for k in figures)
+    for name, fig in figures.items():
+        check(fig, name)
     for name in ("histories.png", "cable_profiles.png"):
-        fig = figures[name]
-        legends = [a.get_legend() for a in fig.axes if a.get_legend() is not None] + list(fig.legends)
-        assert legends, name
-        box = legends[0].get_window_extent()
-        for ax in fig.axes:
-            assert not box.overlaps(ax.get_window_extent()), (name, "legend covers a panel")
+        assert figures[name].legends, name
     labels = [t.get_text() for t in figures["histories.png"].legends[0].get_texts()]
     flat = ds.stack(s=ds["risk_class"].dims)
     worst = int(np.argmax(risk.severity(flat)))

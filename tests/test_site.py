@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from layout import capture, check
 
 from balloonjax.errors import ConfigError, ParameterError
 from balloonjax.io import site_report
@@ -57,7 +58,7 @@ def _sweep(output_dt=DT, extra_axis=False):
 TABLE = {"speeds_m_s": [4.0, 8.0, 12.0], "probabilities": [0.5, 0.3, 0.2], "intensity": 0.05}
 
 
-def test_the_site_pipeline_on_a_hand_made_sweep(tmp_path):
+def test_the_site_pipeline_on_a_hand_made_sweep(tmp_path, monkeypatch):
     cfg = parse_site({"climate": TABLE, "fatigue": {"m": 3.0, "a_d": 1e-3}}, "t.toml")
     limits = risk.RiskLimits()
     out = site.site_dataset(_sweep(), cfg, limits, 0.1)
@@ -84,7 +85,10 @@ def test_the_site_pipeline_on_a_hand_made_sweep(tmp_path):
     levels = out["peak_main_tension_n_return_level"].values
     assert np.all(np.diff(levels) > 0)
     assert np.all(out["peak_main_tension_n_return_level_lo"].values <= levels + 1e-6)
+    figures = capture(monkeypatch, write=True)
     paths = site_report.write_site("t.toml", tmp_path, out, cfg, tmp_path)
+    for name, fig in figures.items():  # return levels, operability, contour, damage (tests/layout.py)
+        check(fig, name)
     assert {p.name for p in paths} == {
         "climate.nc",
         "climate.csv",
