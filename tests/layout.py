@@ -282,6 +282,13 @@ def check(fig, name: str) -> None:
     assert not found, f"{name}: " + "; ".join(dict.fromkeys(found))
 
 
+def check_all(figures: dict) -> None:
+    """:func:`check` each of {file name: Figure} (what :func:`capture` kept)."""
+    assert figures, "no figure was drawn"
+    for name, fig in figures.items():
+        check(fig, name)
+
+
 def capture(monkeypatch, write: bool = False) -> dict:
     """{file name: Figure} of every figure the package saves from now on; written as well only when
     ``write`` (a test that reads the pngs)."""

@@ -300,7 +300,7 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path, mo
     # the report's series files from a fit result: series_0.csv is itself a record (the measured
     # column, the model before and after), summary.md gives the rms of the normalised residuals; its
     # figures are laid out readably (tests/layout.py)
-    from layout import capture, check
+    from layout import capture, check_all
 
     from balloonjax.io import config, records, report, results
 
@@ -327,8 +327,7 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path, mo
     for name in ("series_0.csv", "series_0.png", "residuals.png", "summary.md"):
         assert (tmp_path / "o" / name).stat().st_size > 0, name
     assert set(figures) == {"series_0.png", "residuals.png"}
-    for name, fig in figures.items():
-        check(fig, name)
+    check_all(figures)
     t0, dt, _, value = records.read_record(tmp_path / "o" / "series_0.csv", "main_tension_n")
     assert (t0, dt) == pytest.approx((3.0, 0.008)) and np.allclose(value, s.value)
     rows = (tmp_path / "o" / "series_0.csv").read_text().splitlines()

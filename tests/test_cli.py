@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from layout import capture, check_all
 
 from balloonjax import api, cli
 from balloonjax.io import config, results
@@ -221,11 +222,13 @@ smooth = true
 
 
 @pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
-def test_sensitivity_command_writes_table_netcdf_and_plots(tmp_path, capsys):
+def test_sensitivity_command_writes_table_netcdf_and_plots(tmp_path, capsys, monkeypatch):
     toml = tmp_path / "sens.toml"
     toml.write_text(SENS_TOML)
     out = tmp_path / "sens"
+    figures = capture(monkeypatch, write=True)
     assert cli.main(["sensitivity", str(toml), "--out", str(out)]) == 0
+    check_all(figures)  # the tornado and elasticity plots laid out readably (tests/layout.py)
     assert "3 parameters x 4 steady winds" in capsys.readouterr().out
     ds = results.open_results(out / "sensitivity.nc")
     assert ds["grad_main_tension_n"].dims == ("speed_m_s", "vertical_m_s", "parameter")
@@ -336,11 +339,13 @@ max_offset_m = 40.0
 
 
 @pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
-def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys):
+def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys, monkeypatch):
     toml = tmp_path / "turb.toml"
     toml.write_text(TURBULENT_TOML)
     out = tmp_path / "out"
+    figures = capture(monkeypatch, write=True)
     assert cli.main(["sweep", str(toml), "--out", str(out), "--no-progress"]) == 0
+    check_all(figures)  # exceedance.png and the maps over conditions, laid out readably (tests/layout.py)
     ds = results.open_results(out / "results.nc")
     st = results.open_results(out / "seed_statistics.nc")
     assert ds["risk_class"].dims[-1] == "turbulence_seed" and ds.sizes["turbulence_seed"] == 5

@@ -151,7 +151,7 @@ def test_summary_worst_cases_are_their_scenarios(written):
 
 def test_plots_are_laid_out_readably_and_show_the_worst_scenario(written, tmp_path, monkeypatch):
     # every figure of the sweep report (maps, histories, cable shapes) through tests/layout.py
-    from layout import capture, check
+    from layout import capture, check_all
 
     from balloonjax.io import config, report
 
@@ -160,8 +160,7 @@ def test_plots_are_laid_out_readably_and_show_the_worst_scenario(written, tmp_pa
     ds = results.open_results(written / "results.nc")
     report.write_sweep(cfg, ds, tmp_path)
     assert {"histories.png", "cable_profiles.png"} <= set(figures) and any(k.startswith("map_") for k in figures)
-    for name, fig in figures.items():
-        check(fig, name)
+    check_all(figures)
     for name in ("histories.png", "cable_profiles.png"):
         assert figures[name].legends, name
     labels = [t.get_text() for t in figures["histories.png"].legends[0].get_texts()]

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
-from layout import capture, check
+from layout import capture, check_all
 
 from balloonjax.errors import ConfigError, ParameterError
 from balloonjax.io import site_report
@@ -87,8 +87,7 @@ def test_the_site_pipeline_on_a_hand_made_sweep(tmp_path, monkeypatch):
     assert np.all(out["peak_main_tension_n_return_level_lo"].values <= levels + 1e-6)
     figures = capture(monkeypatch, write=True)
     paths = site_report.write_site("t.toml", tmp_path, out, cfg, tmp_path)
-    for name, fig in figures.items():  # return levels, operability, contour, damage (tests/layout.py)
-        check(fig, name)
+    check_all(figures)  # return levels, operability, contour, damage (tests/layout.py)
     assert {p.name for p in paths} == {
         "climate.nc",
         "climate.csv",

@@ -62,10 +62,12 @@ def test_windless_swing_period_matches_the_release_simulation(linearise, case):
 
 
 @pytest.mark.slow  # 25-40 s end to end: the default suite's budget (~10 min)
-def test_stability_command_writes_modes_and_flags_windless_modes_neutral(tmp_path, capsys):
+def test_stability_command_writes_modes_and_flags_windless_modes_neutral(tmp_path, capsys, monkeypatch):
     # the command end to end on the scaled system at 0 and 2 m/s. |V|V drag has zero slope at V = 0:
     # windless, the swing modes are undamped in the linear model (only the cable's structural damping
     # is left), so the output says "neutral", not "damped"
+    from layout import capture, check_all
+
     from balloonjax import cli
     from balloonjax.io import results
 
@@ -75,7 +77,9 @@ def test_stability_command_writes_modes_and_flags_windless_modes_neutral(tmp_pat
         '[stability]\nparams = ["cd_scale", "rate_factor"]\ntornado_speeds_m_s = [2.0]\nmodes = 3\n'
     )
     out = tmp_path / "o"
+    figures = capture(monkeypatch, write=True)
     assert cli.main(["stability", str(toml), "--out", str(out), "--no-progress"]) == 0
+    check_all(figures)  # modes against wind, root locus, tornado: laid out readably (tests/layout.py)
     for name in (
         "modes.nc",
         "modes.csv",
