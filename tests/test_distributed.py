@@ -399,12 +399,8 @@ def _wait_until_idle(client, timeout_s=120.0):
         time.sleep(0.2)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("method", ["rk4", "trbdf2"])
-def test_an_interrupted_client_resumes_from_the_store_without_recomputing(tmp_path, method, request, client):
-    # trbdf2: every chunk has a scenario re-run with RK4 on its worker; the resumed store holds its rerun flag
-    names = {"rk4": ("cfg", "reference"), "trbdf2": ("implicit_cfg", "implicit_reference")}[method]
-    cfg, reference = (request.getfixturevalue(n) for n in names)
+@pytest.mark.slow  # (TR-BDF2's re-runs on workers and its resume are the two tests above: not repeated here, CI's time)
+def test_an_interrupted_client_resumes_from_the_store_without_recomputing(tmp_path, cfg, reference, client):
     out, seen = tmp_path / "o", []
     with pytest.raises(sweep.SweepInterrupted) as e:
         api.run_sweep(
@@ -433,5 +429,3 @@ def test_an_interrupted_client_resumes_from_the_store_without_recomputing(tmp_pa
     computed = [t["chunk"] for t in tasks if not t["skipped"]]
     assert sorted(computed) == sorted(set(range(4)) - recorded)
     _assert_same(ds, reference)
-    if method == "trbdf2":
-        _assert_reruns_some(ds, cfg)
