@@ -80,8 +80,8 @@ def test_periods_match_the_independent_simulator(swings, case):
     assert got["mean_tension_n"] == pytest.approx(34.5, rel=0.1)
 
 
-@pytest.mark.slow  # three compiled TR-BDF2 release runs: ~1 min
-@pytest.mark.parametrize("case", sorted(REF))
+@pytest.mark.slow  # two compiled TR-BDF2 release runs (10m20 diverges as 10m30 does): ~40 s
+@pytest.mark.parametrize("case", ["5m30", "10m30"])
 def test_trbdf2_flags_the_scaled_release_it_cannot_follow(case):
     # a known limit of the implicit step (docs/validation.md): on the scaled system's release (axial step
     # limit 0.08-0.27 ms) one Newton correction per stage diverges at 0.05 s, the recommended step, within

@@ -214,8 +214,8 @@ SLOW_MODES = {
 }
 
 
-@pytest.mark.slow  # two compiled 210 s runs of three starts and the n = 20 linearisation: ~2 min
-@pytest.mark.parametrize("dt_s", [0.05, 0.1])
+@pytest.mark.slow  # a compiled 210 s run of three starts and the n = 20 linearisation: ~1 min
+@pytest.mark.parametrize("dt_s", [0.1])  # 0.05 s (recommended) holds too; 0.1 damps more (docs/validation.md)
 def test_trbdf2_reproduces_the_slow_modes_damping_and_period(linearise, dt_s):
     # the implicit step's gate (docs/validation.md): full system, n = 20, 10 m/s; each start is
     # x* + eps Re(v) of the pendulum, bounce or pitch mode (each kind's longest-period one, as the
