@@ -2,7 +2,7 @@
 inside a function (except the CLI's deferred command imports), and every module has a place.
 
 Layers, bottom to top (docs/architecture in the README): errors / tree / constants / kernels ->
-params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices} -> equilibrium ->
+params -> {aero, wind} -> {cable, balloon} -> dynamics -> {integrate, devices, least_squares} -> equilibrium ->
 simulate -> {labels, analysis, climate} -> sweep -> {risk, sensitivity, validation} -> {seeds, stability}
 -> {calibration, mechanism, assumptions, site} -> files -> config.fields -> {plots, records, config.site}
 -> the other config tables (system, wind, sensitivity, calibration, mechanism; then grid, stability,
@@ -30,6 +30,7 @@ RANK = {
     "model.balloon": 3,
     "model.dynamics": 4,
     "solve.integrate": 5,
+    "solve.least_squares": 5,
     "solve.devices": 5,
     "solve.blocktri": 5,
     "solve.newton": 6,
