@@ -257,10 +257,13 @@ def with_stability(cfg: SweepConfig) -> SweepConfig:
 
 
 def run_calibration(
-    source: SweepConfig | str | Path | dict, *, on_start: Callable[[int, float], None] | None = None
+    source: SweepConfig | str | Path | dict,
+    *,
+    on_start: Callable[[int, float], None] | None = None,
+    on_step: Callable[[int, int, float], None] | None = None,
 ) -> calibration.FitResult:
     """Fit the file's [calibration] free parameters to its targets (Levenberg-Marquardt from each
-    start; ``on_start(k, cost)`` after start k)."""
+    start; ``on_step(k, i, cost)`` after its step i of start k, ``on_start(k, cost)`` after start k)."""
     cfg = load(source, steady_only=True)  # (refused still when a peak target or a series steps in time)
     if cfg.calibration is None:
         raise ConfigError(f"{cfg.source}: [calibration] table missing ([[calibration.free]], [[calibration.target]])")
@@ -272,6 +275,7 @@ def run_calibration(
         output_dt_s=sim.output_dt_s,
         method=sim.method,
         on_start=on_start,
+        on_step=on_step,
     )
 
 

@@ -114,7 +114,7 @@ def test_calibrate_command_writes_a_fit_every_command_accepts(tmp_path, capsys):
         "value = 80.0\nsd = 1.0\n"
     )
     out = tmp_path / "o"
-    assert cli.main(["calibrate", str(toml), "--out", str(out), "--no-progress"]) == 0
+    assert cli.main(["calibrate", str(toml), "--out", str(out)]) == 0
     for name in ("calibration.json", "residuals.csv", "fitted.toml", "summary.md", "residuals.png", "report.html"):
         assert (out / name).stat().st_size > 0, name
     fitted = config.load(out / "fitted.toml")
@@ -127,7 +127,10 @@ def test_calibrate_command_writes_a_fit_every_command_accepts(tmp_path, capsys):
     assert doc["parameters"][0]["fitted"] == pytest.approx(area, rel=1e-12) and doc["cost_after"] < 1e-8
     rows = (out / "residuals.csv").read_text().splitlines()
     assert rows[0].startswith("target,quantity") and len(rows) == 2
-    assert "cost" in capsys.readouterr().out
+    shown = capsys.readouterr()
+    assert "cost" in shown.out
+    # the progress bar followed every start's steps: when it closes it shows the last start's last one
+    assert f"start 2/2, step {doc['starts'][1]['steps']}, cost" in shown.err.split("\r")[-1]
 
 
 @pytest.mark.slow
@@ -317,7 +320,8 @@ def test_a_series_fit_report_writes_a_record_of_the_fit_and_its_rms(tmp_path):
         names=("balloon.ref_area_m2",), nominal=181.2 * one, values=200.0 * one, std_error=one,
         correlation=one[:, None], before=before, after=after, cost_before=16.0, cost_after=4.0,
         start_values=181.2 * one[:, None], start_fits=200.0 * one[:, None], start_costs=4.0 * one,
-        at_bound=np.zeros(1, bool), unidentified=[], converged=True, jacobian=np.ones((t.size, 1)),
+        start_steps=7 * np.ones(1, int), at_bound=np.zeros(1, bool), unidentified=[], converged=True,
+        jacobian=np.ones((t.size, 1)),
     )  # fmt: skip
     report.write_calibration(cfg, fit, tmp_path / "o")
     for name in ("series_0.csv", "series_0.png", "residuals.png", "summary.md"):
@@ -442,3 +446,40 @@ def test_fitted_toml_is_a_whole_sweep_file_with_the_integration_it_was_fitted_wi
         "wind.ramp_s": (10.0,),
         "wind.vertical_m_s": (-2.0, 0.0),
     }
+
+
+@pytest.mark.slow  # ~2 min on 2 cores: the stepped fit's programs and optimistix's one-program loop both compile
+def test_every_step_of_every_start_is_reported_and_the_fit_is_optimistix_least_squares(synthetic):
+    # the fit before per-step progress ran optx.least_squares in one program per start; the stepped fit
+    # (solve/least_squares.py) must give its values and step counts, and report each step once
+    import jax
+    import jax.numpy as jnp
+    import optimistix as optx
+
+    base, cfg, _ = synthetic
+    events = []
+    result = cal.fit(base, cfg, on_step=lambda k, i, cost: events.append((k, i, cost)))
+    for k in range(cfg.starts):
+        steps = [i for j, i, _ in events if j == k]
+        costs = np.array([c for j, _, c in events if j == k])
+        assert steps == list(range(1, result.start_steps[k] + 1))  # 1..n, n optimistix's count
+        assert np.all(np.diff(costs) <= 0.0)  # the cost at the last accepted point never rises
+        # the last step's cost is the start's, the same residuals from another program: equal to
+        # round-off, relative where the cost is well above it, absolute where the synthetic truth makes
+        # the residuals round-off themselves (cost ~1e-25)
+        np.testing.assert_allclose(costs[-1], result.start_costs[k], rtol=1e-9, atol=1e-20)
+    prob = cal.Problem(base, cfg)
+    solver = optx.LevenbergMarquardt(rtol=cal.LM_RTOL, atol=cal.LM_ATOL)
+
+    @jax.jit
+    def one_program(theta0):
+        obs = jnp.asarray(prob.value)
+        sol = optx.least_squares(prob.theta_residuals, solver, theta0, args=obs, max_steps=cfg.max_steps, throw=False)
+        return prob.to_box(sol.value), sol.stats["num_steps"]
+
+    for k, start in enumerate(result.start_values):
+        values, steps = one_program(jnp.asarray(prob.from_box(start)))
+        # the same operations in the same order: equal to round-off (XLA may fuse the loop body and the
+        # stepped program differently)
+        np.testing.assert_allclose(result.start_fits[k], values, rtol=1e-12, atol=0)
+        assert result.start_steps[k] == int(steps)

@@ -383,6 +383,7 @@ def _calibration_dir(d: Path) -> Path:
         start_values=np.zeros((1, 2)),
         start_fits=np.zeros((1, 2)),
         start_costs=np.array([0.25]),
+        start_steps=np.array([9]),
         at_bound=np.array([False, False]),
         unidentified=[],
         converged=True,

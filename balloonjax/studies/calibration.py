@@ -1,16 +1,17 @@
 """Calibration: fit free parameters to observed quantities by bounded least squares.
 
 Each target is a steady-state quantity of one steady wind, or a peak of a ramp run from the windless
-start (RK4 in lax.scan, differentiated in forward mode), or the ratio of either to the same quantity
-in a second wind, with a value and a standard deviation; or a measured history (a series: samples
-of a quantity under a measured wind, from its steady start). Free parameters are field paths with bounds,
+start (RK4 in lax.scan, differentiated in forward mode), or the ratio of either to the same quantity in
+a second wind, with a value and a standard deviation; or a measured history (a series: samples of a
+quantity under a measured wind, from its steady start). Free parameters are field paths with bounds,
 fitted in the unconstrained coordinate theta (p = lo + (hi - lo) sigmoid(theta)), optionally with
-Gaussian priors (one more residual each). The solver is optimistix's Levenberg-Marquardt; the
-Jacobian goes through the steady-state Newton solve by the implicit function theorem (optimistix's
-adjoint), so no iteration is unrolled. Several starts (the nominal values and a Latin hypercube in
-the box) guard against local minima. Standard errors and correlations come from (J^T J)^-1 of the
-normalised residuals at the optimum, in the physical parameters; near-singular directions of J^T J
-are reported as combinations the targets cannot separate (docs/model.md §18).
+Gaussian priors (one more residual each). The solver is optimistix's Levenberg-Marquardt, stepped from
+the host (solve/least_squares.py: the same iterates as optx.least_squares) so that every step of every
+start reports its cost; the Jacobian goes through the steady-state Newton solve by the implicit function
+theorem (optimistix's adjoint), so no iteration is unrolled. Several starts (the nominal values and a
+Latin hypercube in the box) guard against local minima. Standard errors and correlations come from
+(J^T J)^-1 of the normalised residuals at the optimum, in the physical parameters; near-singular
+directions of J^T J are reported as combinations the targets cannot separate (docs/model.md §18).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from scipy.stats import qmc
 from balloonjax.errors import SimulationError
 from balloonjax.model import turbulence
 from balloonjax.model.params import Params, _parse_path, get_path, replace_paths
-from balloonjax.solve import equilibrium
+from balloonjax.solve import equilibrium, least_squares
 from balloonjax.solve import simulate as sm
 from balloonjax.studies import sensitivity, stability
 
@@ -51,6 +52,7 @@ MODES = ("mode_period_s", "mode_damping_ratio")
 SERIES = ("main_tension_n", "anchor_tension_n", "knot_x_downwind_m", "knot_y_m", "pitch_deg")
 IDENTIFIABLE_RCOND = 1e-6  # singular value of the normalised Jacobian below this x the largest: not separable
 AT_BOUND = 1e-3  # a fitted value within this fraction of its range from a bound is "at the bound"
+LM_RTOL, LM_ATOL = 1e-10, 1e-12  # optimistix's Cauchy test of a Levenberg-Marquardt step (theta and residuals)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -341,21 +343,17 @@ class Problem:
             self._evaluate = jax.jit(both)
         return tuple(np.asarray(a) for a in self._evaluate(jnp.asarray(values, dtype=jnp.float64)))
 
-    def solve(self, start, observed=None) -> dict[str, np.ndarray]:
+    def solve(self, start, observed=None, on_step: Callable[[int, float], None] | None = None) -> dict[str, np.ndarray]:
         """Levenberg-Marquardt from ``start`` (values inside the bounds), for the targets' values or
-        ``observed``: fitted ``values``, ``cost``, the predictions at the start (``start_pred``) and at
-        the fit (``pred``), the fit's steady residuals and ``jacobian`` d r / d p. One compiled program
-        for every start and every observed vector."""
+        ``observed``: fitted ``values``, ``cost``, ``steps`` (optimistix's count), the predictions at the
+        start (``start_pred``) and at the fit (``pred``), the fit's steady residuals and ``jacobian``
+        d r / d p. Stepped from the host (solve/least_squares.py), ``on_step(i, cost)`` after step i with
+        the cost at the last accepted point; two compiled programs (a step, the fit's evaluation) and a
+        small one (the start's state) for every start and every observed vector."""
         if not hasattr(self, "_solve"):
-            import optimistix as optx
 
-            solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
-
-            def run(theta0, obs):
-                sol = optx.least_squares(
-                    self.theta_residuals, solver, theta0, args=obs, max_steps=self.cfg.max_steps, throw=False
-                )
-                values = self.to_box(sol.value)
+            def run(theta, theta0, obs):
+                values = self.to_box(theta)
                 r = self.residuals(values, obs)
                 pred, resid = self.predictions(values)
                 return {
@@ -367,10 +365,15 @@ class Problem:
                     "jacobian": jax.jacfwd(self.residuals)(values, obs),
                 }
 
+            self._lm = least_squares.LevenbergMarquardt(
+                self.theta_residuals, rtol=LM_RTOL, atol=LM_ATOL, max_steps=self.cfg.max_steps
+            )
             self._solve = jax.jit(run)
         obs = jnp.asarray(self.value if observed is None else observed, dtype=jnp.float64)
-        out = self._solve(jnp.asarray(self.from_box(start)), obs)
-        return {k: np.asarray(v) for k, v in out.items()}
+        theta0 = jnp.asarray(self.from_box(start))
+        sol = self._lm.solve(theta0, obs, on_step)
+        out = {k: np.asarray(v) for k, v in self._solve(sol.value, theta0, obs).items()}
+        return out | {"steps": np.asarray(sol.num_steps)}
 
 
 def fitted_params(base: Params, cfg: CalibrationConfig, values) -> Params:
@@ -421,6 +424,7 @@ class FitResult:
     start_values: np.ndarray  # (starts, P)
     start_fits: np.ndarray  # (starts, P)
     start_costs: np.ndarray  # (starts,)
+    start_steps: np.ndarray  # (starts,) Levenberg-Marquardt steps (optimistix's count: rejected trials too)
     at_bound: np.ndarray  # (P,) bool
     unidentified: list[dict[str, float]]  # parameter combinations with a near-zero singular value
     converged: bool  # every steady solve of the final evaluation converged
@@ -446,11 +450,13 @@ def fit(
     output_dt_s: float = 0.5,
     method: str = "rk4",
     on_start: Callable[[int, float], None] | None = None,
+    on_step: Callable[[int, int, float], None] | None = None,
 ) -> FitResult:
     """Levenberg-Marquardt from each start (the nominal values clipped into the box, then a Latin
     hypercube); the lowest cost wins. dt_s, output_dt_s, method: the step, stride and integrator
     (simulate.METHODS: forward-mode tangents go through either) of the peak targets' and the series'
-    runs. ``on_start(k, cost)`` after each start."""
+    runs. ``on_step(k, i, cost)`` after step i = 1, 2, ... of start k = 0, 1, ... (cost: 1/2 sum r^2 at
+    its last accepted point; start k's last i is start_steps[k]), ``on_start(k, cost)`` after each start."""
     prob = Problem(base, cfg, dt_s, output_dt_s, method)
     inside = np.clip(prob.nominal, prob.lower, prob.upper)
     starts = [inside]
@@ -458,7 +464,8 @@ def fit(
         starts += list(latin_hypercube(prob.lower, prob.upper, cfg.starts - 1, cfg.seed))
     runs = []
     for k, s in enumerate(starts):
-        runs.append(prob.solve(s))
+        step = None if on_step is None else lambda i, cost, k=k: on_step(k, i, cost)
+        runs.append(prob.solve(s, on_step=step))
         if on_start is not None:
             on_start(k, float(runs[-1]["cost"]))
     costs = np.array([float(r["cost"]) if np.isfinite(r["cost"]) else np.inf for r in runs])
@@ -487,6 +494,7 @@ def fit(
         start_values=np.array(starts),
         start_fits=np.array([r["values"] for r in runs]),
         start_costs=costs,
+        start_steps=np.array([int(r["steps"]) for r in runs]),
         at_bound=at_bound,
         unidentified=unidentified,
         converged=bool(np.all(run["steady_residual"] <= equilibrium.RESIDUAL_OK)),

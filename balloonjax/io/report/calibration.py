@@ -38,8 +38,10 @@ def calibration_json(result: calibration.FitResult) -> str:
         "cost_before": float(result.cost_before),
         "cost_after": float(result.cost_after),
         "starts": [
-            {"start": clean(s), "fitted": clean(f), "cost": None if not np.isfinite(c) else float(c)}
-            for s, f, c in zip(result.start_values, result.start_fits, result.start_costs, strict=True)
+            {"start": clean(s), "fitted": clean(f), "cost": None if not np.isfinite(c) else float(c), "steps": int(n)}
+            for s, f, c, n in zip(
+                result.start_values, result.start_fits, result.start_costs, result.start_steps, strict=True
+            )
         ],
         "unidentified_combinations": result.unidentified,
         "steady_states_converged": result.converged,
