@@ -358,6 +358,24 @@ class _TimeBar(_Progress):
         self.done = simulated_s
 
 
+class _StartBar(_Progress):
+    """tqdm bar over a calibration's starts; its postfix follows the running start's Levenberg-Marquardt
+    steps ("start 2/4, step 7, cost 12.5": optimistix's step count, cost 1/2 sum r^2 at the last accepted
+    point), redrawn at most once a mininterval (a step of a steady fit takes milliseconds)."""
+
+    def __init__(self, enabled: bool, starts: int):
+        super().__init__(enabled, starts, 1, unit="start", desc="Levenberg-Marquardt")
+        self.drawn = -math.inf
+
+    def step(self, k: int, i: int, cost: float) -> None:
+        self._open(self.desc)
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"start {k + 1}/{self.total}, step {i}, cost {cost:.4g}", refresh=False)
+            if time.monotonic() - self.drawn >= self.bar.mininterval:
+                self.bar.refresh()
+                self.drawn = time.monotonic()
+
+
 def _seconds(s: float) -> str:
     return f"{s:.0f} s" if s < 90 else f"{s / 60:.1f} min"
 
@@ -628,8 +646,8 @@ def _cmd_calibrate(args) -> int:
         f"{c.starts} starts -> {out} ({_compiling(calibration.compile_first_s(c))})",
         flush=True,
     )
-    bar = _Progress(not args.no_progress, c.starts, 1, unit="start", desc="Levenberg-Marquardt")
-    result = api.run_calibration(cfg, on_start=lambda k, cost: bar(1, False))
+    bar = _StartBar(not args.no_progress, c.starts)
+    result = api.run_calibration(cfg, on_start=lambda k, cost: bar(1, False), on_step=bar.step)
     bar.close()
     report.write_calibration(cfg, result, out)
     print(

@@ -407,3 +407,22 @@ def test_a_full_disk_ends_the_sweep_in_one_line_and_a_rerun_resumes(tmp_path, ca
     assert cli.main(["sweep", str(toml), "--out", str(out), "--no-progress"]) == 0
     assert {q.name: q.stat().st_mtime_ns for q in (out / "chunks").glob("chunk_*")} == chunks  # resumed, not rerun
     assert results.open_results(out / "results.nc")["peak_main_tension_n"].size == 1
+
+
+def test_calibrate_progress_follows_every_step_of_every_start(capsys):
+    # the calibrate bar counts starts; its postfix shows the running start's Levenberg-Marquardt step and
+    # cost, as api.run_calibration's on_step / on_start report them (here fed by hand: no fit compiles)
+    bar = cli._StartBar(True, 2)
+    for k, n in enumerate((3, 5)):
+        for i in range(1, n + 1):
+            bar.step(k, i, 10.0 / i)
+        bar(1, False)
+    bar.close()
+    err = capsys.readouterr().err
+    assert "start 1/2, step 1, cost 10" in err  # the first step draws at once (later ones once a second)
+    assert "2/2" in err.split("\r")[-1] and "start 2/2, step 5, cost 2" in err.split("\r")[-1]
+    quiet = cli._StartBar(False, 2)  # --no-progress: nothing
+    quiet.step(0, 1, 1.0)
+    quiet(1, False)
+    quiet.close()
+    assert capsys.readouterr().err == ""
