@@ -3,8 +3,11 @@
 sees every step (its number and cost) while the fit runs. Generic: it imports no physics.
 
 The pieces compute what the loop's body computes (optimistix ``_iterate``: terminate is asked of the new
-state, a non-finite iterate stops it, at most ``max_steps`` steps), so the iterates, the step count and
-the result are ``least_squares``'s (tests/test_least_squares.py). Forward pass only: there is no adjoint
+state, a non-finite iterate stops it, at most ``max_steps`` steps), compiled into other programs: the
+iterates are ``least_squares``'s to round-off (bitwise on a small fit, tests/test_least_squares.py), which
+the iteration may carry to the stopping tolerance (a calibration's fit and cost within 2e-11,
+tests/test_calibration.py); past convergence, accepting a trial step is decided by round-off, so the
+step count may differ. Forward pass only: there is no adjoint
 through the loop (a caller that needs d y / d args differentiates at the optimum itself). Each piece is
 one program compiled once per residual function and shapes (equinox's filter_jit: the solver's state
 carries its linearisation's jaxpr as a static leaf, which a step passes on unchanged). A host callback

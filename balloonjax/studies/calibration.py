@@ -6,9 +6,9 @@ a second wind, with a value and a standard deviation; or a measured history (a s
 quantity under a measured wind, from its steady start). Free parameters are field paths with bounds,
 fitted in the unconstrained coordinate theta (p = lo + (hi - lo) sigmoid(theta)), optionally with
 Gaussian priors (one more residual each). The solver is optimistix's Levenberg-Marquardt, stepped from
-the host (solve/least_squares.py: the same iterates as optx.least_squares) so that every step of every
-start reports its cost; the Jacobian goes through the steady-state Newton solve by the implicit function
-theorem (optimistix's adjoint), so no iteration is unrolled. Several starts (the nominal values and a
+the host (solve/least_squares.py: optx.least_squares's iterates to round-off) so that every step of
+every start reports its cost; the Jacobian goes through the steady-state Newton solve by the implicit
+function theorem (optimistix's adjoint), so no iteration is unrolled. Several starts (the nominal values and a
 Latin hypercube in the box) guard against local minima. Standard errors and correlations come from
 (J^T J)^-1 of the normalised residuals at the optimum, in the physical parameters; near-singular
 directions of J^T J are reported as combinations the targets cannot separate (docs/model.md §18).
