@@ -448,15 +448,28 @@ def test_fitted_toml_is_a_whole_sweep_file_with_the_integration_it_was_fitted_wi
     }
 
 
-@pytest.mark.slow  # ~2 min on 2 cores: the stepped fit's programs and optimistix's one-program loop both compile
+@pytest.mark.slow  # ~4 min on 2 shared cores: the stepped fit's programs and optimistix's one-program loop compile
 def test_every_step_of_every_start_is_reported_and_the_fit_is_optimistix_least_squares(synthetic):
     # the fit before per-step progress ran optx.least_squares in one program per start; the stepped fit
-    # (solve/least_squares.py) must give its values and step counts, and report each step once
+    # (solve/least_squares.py) must agree with it, and report each step once. The two compile the same
+    # operations into different programs, so they differ by round-off, which the iteration carries to
+    # where the Cauchy test stops it (|d theta| < 1e-10 |theta| + 1e-12): the fits agree within that band
+    # (2e-11 here), and so do the costs (the stopping point is near the minimum, not at it). The step
+    # counts are not compared: once the cost is flat to round-off, whether a trial step is accepted is
+    # round-off too, and a start may run on to max_steps (seen: 25 / 25, 26 / 27 and 64 / 27 stepped /
+    # one program, in three runs while this test was written). The targets carry noise of their sd, so
+    # that the cost is well above round-off.
+    import dataclasses
+
     import jax
     import jax.numpy as jnp
     import optimistix as optx
 
     base, cfg, _ = synthetic
+    rng = np.random.default_rng(11)
+    cfg = dataclasses.replace(
+        cfg, targets=tuple(dataclasses.replace(t, value=t.value + t.sd * rng.normal()) for t in cfg.targets)
+    )
     events = []
     result = cal.fit(base, cfg, on_step=lambda k, i, cost: events.append((k, i, cost)))
     for k in range(cfg.starts):
@@ -464,10 +477,9 @@ def test_every_step_of_every_start_is_reported_and_the_fit_is_optimistix_least_s
         costs = np.array([c for j, _, c in events if j == k])
         assert steps == list(range(1, result.start_steps[k] + 1))  # 1..n, n optimistix's count
         assert np.all(np.diff(costs) <= 0.0)  # the cost at the last accepted point never rises
-        # the last step's cost is the start's, the same residuals from another program: equal to
-        # round-off, relative where the cost is well above it, absolute where the synthetic truth makes
-        # the residuals round-off themselves (cost ~1e-25)
-        np.testing.assert_allclose(costs[-1], result.start_costs[k], rtol=1e-9, atol=1e-20)
+        # the last step's cost is the start's: the same residuals from another program, equal to round-off
+        np.testing.assert_allclose(costs[-1], result.start_costs[k], rtol=1e-12)
+    assert result.cost_after > 0.1  # the noise is well above round-off (chi^2 ~ 8 - 2 residuals' worth)
     prob = cal.Problem(base, cfg)
     solver = optx.LevenbergMarquardt(rtol=cal.LM_RTOL, atol=cal.LM_ATOL)
 
@@ -475,11 +487,11 @@ def test_every_step_of_every_start_is_reported_and_the_fit_is_optimistix_least_s
     def one_program(theta0):
         obs = jnp.asarray(prob.value)
         sol = optx.least_squares(prob.theta_residuals, solver, theta0, args=obs, max_steps=cfg.max_steps, throw=False)
-        return prob.to_box(sol.value), sol.stats["num_steps"]
+        r = prob.theta_residuals(sol.value, obs)
+        return prob.to_box(sol.value), 0.5 * jnp.sum(r * r), sol.stats["num_steps"]
 
     for k, start in enumerate(result.start_values):
-        values, steps = one_program(jnp.asarray(prob.from_box(start)))
-        # the same operations in the same order: equal to round-off (XLA may fuse the loop body and the
-        # stepped program differently)
-        np.testing.assert_allclose(result.start_fits[k], values, rtol=1e-12, atol=0)
-        assert result.start_steps[k] == int(steps)
+        values, cost, steps = one_program(jnp.asarray(prob.from_box(start)))
+        np.testing.assert_allclose(result.start_fits[k], values, rtol=1e-9, atol=0)
+        np.testing.assert_allclose(result.start_costs[k], cost, rtol=1e-9)
+        assert 1 <= result.start_steps[k] <= cfg.max_steps and 1 <= int(steps) <= cfg.max_steps
