@@ -163,3 +163,37 @@ def test_statistics_need_a_seed_axis():
     ds = _sweep(np.ones((2, 3))).isel({seeds.SEED_DIM: 0})
     with pytest.raises(ValueError, match="seeds"):
         seeds.statistics(ds, LIMITS)
+
+
+def test_every_peak_metric_is_judged_by_its_bad_tail():
+    """Maxima (tensions, offset, pitch) have their bad tail high, the lowest knot height low: P90 of 20
+    seeds is the 19th smallest of a maximum and the 2nd smallest of a minimum, and the Gumbel mode is the
+    moment fit mean -+ gamma s sqrt(6) / pi (s the unbiased standard deviation), worked here in numpy."""
+    rng = np.random.default_rng(11)
+    ds = _sweep(rng.uniform(5e3, 2e4, (2, 20)))
+    ds["max_pitch_excursion_deg"] = ds["max_pitch_excursion_deg"] * rng.uniform(0.5, 3.0, (2, 20))  # not constant
+    st = seeds.statistics(ds, LIMITS)
+
+    def beta_of(v):
+        return v.std(axis=1, ddof=1) * math.sqrt(6.0) / math.pi
+
+    for name in ("peak_main_tension_n", "peak_anchor_tension_n", "peak_abs_offset_m", "max_pitch_excursion_deg"):
+        v = ds[name].values
+        np.testing.assert_allclose(st[f"{name}_p90"], np.sort(v, axis=1)[:, 18], err_msg=name)
+        np.testing.assert_allclose(st[f"{name}_p99"], v.max(1), err_msg=name)
+        mode = v.mean(1) - 0.5772156649015329 * beta_of(v)
+        np.testing.assert_allclose(st[f"{name}_gumbel_mode"], mode, rtol=1e-12, err_msg=name)
+        assert f"{name}_gumbel_p90" in st and f"{name}_p10" not in st, name
+    h = ds["min_knot_height_m"].values
+    np.testing.assert_allclose(st["min_knot_height_m_p10"], np.sort(h, axis=1)[:, 1])
+    np.testing.assert_allclose(st["min_knot_height_m_p1"], h.min(1))
+    np.testing.assert_allclose(st["min_knot_height_m_gumbel_mode"], h.mean(1) + 0.5772156649015329 * beta_of(h))
+
+
+def test_the_seed_dimension_is_the_one_a_seeds_sweep_has():
+    from pathlib import Path
+
+    from balloonjax.io import config
+
+    cfg = config.load(Path(__file__).parents[1] / "sweeps" / "turbulence.toml")
+    assert seeds.SEED_DIM in cfg.sweep.dims
