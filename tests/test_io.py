@@ -127,6 +127,43 @@ def test_a_damaged_chunk_is_recomputed_with_a_warning(tmp_path):
     assert len(warnings) == 1 and "chunk 0" in warnings[0] and "checksum does not match" in warnings[0]
 
 
+def test_a_store_of_another_sweep_is_refused_by_name_and_overwrite_starts_afresh(tmp_path):
+    from balloonjax.io.config import parse
+    from balloonjax.io.store import StoreMismatch, ZarrStore
+
+    def spec_of(speeds):
+        return parse({"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": speeds}}, "s").sweep
+
+    spec, other = spec_of([1.0, 2.0, 3.0]), spec_of([1.0, 2.0, 4.0])  # same size, another config
+    with ChunkStore(tmp_path, spec, 2) as store:
+        store.save(0, {"m_x": np.arange(2.0)})
+    stored = f"(hash {spec.config_hash()}, chunk size 2); use --overwrite or another --out"
+    for s, size, what in ((spec, 1, "a different chunk size"), (other, 2, "a different config")):
+        with pytest.raises(StoreMismatch) as e:
+            ChunkStore(tmp_path, s, size)
+        assert str(e.value) == f"{tmp_path}: holds results of {what} {stored}"
+        assert not (tmp_path / "chunks" / "lock").exists()  # a refusal leaves the directory free
+    with pytest.raises(StoreMismatch, match=r"stored as npz \(this one: zarr\)"):
+        ZarrStore(tmp_path, spec, 2)
+    # a manifest written before the Zarr store existed has no "format": it is an npz store, resumed
+    manifest = tmp_path / "chunks" / "manifest.json"
+    old = json.loads(manifest.read_text())
+    del old["format"]
+    manifest.write_text(json.dumps(old))
+    with ChunkStore(tmp_path, spec, 2) as store:
+        assert store.done(0)
+    with ChunkStore(tmp_path, other, 2, overwrite=True) as store:  # the other sweep's chunks are removed
+        assert not store.done(0) and not list((tmp_path / "chunks").glob("chunk_*"))
+    assert json.loads(manifest.read_text()) == {
+        "format": "npz",
+        "config_hash": other.config_hash(),
+        "chunk_size": 2,
+        "n_scenarios": 3,
+        "n_chunks": 2,
+        "chunks": {},
+    }
+
+
 def test_a_second_sweep_on_a_locked_directory_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys):
     import subprocess
     import sys
