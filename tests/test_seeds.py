@@ -28,6 +28,16 @@ def test_gumbel_fit_recovers_location_and_scale():
     np.testing.assert_allclose(b, beta, atol=20.0)
 
 
+def test_gumbel_fit_of_two_samples_is_finite_and_of_fewer_is_nan():
+    # two samples 10, 14: s = 4 / sqrt(2), beta = s sqrt(6) / pi = 4 sqrt(3) / pi, mu = 12 - gamma beta
+    beta = 4.0 * math.sqrt(3.0) / math.pi
+    mu, b = seeds.gumbel_fit(np.array([10.0, 14.0]))  # the default axis: the last
+    assert b == pytest.approx(beta, rel=1e-14) and mu == pytest.approx(12.0 - 0.5772156649015329 * beta, rel=1e-14)
+    x = np.array([[14.0, np.nan, 10.0], [3.0, np.nan, np.nan], [np.nan] * 3])  # NaN samples are left out
+    mu, b = seeds.gumbel_fit(x)
+    assert b[0] == pytest.approx(beta, rel=1e-14) and np.isnan(b[1:]).all() and np.isnan(mu[1:]).all()
+
+
 @pytest.mark.parametrize("q", [0.5, 0.9, 0.99])
 def test_gumbel_quantile_inverts_the_cdf(q):
     mu, beta = 3.0, 0.7
