@@ -143,6 +143,22 @@ def test_the_store_keeps_the_verdicts_of_the_file_that_judged_them(tmp_path, cfg
         assert store.done(0)
 
 
+def test_a_zarr_store_whose_manifest_is_lost_starts_afresh(tmp_path, cfg):
+    # no manifest: nothing of this sweep is known to be stored, so a Zarr store left there (here of
+    # another config) is replaced, not written into
+    spec, out = cfg.sweep, tmp_path / "o"
+    arrays = {k: np.full((CHUNK, *s), 1.0) for k, s in sweep.flat_shapes(spec).items()}
+    other = config.parse({**TOML, "wind": {**TOML["wind"], "start_s": 2.0}}, "other.toml").sweep
+    with ZarrStore(out, other, CHUNK) as store:
+        store.save(1, arrays)
+    (out / "chunks" / "manifest.json").unlink()
+    with ZarrStore(out, spec, CHUNK) as store:
+        assert not store.done(1)
+        store.save(1, arrays)
+        assert store.done(1)
+    assert open_zarr(out / "results.zarr").attrs["config_hash"] == spec.config_hash()
+
+
 def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):
     big = {"nthreads": 1, "memory_limit": 64 * 2**30}
     spec = cfg.sweep
