@@ -180,7 +180,8 @@ def test_a_second_sweep_on_a_locked_directory_is_refused_and_a_stale_lock_taken_
     lock.write_text(json.dumps({"host": socket.gethostname(), "pid": int(gone.stdout)}))  # its process has ended
     with ChunkStore(tmp_path, spec, 2):
         assert json.loads(lock.read_text())["pid"] == os.getpid()
-    assert "taking over the lock" in capsys.readouterr().err and not lock.exists()
+    err = capsys.readouterr().err  # prefixed as every warning of the CLI
+    assert err.startswith("balloonjax: warning: ") and "taking over the lock" in err and not lock.exists()
 
 
 def test_atomic_write_replaces_and_unwritable_dir_is_one_line(tmp_path):
