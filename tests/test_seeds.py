@@ -38,6 +38,13 @@ def test_gumbel_fit_of_two_samples_is_finite_and_of_fewer_is_nan():
     assert b[0] == pytest.approx(beta, rel=1e-14) and np.isnan(b[1:]).all() and np.isnan(mu[1:]).all()
 
 
+def test_exceedance_points_are_the_values_largest_first_at_weibull_positions():
+    # 3 finite values of 4: the k-th largest exceeded with probability k / (3 + 1)
+    v, p = seeds.exceedance_points(np.array([[2.0, np.nan], [7.0, 1.0]]))
+    np.testing.assert_array_equal(v, [7.0, 2.0, 1.0])
+    np.testing.assert_array_equal(p, [0.25, 0.5, 0.75])
+
+
 @pytest.mark.parametrize("q", [0.5, 0.9, 0.99])
 def test_gumbel_quantile_inverts_the_cdf(q):
     mu, beta = 3.0, 0.7
