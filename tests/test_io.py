@@ -143,8 +143,9 @@ def test_a_store_of_another_sweep_is_refused_by_name_and_overwrite_starts_afresh
             ChunkStore(tmp_path, s, size)
         assert str(e.value) == f"{tmp_path}: holds results of {what} {stored}"
         assert not (tmp_path / "chunks" / "lock").exists()  # a refusal leaves the directory free
-    with pytest.raises(StoreMismatch, match=r"stored as npz \(this one: zarr\)"):
+    with pytest.raises(StoreMismatch) as e:
         ZarrStore(tmp_path, spec, 2)
+    assert str(e.value) == f"{tmp_path}: holds results of a sweep stored as npz (this one: zarr) {stored}"
     # a manifest written before the Zarr store existed has no "format": it is an npz store, resumed
     manifest = tmp_path / "chunks" / "manifest.json"
     old = json.loads(manifest.read_text())
