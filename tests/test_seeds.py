@@ -66,6 +66,18 @@ def test_clopper_pearson_covers_at_least_its_confidence(n):
         assert stats.binom.pmf(k, n, p)[covered].sum() >= seeds.CONFIDENCE - 1e-12
 
 
+def test_clopper_pearson_ends_match_their_closed_forms_and_scipy():
+    # one exceedance in n: the lower end solves 1 - (1 - p)^n = alpha / 2; all n: p^n = alpha / 2
+    n, half = 20, (1 - seeds.CONFIDENCE) / 2
+    k = np.arange(n + 1)
+    _, lo, hi = seeds.exceedance_interval(k, n)
+    assert lo[1] == pytest.approx(1 - (1 - half) ** (1 / n), rel=1e-10)
+    assert lo[n] == pytest.approx(half ** (1 / n), rel=1e-10) and hi[n] == 1.0
+    for j in k:  # scipy's exact binomial interval, computed its own way
+        ci = stats.binomtest(int(j), n).proportion_ci(seeds.CONFIDENCE, method="exact")
+        assert (lo[j], hi[j]) == (pytest.approx(ci.low, abs=1e-12), pytest.approx(ci.high, abs=1e-12)), j
+
+
 @pytest.mark.parametrize("p", [0.05, 0.3, 0.8])
 def test_exceedance_interval_covers_the_truth_at_its_rate_in_a_simulation(p):
     """20000 studies of 20 seeds whose true exceedance probability is p: the share whose interval holds
