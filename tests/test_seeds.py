@@ -226,3 +226,9 @@ def test_the_seed_dimension_is_the_one_a_seeds_sweep_has():
 
     cfg = config.load(Path(__file__).parents[1] / "sweeps" / "turbulence.toml")
     assert seeds.SEED_DIM in cfg.sweep.dims
+
+
+def test_the_statistics_are_labelled_by_condition_not_by_seed():
+    st = seeds.statistics(_sweep(np.full((2, 4), 1e4)), LIMITS)
+    assert seeds.SEED_DIM not in st.coords and st["speed_m_s"].values.tolist() == [5.0, 10.0]
+    assert st["seeds_ok"].attrs["units"] == "1" and st["seeds_ok"].values.tolist() == [4, 4]
