@@ -185,6 +185,28 @@ def test_a_second_sweep_on_a_locked_directory_is_refused_and_a_stale_lock_taken_
     assert err.startswith("balloonjax: warning: ") and "taking over the lock" in err and not lock.exists()
 
 
+def test_an_unreadable_lock_is_not_taken_over_and_close_releases_only_its_own(tmp_path):
+    from balloonjax.io.config import parse
+    from balloonjax.io.store import StoreLocked
+
+    spec = parse({"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": [1.0, 2.0, 3.0]}}, "s").sweep
+    lock = tmp_path / "chunks" / "lock"
+    lock.parent.mkdir()
+    lock.write_text("{not json")  # no owner to check: refused, the owner unknown
+    with pytest.raises(StoreLocked) as e:
+        ChunkStore(tmp_path, spec, 2)
+    assert str(e.value) == (
+        f"{tmp_path}: in use by another sweep (host ?, pid ?); "
+        f"wait for it to finish or use another --out (a stale lock is {lock})"
+    )
+    lock.unlink()
+    first = ChunkStore(tmp_path, spec, 2)
+    first.close()
+    with ChunkStore(tmp_path, spec, 2):  # the next sweep's lock survives a second close of the first
+        first.close()
+        assert lock.exists()
+
+
 def test_atomic_write_replaces_and_unwritable_dir_is_one_line(tmp_path):
     p = files.atomic_write_text(tmp_path / "a.txt", "one")
     files.atomic_write_text(p, "two")
