@@ -6,6 +6,7 @@ import errno
 import io as _io
 import json
 import os
+import re
 import socket
 
 import numpy as np
@@ -174,7 +175,8 @@ def test_a_second_sweep_on_a_locked_directory_is_refused_and_a_stale_lock_taken_
 
     spec = parse({"system": {"preset": "full", "segments": 4}, "wind": {"speed_m_s": [1.0, 2.0, 3.0]}}, "s").sweep
     with ChunkStore(tmp_path, spec, 2):
-        with pytest.raises(StoreLocked, match=f"in use by another sweep .*pid {os.getpid()}"):
+        owner = re.escape(f"in use by another sweep (host {socket.gethostname()}, pid {os.getpid()})")
+        with pytest.raises(StoreLocked, match=owner):
             ChunkStore(tmp_path, spec, 2)
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     lock = tmp_path / "chunks" / "lock"
@@ -182,7 +184,8 @@ def test_a_second_sweep_on_a_locked_directory_is_refused_and_a_stale_lock_taken_
     with ChunkStore(tmp_path, spec, 2):
         assert json.loads(lock.read_text())["pid"] == os.getpid()
     err = capsys.readouterr().err  # prefixed as every warning of the CLI
-    assert err.startswith("balloonjax: warning: ") and "taking over the lock" in err and not lock.exists()
+    assert err.startswith("balloonjax: warning: ") and not lock.exists()
+    assert f"taking over the lock of process {int(gone.stdout)}, which is gone" in err
 
 
 def test_an_unreadable_lock_is_not_taken_over_and_close_releases_only_its_own(tmp_path):
