@@ -28,6 +28,23 @@ def test_gumbel_fit_recovers_location_and_scale():
     np.testing.assert_allclose(b, beta, atol=20.0)
 
 
+def test_gumbel_fit_of_two_samples_is_finite_and_of_fewer_is_nan():
+    # two samples 10, 14: s = 4 / sqrt(2), beta = s sqrt(6) / pi = 4 sqrt(3) / pi, mu = 12 - gamma beta
+    beta = 4.0 * math.sqrt(3.0) / math.pi
+    mu, b = seeds.gumbel_fit(np.array([10.0, 14.0]))  # the default axis: the last
+    assert b == pytest.approx(beta, rel=1e-14) and mu == pytest.approx(12.0 - 0.5772156649015329 * beta, rel=1e-14)
+    x = np.array([[14.0, np.nan, 10.0], [3.0, np.nan, np.nan], [np.nan] * 3])  # NaN samples are left out
+    mu, b = seeds.gumbel_fit(x)
+    assert b[0] == pytest.approx(beta, rel=1e-14) and np.isnan(b[1:]).all() and np.isnan(mu[1:]).all()
+
+
+def test_exceedance_points_are_the_values_largest_first_at_weibull_positions():
+    # 3 finite values of 4: the k-th largest exceeded with probability k / (3 + 1)
+    v, p = seeds.exceedance_points(np.array([[2.0, np.nan], [7.0, 1.0]]))
+    np.testing.assert_array_equal(v, [7.0, 2.0, 1.0])
+    np.testing.assert_array_equal(p, [0.25, 0.5, 0.75])
+
+
 @pytest.mark.parametrize("q", [0.5, 0.9, 0.99])
 def test_gumbel_quantile_inverts_the_cdf(q):
     mu, beta = 3.0, 0.7
@@ -47,6 +64,18 @@ def test_clopper_pearson_covers_at_least_its_confidence(n):
     for p in np.linspace(0.005, 0.995, 199):  # exact coverage: sum the binomial over the k that cover p
         covered = (lo <= p) & (p <= hi)
         assert stats.binom.pmf(k, n, p)[covered].sum() >= seeds.CONFIDENCE - 1e-12
+
+
+def test_clopper_pearson_ends_match_their_closed_forms_and_scipy():
+    # one exceedance in n: the lower end solves 1 - (1 - p)^n = alpha / 2; all n: p^n = alpha / 2
+    n, half = 20, (1 - seeds.CONFIDENCE) / 2
+    k = np.arange(n + 1)
+    _, lo, hi = seeds.exceedance_interval(k, n)
+    assert lo[1] == pytest.approx(1 - (1 - half) ** (1 / n), rel=1e-10)
+    assert lo[n] == pytest.approx(half ** (1 / n), rel=1e-10) and hi[n] == 1.0
+    for j in k:  # scipy's exact binomial interval, computed its own way
+        ci = stats.binomtest(int(j), n).proportion_ci(seeds.CONFIDENCE, method="exact")
+        assert (lo[j], hi[j]) == (pytest.approx(ci.low, abs=1e-12), pytest.approx(ci.high, abs=1e-12)), j
 
 
 @pytest.mark.parametrize("p", [0.05, 0.3, 0.8])
@@ -163,3 +192,43 @@ def test_statistics_need_a_seed_axis():
     ds = _sweep(np.ones((2, 3))).isel({seeds.SEED_DIM: 0})
     with pytest.raises(ValueError, match="seeds"):
         seeds.statistics(ds, LIMITS)
+
+
+def test_every_peak_metric_is_judged_by_its_bad_tail():
+    """Maxima (tensions, offset, pitch) have their bad tail high, the lowest knot height low: P90 of 20
+    seeds is the 19th smallest of a maximum and the 2nd smallest of a minimum, and the Gumbel mode is the
+    moment fit mean -+ gamma s sqrt(6) / pi (s the unbiased standard deviation), worked here in numpy."""
+    rng = np.random.default_rng(11)
+    ds = _sweep(rng.uniform(5e3, 2e4, (2, 20)))
+    ds["max_pitch_excursion_deg"] = ds["max_pitch_excursion_deg"] * rng.uniform(0.5, 3.0, (2, 20))  # not constant
+    st = seeds.statistics(ds, LIMITS)
+
+    def beta_of(v):
+        return v.std(axis=1, ddof=1) * math.sqrt(6.0) / math.pi
+
+    for name in ("peak_main_tension_n", "peak_anchor_tension_n", "peak_abs_offset_m", "max_pitch_excursion_deg"):
+        v = ds[name].values
+        np.testing.assert_allclose(st[f"{name}_p90"], np.sort(v, axis=1)[:, 18], err_msg=name)
+        np.testing.assert_allclose(st[f"{name}_p99"], v.max(1), err_msg=name)
+        mode = v.mean(1) - 0.5772156649015329 * beta_of(v)
+        np.testing.assert_allclose(st[f"{name}_gumbel_mode"], mode, rtol=1e-12, err_msg=name)
+        assert f"{name}_gumbel_p90" in st and f"{name}_p10" not in st, name
+    h = ds["min_knot_height_m"].values
+    np.testing.assert_allclose(st["min_knot_height_m_p10"], np.sort(h, axis=1)[:, 1])
+    np.testing.assert_allclose(st["min_knot_height_m_p1"], h.min(1))
+    np.testing.assert_allclose(st["min_knot_height_m_gumbel_mode"], h.mean(1) + 0.5772156649015329 * beta_of(h))
+
+
+def test_the_seed_dimension_is_the_one_a_seeds_sweep_has():
+    from pathlib import Path
+
+    from balloonjax.io import config
+
+    cfg = config.load(Path(__file__).parents[1] / "sweeps" / "turbulence.toml")
+    assert seeds.SEED_DIM in cfg.sweep.dims
+
+
+def test_the_statistics_are_labelled_by_condition_not_by_seed():
+    st = seeds.statistics(_sweep(np.full((2, 4), 1e4)), LIMITS)
+    assert seeds.SEED_DIM not in st.coords and st["speed_m_s"].values.tolist() == [5.0, 10.0]
+    assert st["seeds_ok"].attrs["units"] == "1" and st["seeds_ok"].values.tolist() == [4, 4]
