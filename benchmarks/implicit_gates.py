@@ -70,7 +70,7 @@ def bad_tail(values: np.ndarray, high_is_bad: bool, q: float) -> np.ndarray:
     """The sweep's seed quantile of the bad tail (seeds.seed_quantile: the order statistic "higher",
     of -x for a minimum) over the last axis."""
     sign = 1.0 if high_is_bad else -1.0
-    return sign * np.quantile(sign * values, q, axis=-1, method="higher")
+    return sign * np.nanquantile(sign * values, q, axis=-1, method="higher")  # NaN seeds left out, as there
 
 
 def seed_noise(got: np.ndarray, ref: np.ndarray, high_is_bad: bool, q: float = 0.9, draws: int = 4000) -> float:
@@ -79,7 +79,28 @@ def seed_noise(got: np.ndarray, ref: np.ndarray, high_is_bad: bool, q: float = 0
     rng = np.random.default_rng(0)
     picks = rng.integers(0, ref.shape[-1], size=(draws, ref.shape[-1]))
     noise = np.std(bad_tail(ref[:, picks], high_is_bad, q), axis=-1)
-    return float(np.max(np.abs(bad_tail(got, high_is_bad, q) - bad_tail(ref, high_is_bad, q)) / noise))
+    diff = np.abs(bad_tail(got, high_is_bad, q) - bad_tail(ref, high_is_bad, q))
+    return float(np.max(np.where(diff == 0.0, 0.0, diff / noise)))  # no noise and no difference: 0
+
+
+def gate_deviations(got: dict, ref: dict, seeds: int | None = None) -> dict[str, float]:
+    """Largest deviation of each GATES metric of ``got`` from ``ref`` (flat arrays by metric name, relative
+    where the gate is) and, with ``seeds`` (the grid's last axis), ``p90_noise``: the largest P90 over seeds
+    deviation in units of the seeds' noise (:func:`seed_noise`), NaN without."""
+    out = {}
+    for key, (_, _, relative) in GATES.items():
+        a, b = np.asarray(got[key]), np.asarray(ref[key])
+        out[key] = float(np.max(np.abs(a - b) / (np.abs(b) if relative else 1.0)))
+    high = dict(PEAKS)
+    out["p90_noise"] = (
+        np.nan
+        if seeds is None
+        else max(
+            seed_noise(np.reshape(got[k], (-1, seeds)), np.reshape(ref[k], (-1, seeds)), high.get(k, True))
+            for k in GATES
+        )
+    )
+    return out
 
 
 def deviations(case: str, dt_s: float) -> dict[str, float]:
@@ -88,18 +109,8 @@ def deviations(case: str, dt_s: float) -> dict[str, float]:
     the peak-tension deviation of those scenarios' implicit runs (0 when none)."""
     implicit = spec(case, "trbdf2", dt_s)
     got, ref = sweep.compute(implicit), sweep.compute(spec(case, "rk4", REFERENCE_DT_S))
-    out = {}
-    for key, (_, _, relative) in GATES.items():
-        a, b = got[f"m_{key}"], ref[f"m_{key}"]
-        out[key] = float(np.max(np.abs(a - b) / (np.abs(b) if relative else 1.0)))
-    out["p90_noise"] = np.nan
-    if "seeds" in CASES[case]["wind"].get("turbulence", {}):  # the seed axis is the grid's last
-        seeds = CASES[case]["wind"]["turbulence"]["seeds"]
-        high = dict(PEAKS)
-        out["p90_noise"] = max(
-            seed_noise(got[f"m_{k}"].reshape(-1, seeds), ref[f"m_{k}"].reshape(-1, seeds), high.get(k, True))
-            for k in GATES
-        )
+    seeds = CASES[case]["wind"].get("turbulence", {}).get("seeds")  # the seed axis is the grid's last
+    out = gate_deviations({k: got[f"m_{k}"] for k in GATES}, {k: ref[f"m_{k}"] for k in GATES}, seeds)
     flagged = got["m_rerun"] == 1.0
     out["rerun"] = int(flagged.sum())
     out["flagged_peak"] = 0.0
@@ -110,6 +121,11 @@ def deviations(case: str, dt_s: float) -> dict[str, float]:
         b = ref["m_peak_main_tension_n"][flagged]
         out["flagged_peak"] = float(np.max(np.abs(a - b) / b))
     return out
+
+
+def cells_of(d: dict[str, float]) -> str:
+    """The GATES cells of a table row, each marked "(over)" when outside its bound."""
+    return " | ".join(f"{d[k]:.2e}{'' if d[k] <= bound else ' (over)'}" for k, (_, bound, _) in GATES.items())
 
 
 def main() -> int:
@@ -127,7 +143,7 @@ def main() -> int:
     for case in CASES:
         for dt in IMPLICIT_DT_S:
             d = deviations(case, dt)
-            cells = " | ".join(f"{d[k]:.2e}{'' if d[k] <= bound else ' (over)'}" for k, (_, bound, _) in GATES.items())
+            cells = cells_of(d)
             p90 = "-" if np.isnan(d["p90_noise"]) else f"{d['p90_noise']:.2e}{'' if d['p90_noise'] <= 1 else ' (over)'}"
             lines.append(f"| {case} | {dt:g} | {cells} | {p90} | {d['rerun']} | {d['flagged_peak']:.2e} |")
             print(lines[-1], flush=True)

@@ -1,4 +1,4 @@
-"""The 1000-scenario turbulence study end to end: RK4 against TR-BDF2, at equal accuracy.
+"""The 1000-scenario turbulence study end to end: RK4 against TR-BDF2, against the gates.
 
     python benchmarks/turbulence_implicit.py [--segments 10] [--out benchmarks/TURBULENCE_IMPLICIT.md]
 
@@ -23,12 +23,11 @@ import tomllib
 from pathlib import Path
 
 import implicit_gates  # benchmarks/ is on the path of a script run from it
-import numpy as np
 import study_report
 import tomli_w
 import xarray as xr
 
-from balloonjax.studies.seeds import PEAKS, SEED_DIM
+from balloonjax.studies.seeds import SEED_DIM
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESET = ROOT / "sweeps" / "turbulence.toml"
@@ -54,20 +53,10 @@ def run(method: str, dt_s: float, segments: int, tmp: Path) -> tuple[dict, xr.Da
 
 
 def accuracy(got: xr.Dataset, ref: xr.Dataset) -> dict[str, float]:
-    high = dict(PEAKS)
-    out = {}
-    for key, (_, _, relative) in implicit_gates.GATES.items():
-        a, b = got[key].values, ref[key].values
-        out[key] = float(np.max(np.abs(a - b) / (np.abs(b) if relative else 1.0)))
-    seeds = ref.sizes[SEED_DIM]
-    out["p90_noise"] = max(
-        implicit_gates.seed_noise(
-            got[k].transpose(..., SEED_DIM).values.reshape(-1, seeds),
-            ref[k].transpose(..., SEED_DIM).values.reshape(-1, seeds),
-            high.get(k, True),
-        )
-        for k in implicit_gates.GATES
-    )
+    def flat(ds):  # the seed axis last, as implicit_gates.gate_deviations reads it
+        return {k: ds[k].transpose(..., SEED_DIM).values for k in implicit_gates.GATES}
+
+    out = implicit_gates.gate_deviations(flat(got), flat(ref), ref.sizes[SEED_DIM])
     out["rerun"] = int(got["rerun"].sum()) if "rerun" in got else 0
     return out
 
@@ -92,7 +81,7 @@ def main() -> int:
     preset_total = next(t["total"] for m, dt, t, _ in runs if (m, dt) == ("rk4", 5e-3))
     for method, dt, t, ds in runs:
         a = accuracy(ds, ref)
-        cells = " | ".join(f"{a[k]:.2e}" for k in implicit_gates.GATES)
+        cells = implicit_gates.cells_of(a)
         lines.append(
             f"| {method} | {dt:g} | {t['total']:.1f} | {t['compile']:.1f} | {t['simulate']:.1f} | {t['mechanism']:.1f} "
             f"| {t['write']:.1f} | {preset_total / t['total']:.2f}x | {cells} | {a['p90_noise']:.2e} | {a['rerun']} |"

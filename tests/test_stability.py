@@ -198,7 +198,7 @@ def _damped_fit(t, q):
         a = np.stack([np.ones_like(t), e * np.cos(x[1] * t), e * np.sin(x[1] * t)], axis=1)
         return a @ np.linalg.lstsq(a, q, rcond=None)[0] - q
 
-    w0 = 2 * np.pi / analysis.dominant_period_s(t, q)
+    w0 = 2 * np.pi / analysis.dominant_period_s(t, q, min_freq_hz=0.5 / (t[-1] - t[0]))  # half a cycle
     third = len(t) // 3
     s0 = np.log(np.std(q[-third:]) / np.std(q[:third])) / (t[-third // 2] - t[third // 2])
     x = optimize.least_squares(residual, [s0, w0], x_scale=[0.1 * w0, w0], xtol=1e-14, ftol=1e-14).x

@@ -4,7 +4,7 @@ sees every step (its number and cost) while the fit runs. Generic: it imports no
 
 The pieces compute what the loop's body computes (optimistix ``_iterate``: terminate is asked of the new
 state, a non-finite iterate stops it, at most ``max_steps`` steps), compiled into other programs: the
-iterates are ``least_squares``'s to round-off (bitwise on a small fit, tests/test_least_squares.py), which
+iterates are ``least_squares``'s to round-off (to 1e-12 on a small fit, tests/test_least_squares.py), which
 the iteration may carry to the stopping tolerance (a calibration's fit and cost within 2e-11,
 tests/test_calibration.py); past convergence, accepting a trial step is decided by round-off, so the
 step count may differ. Forward pass only: there is no adjoint
