@@ -282,6 +282,17 @@ def check(fig, name: str) -> None:
     assert not found, f"{name}: " + "; ".join(dict.fromkeys(found))
 
 
+def assert_legends_off_panels(fig, name: str) -> None:
+    """Stricter than :func:`check` for a figure whose legend belongs beside its panels: it has a legend,
+    and none lies on any visible panel (not only off its data)."""
+    legends = _legends(fig)
+    assert legends, f"{name}: no legend"
+    for legend in legends:
+        box = legend.get_window_extent()
+        for ax in _panels(fig):
+            assert not box.overlaps(ax.get_window_extent()), (name, "legend covers a panel")
+
+
 def check_all(figures: dict) -> None:
     """:func:`check` each of {file name: Figure} (what :func:`capture` kept)."""
     assert figures, "no figure was drawn"

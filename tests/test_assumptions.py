@@ -163,7 +163,7 @@ def test_documented_ranges_are_valid_for_both_presets():
 
 def test_an_assumption_sweep_writes_its_table_plot_and_summary(tmp_path, monkeypatch):
     import pandas as pd
-    from layout import capture, check_all
+    from layout import assert_legends_off_panels, capture, check_all
 
     from balloonjax.io import report, results
 
@@ -182,6 +182,7 @@ def test_an_assumption_sweep_writes_its_table_plot_and_summary(tmp_path, monkeyp
     fig = figures["assumptions.png"]
     assert len([a for a in fig.axes if a.get_visible()]) == 2
     assert fig.legends
+    assert_legends_off_panels(fig, "assumptions.png")
     check_all(figures)  # assumptions.png, and the maps and histories beside it
     back = results.open_results(results.write_netcdf(ds, tmp_path / "again.nc"))
     np.testing.assert_array_equal(

@@ -151,7 +151,7 @@ def test_summary_worst_cases_are_their_scenarios(written):
 
 def test_plots_are_laid_out_readably_and_show_the_worst_scenario(written, tmp_path, monkeypatch):
     # every figure of the sweep report (maps, histories, cable shapes) through tests/layout.py
-    from layout import capture, check_all
+    from layout import assert_legends_off_panels, capture, check_all
 
     from balloonjax.io import config, report
 
@@ -163,6 +163,7 @@ def test_plots_are_laid_out_readably_and_show_the_worst_scenario(written, tmp_pa
     check_all(figures)
     for name in ("histories.png", "cable_profiles.png"):
         assert figures[name].legends, name
+        assert_legends_off_panels(figures[name], name)
     labels = [t.get_text() for t in figures["histories.png"].legends[0].get_texts()]
     flat = ds.stack(s=ds["risk_class"].dims)
     worst = int(np.argmax(risk.severity(flat)))
