@@ -430,7 +430,7 @@ def _sweep_here(args, cfg, report, client=None) -> int:
     from balloonjax.io import files
     from balloonjax.io.programs import ProgramCache
     from balloonjax.solve import devices
-    from balloonjax.studies import risk, stability, sweep
+    from balloonjax.studies import stability, sweep
 
     spec = cfg.sweep
     out = files.ensure_dir(args.out if args.out is not None else cfg.out_dir)
@@ -506,7 +506,7 @@ def _sweep_here(args, cfg, report, client=None) -> int:
             site_report.write_site(cfg.source, out, long_term, cfg.site, out)
         page = _page(args, out)
     write_s = time.perf_counter() - t_write
-    counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
+    counts = report().class_counts_text(cfg, ds)
     sim_s = ds.attrs["simulate_time_s"]
     print(
         f"done in {run_s + write_s:.1f} s (compile {sum(compile_s):.1f} s, simulate {sim_s:.1f} s, mechanism "

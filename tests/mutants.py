@@ -88,8 +88,8 @@ M = [
     (
         "ground contact never set",
         "balloonjax/studies/sweep.py",
-        '"ground_contact": (s.min_cable_height_m <= 0.0).astype(jnp.float64),',
-        '"ground_contact": 0.0 * s.min_cable_height_m,',
+        '"ground_contact": (s.min_system_height_m <= 0.0).astype(jnp.float64),',
+        '"ground_contact": 0.0 * s.min_system_height_m,',
         ["tests/test_metrics.py"],
     ),
 ]

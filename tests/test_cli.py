@@ -361,6 +361,12 @@ def test_a_seed_axis_adds_statistics_over_seeds_to_the_report(tmp_path, capsys, 
     summary = (out / "summary.md").read_text()
     assert "## Over 5 turbulence seeds" in summary and "P90 over seeds" in summary
     assert "are safe (P90 over 5 seeds):" in summary  # the envelope and maps judge conditions, not seeds
+
+    per_condition, per_run = (np.bincount(x["risk_class"].values.ravel(), minlength=4) for x in (st, ds))
+    assert per_condition.sum() == 2 and per_run.sum() == 10  # the conditions' and the seed runs' apart
+    named = [dict(zip(risk.CLASSES, c.tolist(), strict=True)) for c in (per_condition, per_run)]
+    counts = f"risk classes per condition (P90 over 5 seeds): {named[0]}; per seed run: {named[1]}"
+    assert f"- {counts}\n" in summary and f"{counts}; see " in capsys.readouterr().out
     assert (out / "map_risk.png").exists() and not any("seed" in p.name for p in out.glob("map_*.png"))
     assert (out / "exceedance.png").stat().st_size > 10_000
 

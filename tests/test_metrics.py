@@ -102,7 +102,7 @@ def test_windless_metrics_are_the_closed_form(settled):
         ("peak_anchor_tension_n", winch),
         ("steady_knot_height_m", CHECKS["knot_y_windless"]),
         ("min_knot_height_m", CHECKS["knot_y_windless"]),
-        ("min_cable_height_m", first_node),  # the lowest point: node 1, far below the hull
+        ("min_system_height_m", first_node),  # the lowest point: node 1, far below the hull
     ):
         assert m[k] == pytest.approx(want, rel=1e-9), k
     assert m["steady_pitch_deg"] == pytest.approx(CHECKS["theta0_deg"], abs=1e-9)
@@ -138,8 +138,8 @@ def test_a_short_cable_pushed_through_the_ground_is_a_contact(short):
     _, ds = short
     hit, near, calm = (_at(ds, 0.0, w) for w in (-14.0, -10.0, 0.0))
     assert hit["min_knot_height_m"] < 0.0  # the knot itself went below the winch's ground
-    assert hit["min_cable_height_m"] <= hit["min_knot_height_m"] and hit["ground_contact"] == 1.0
-    assert 0.0 < near["min_cable_height_m"] < calm["min_cable_height_m"] and near["ground_contact"] == 0.0
+    assert hit["min_system_height_m"] <= hit["min_knot_height_m"] and hit["ground_contact"] == 1.0
+    assert 0.0 < near["min_system_height_m"] < calm["min_system_height_m"] and near["ground_contact"] == 0.0
     assert calm["ground_contact"] == 0.0
     assert int(ds["risk_class"].sel(speed_m_s=0.0, vertical_m_s=-14.0).squeeze()) == risk.UNSAFE
 

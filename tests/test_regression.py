@@ -25,7 +25,7 @@ from balloonjax.studies.sweep import Axis
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = json.loads((ROOT / "tests" / "data" / "before_refactor.json").read_text())
 # metrics renamed since (same values): the lowest point is not the clearance limit's quantity
-RENAMED = {"min_clearance_m": "min_cable_height_m"}
+RENAMED = {"min_clearance_m": "min_system_height_m"}
 IN_DEGREES = {"pitch_rad": "pitch_deg", "rate_rad_s": "rate_deg_s", "beta_rad": "beta_deg"}  # histories
 RTOL = 1e-10
 

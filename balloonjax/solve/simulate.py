@@ -97,7 +97,7 @@ class Summary:
     max_offset_m: Array  # largest downwind offset
     min_offset_m: Array  # most upwind (negative) offset
     min_knot_height_m: Array
-    min_cable_height_m: Array  # lowest cable node / knot / hull bottom
+    min_system_height_m: Array  # lowest cable node / knot / hull bottom
     max_pitch_excursion_rad: Array
     max_abs_rate_rad_s: Array
     any_slack: Array
@@ -174,7 +174,7 @@ def _initial_summary() -> Summary:
         max_offset_m=-inf,
         min_offset_m=inf,
         min_knot_height_m=inf,
-        min_cable_height_m=inf,
+        min_system_height_m=inf,
         max_pitch_excursion_rad=-inf,
         max_abs_rate_rad_s=-inf,
         any_slack=false,
@@ -237,7 +237,7 @@ def _monitor(theta0, x0, tension_bound, distance_bound, snap_window_s, snap_tens
             max_offset_m=mx(s.max_offset_m, offset),
             min_offset_m=mn(s.min_offset_m, offset),
             min_knot_height_m=mn(s.min_knot_height_m, d.knot_pos_m[1]),
-            min_cable_height_m=mn(s.min_cable_height_m, d.min_height_m),
+            min_system_height_m=mn(s.min_system_height_m, d.min_height_m),
             max_pitch_excursion_rad=mx(s.max_pitch_excursion_rad, jnp.abs(d.pitch_rad - theta0)),
             max_abs_rate_rad_s=mx(s.max_abs_rate_rad_s, jnp.abs(d.rate_rad_s)),
             any_slack=s.any_slack | slack,

@@ -30,7 +30,7 @@ SAFE, CAUTION, UNSAFE, UNKNOWN = range(len(CLASSES))
 class RiskLimits:
     """Thresholds of the risk table. Allowed tension = breaking load / safety factor;
     ``min_clearance_m`` is the lowest allowed knot height [m] (not the cable's lowest point,
-    the metric ``min_cable_height_m``)."""
+    the metric ``min_system_height_m``)."""
 
     breaking_load_n: float = 1.2e5
     safety_factor: float = 3.0
@@ -108,6 +108,12 @@ def severity(ds: xr.Dataset) -> np.ndarray:
     worst = 1.0 - np.min(np.where(np.isnan(margins), -np.inf, margins), axis=-1)
     bad = (np.asarray(ds["ground_contact"]) > 0) | (np.asarray(ds["status"]) != Status.OK)
     return np.where(bad, np.inf, worst)
+
+
+def class_counts(classes) -> dict[str, int]:
+    """How many cells of ``classes`` (risk_class codes, any shape) fall in each of CLASSES."""
+    codes = np.asarray(classes)
+    return {c: int((codes == i).sum()) for i, c in enumerate(CLASSES)}
 
 
 def flags(names) -> dict:

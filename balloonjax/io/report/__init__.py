@@ -6,11 +6,12 @@ from balloonjax.io.report.calibration import calibration_json, fitted_toml, writ
 from balloonjax.io.report.common import utilisation_text
 from balloonjax.io.report.sensitivity import write_sensitivity
 from balloonjax.io.report.stability import write_stability
-from balloonjax.io.report.sweep import ENVELOPE_ROWS, envelope_csv, write_sweep
+from balloonjax.io.report.sweep import ENVELOPE_ROWS, class_counts_text, envelope_csv, write_sweep
 
 __all__ = [
     "ENVELOPE_ROWS",
     "calibration_json",
+    "class_counts_text",
     "envelope_csv",
     "fitted_toml",
     "utilisation_text",

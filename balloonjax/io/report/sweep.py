@@ -240,6 +240,21 @@ def _method_text(sim, ds: xr.Dataset) -> str:
     )
 
 
+def class_counts_text(cfg: SweepConfig, ds: xr.Dataset, st: xr.Dataset | None = None) -> str:
+    """The risk classes counted, as summary.md and the final line give them: per scenario; with a seed
+    axis per condition (the class at [risk] seed_quantile over seeds, what the envelope and maps show)
+    first, then per seed run. ``st``: :func:`seeds.statistics` of (ds, cfg.risk) when the caller has it."""
+    per_run = risk.class_counts(ds["risk_class"])
+    if seeds.SEED_DIM not in ds.dims:
+        return f"risk classes: {per_run}"
+    q = cfg.risk.seed_quantile
+    st = seeds.statistics(ds, cfg.risk, q) if st is None else st
+    return (
+        f"risk classes per condition (P{q * 100:g} over {ds.sizes[seeds.SEED_DIM]} seeds): "
+        f"{risk.class_counts(st['risk_class'])}; per seed run: {per_run}"
+    )
+
+
 def summary_markdown(
     cfg: SweepConfig,
     ds: xr.Dataset,
@@ -251,7 +266,7 @@ def summary_markdown(
     the seconds the other outputs took to write; ``spread``: the assumption study's statistics
     (:func:`assumptions.statistics`, computed here when the file has [assumptions] and it is None)."""
     spec, lim = cfg.sweep, cfg.risk
-    counts = {c: int((ds["risk_class"] == i).sum()) for i, c in enumerate(risk.CLASSES)}
+    judged, note, st = _judged(cfg, ds) if view is None else view
     status = {s.label: int((ds["status"] == s).sum()) for s in Status}
     w = spec.params.wind
     lines = [
@@ -262,7 +277,7 @@ def summary_markdown(
         f"- grid: {' x '.join(f'{a.dim} ({len(a.values)})' for a in spec.axes)} = {spec.n_scenarios} scenarios",
         f"- config hash `{ds.attrs['config_hash']}`; {_wall_time(ds, write_s)}",
         f"- status: {status}",
-        f"- risk classes: {counts}",
+        f"- {class_counts_text(cfg, ds, st)}",
         "",
         "## Thresholds",
         "",
@@ -302,7 +317,6 @@ def summary_markdown(
             f"{flat['min_knot_height_m'].values[i]:.1f} | {flat['max_pitch_excursion_deg'].values[i]:.2f} | "
             f"{mechanism_text(flat, i)} |"
         )
-    judged, note, st = _judged(cfg, ds) if view is None else view
     if not judged["risk_class"].dims:  # seeds are the only axis: one condition, no envelope
         lines += ["", f"One condition: {risk.CLASSES[int(judged['risk_class'])]}{note}."]
     else:
@@ -318,8 +332,8 @@ def summary_markdown(
         lines += ["", "## Scenarios flagged (not status ok)", ""]
         for i in range(min(20, bad.sizes["scenario"])):
             sel = {d: float(bad[d].values[i]) for d in dims}
-            st = Status(int(bad["status"].values[i])).label
-            lines.append(f"- {selection_label(ds, sel)}: {st} from t = {bad['first_bad_time_s'].values[i]:.2f} s")
+            label = Status(int(bad["status"].values[i])).label
+            lines.append(f"- {selection_label(ds, sel)}: {label} from t = {bad['first_bad_time_s'].values[i]:.2f} s")
     if not results.fits_netcdf(ds):
         lines += [
             "",
