@@ -220,6 +220,7 @@ def smooth_ramp():
     return p, sm.run(p, sm.SimConfig(dt_s=2.5e-3, duration_s=60.0, output_dt_s=0.5))
 
 
+@pytest.mark.slow  # three compiles of a 60 s run (~85 s): the scalar ODE's order test stays in the default suite
 def test_observed_order_of_the_coupled_model_is_two(smooth_ramp):
     """Knot offset, pitch and main-node tension histories against RK4's at dt = 0.1, 0.05, 0.025 s with
     the default modified Newton (one iteration, the matrix every 20 steps): the error quarters per
@@ -312,6 +313,7 @@ def _sweep(method, tolerance):
     return config.parse(table, "t.toml").sweep
 
 
+@pytest.mark.slow  # four sweep compiles (~70 s)
 def test_scenarios_over_the_tolerance_are_rerun_with_rk4():
     """A tolerance no step can meet re-runs every scenario: each gets RK4's metrics at the fallback step
     (the same numbers as an RK4 sweep at that step), rerun = 1 and keeps the implicit estimate."""
@@ -359,6 +361,7 @@ def test_snap_case_is_flagged_and_rerun_never_reported_smaller():
     assert got["m_max_error_estimate"][0] > cfg.tolerance  # kept: why it was re-run
 
 
+@pytest.mark.slow  # a 60 s run at n = 20 (~35 s)
 def test_newton_across_a_re_tautening_stays_finite():
     """The 60 s start of the snap case at dt = 0.05 s: the Newton matrix keeps a slack segment's axial
     stiffness (Options.compression), so the step across each re-tautening stays finite and the run is
