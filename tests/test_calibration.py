@@ -501,3 +501,218 @@ def test_every_step_of_every_start_is_reported_and_the_fit_is_optimistix_least_s
         np.testing.assert_allclose(result.start_fits[k], values, rtol=1e-9, atol=0)
         np.testing.assert_allclose(result.start_costs[k], cost, rtol=1e-9)
         assert 1 <= result.start_steps[k] <= cfg.max_steps and 1 <= int(steps) <= cfg.max_steps
+
+
+def _linear_steady(p):
+    """A stand-in for the steady solve, linear in (area a, drag scale c) at wind (s, v): QUANTITIES =
+    (s a, a + 100 c, 2 a - v, 10 c s, a v + c), converged (residual 0)."""
+    import jax.numpy as jnp
+
+    a, c = p.balloon.ref_area_m2, p.aero.cd_scale
+    s, v = p.wind.speed_m_s, p.wind.vertical_m_s
+    return jnp.stack([s * a, a + 100.0 * c, 2.0 * a - v, 10.0 * c * s, a * v + c]), 0.0 * s
+
+
+def test_a_fit_of_a_linear_model_is_its_least_squares_solution_with_its_covariance(monkeypatch):
+    """The fit's plumbing on a stand-in steady solve whose quantities are linear in the parameters
+    (compiles in seconds): each target reads its own wind and quantity, a ratio divides by its ``over``
+    wind's value (here the first one: index 0), a prior is one more residual; the optimum, the
+    covariance (J^T J)^-1, the costs before and after, the starts and the at-bound flags are worked in
+    numpy. The truth lies 0.6 below the area's upper bound (not at it: 1e-3 of the 550 range is 0.55)
+    and 0.002 above the drag scale's lower one (at it: 0.0027)."""
+    from scipy.stats import qmc
+
+    monkeypatch.setattr(cal, "_steady_quantities", _linear_steady)
+    base = preset("full", 4)
+    truth = np.array([599.4, 0.302])
+    a, c = truth
+    w1, w2 = (5.0, 0.0), (10.0, 2.0)
+    free = (cal.Free("balloon.ref_area_m2", 50.0, 600.0), cal.Free("aero.cd_scale", 0.3, 3.0, prior=(c, 0.1)))
+    targets = (
+        cal.Target("main", "steady_main_tension_n", w1, 5.0 * a, 10.0),
+        cal.Target("offset", "steady_offset_m", w2, 2.0 * a - 2.0, 5.0),
+        cal.Target("anchor", "steady_anchor_tension_n", w2, a + 100.0 * c, 2.0),
+        cal.Target("pitch", "steady_pitch_deg", w2, 2.0 * a + c, 3.0),
+        cal.Target("ratio", "steady_main_tension_n", w2, 1.9, 0.05, over=w1),  # 10 a / 5 a = 2: r = 2 always
+    )
+    cfg = cal.CalibrationConfig(free=free, targets=targets, starts=2, seed=1)
+
+    def model(p):  # the targets' values at p = (a, c), by hand
+        return np.array([5.0 * p[0], 2.0 * p[0] - 2.0, p[0] + 100.0 * p[1], 2.0 * p[0] + p[1], 2.0])
+
+    sd = np.array([10.0, 5.0, 2.0, 3.0, 0.05])
+    jac = np.array([[5.0, 0.0], [2.0, 0.0], [1.0, 100.0], [2.0, 1.0], [0.0, 0.0], [0.0, 1.0]])
+    jac /= np.concatenate([sd, [0.1]])[:, None]  # d r / d p: the targets' rows, then the prior's
+    nominal = np.array([get_path(base, f.path) for f in free], dtype=float)
+    prob = cal.Problem(base, cfg)
+    np.testing.assert_allclose(prob.nominal, nominal)
+    np.testing.assert_allclose(np.asarray(prob.predictions(truth)[0]), model(truth), rtol=1e-12)
+
+    result = cal.fit(base, cfg)
+    np.testing.assert_allclose(result.values, truth, rtol=1e-9)
+    np.testing.assert_allclose(result.jacobian, jac, rtol=1e-9, atol=1e-12)
+    cov = np.linalg.inv(jac.T @ jac)
+    se = np.sqrt(np.diag(cov))
+    np.testing.assert_allclose(result.std_error, se, rtol=1e-9)
+    np.testing.assert_allclose(result.correlation, cov / np.outer(se, se), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(result.before, model(nominal), rtol=1e-9)  # the first start: the nominal values
+    np.testing.assert_allclose(result.after, model(truth), rtol=1e-9)
+    r_before = np.concatenate([(model(nominal) - [t.value for t in targets]) / sd, [(nominal[1] - c) / 0.1]])
+    assert result.cost_before == pytest.approx(0.5 * np.sum(r_before**2), rel=1e-9)
+    assert result.cost_after == pytest.approx(0.5 * (0.1 / 0.05) ** 2, rel=1e-9)  # the ratio's, nothing else
+    lhs = np.array([50.0, 0.3]) + np.array([550.0, 2.7]) * qmc.LatinHypercube(d=2, seed=1).random(1)[0]
+    np.testing.assert_allclose(result.start_values, [nominal, lhs], rtol=1e-12)
+    np.testing.assert_allclose(result.start_costs, result.cost_after, rtol=1e-9)  # both starts find it
+    assert result.at_bound.tolist() == [False, True]
+    assert result.converged and result.unidentified == [] and result.names == tuple(f.path for f in free)
+
+
+def test_peak_and_mode_targets_read_their_own_runs_and_modes(monkeypatch):
+    """Stand-ins for the time run and the linearisation: a run's peaks are simple functions of its
+    wind, ramp and duration; the RHS Jacobian has two oscillatory blocks, alpha +- i beta. Each peak
+    target reads its own run (runs of two durations) and quantity; a mode target follows the eigenvalue
+    nearest its nominal one (-0.1 + 1.8119 i, not the unstable 0.1 +- 1.9119 i nearest its negative) to
+    its period 2 pi / beta and damping ratio -alpha / |lambda|."""
+    import types
+
+    import jax.numpy as jnp
+
+    def simulate(p, cfg):
+        w = p.wind
+        peaks = {
+            "max_main_tension_n": 1000.0 * w.speed_m_s + w.ramp_s,
+            "max_anchor_tension_n": 10.0 * w.vertical_m_s + w.start_s,
+            "max_offset_m": cfg.duration_s + p.balloon.ref_area_m2,
+            "min_knot_height_m": w.speed_m_s + 0.0 * cfg.duration_s,
+        }
+        return None, types.SimpleNamespace(**peaks), None
+
+    def rhs_jacobian(p):
+        b = p.balloon.ref_area_m2 / 100.0
+        z = 0.0 * b
+        rows = [[-0.1 + z, b, z, z], [-b, -0.1 + z, z, z], [z, z, 0.1 + z, b + 0.1], [z, z, -b - 0.1, 0.1 + z]]
+        return jnp.array(rows), 0.0 * b
+
+    monkeypatch.setattr(cal.sm, "simulate", simulate)
+    monkeypatch.setattr(cal.stability, "steady_rhs_jacobian", rhs_jacobian)
+    base = preset("full", 4)
+    a = float(get_path(base, "balloon.ref_area_m2"))
+    monkeypatch.setattr(cal, "_nominal_eigenvalue", lambda base, key: complex(-0.1, a / 100.0))
+    run1, run2 = (
+        {"start_s": 2.0, "ramp_s": 3.0, "duration_s": 20.0},
+        {"start_s": 10.0, "ramp_s": 5.0, "duration_s": 30.0},
+    )
+    targets = (
+        cal.Target("anchor", "peak_anchor_tension_n", (10.0, 1.0), 0.0, 1.0, **run1),
+        cal.Target("main", "peak_main_tension_n", (8.0, 0.0), 0.0, 1.0, **run2),
+        cal.Target("offset", "peak_offset_m", (8.0, 0.0), 0.0, 1.0, **run2),
+        cal.Target("knot", "min_knot_height_m", (10.0, 1.0), 0.0, 1.0, **run1),
+        cal.Target("damping", "mode_damping_ratio", (10.0, 0.0), 0.0, 1.0, mode="cable"),
+        cal.Target("period", "mode_period_s", (10.0, 0.0), 0.0, 1.0, mode="cable"),
+    )
+    cfg = cal.CalibrationConfig(free=(cal.Free("balloon.ref_area_m2", 50.0, 600.0),), targets=targets)
+    prob = cal.Problem(base, cfg)
+    pred, resid = prob.predictions(np.array([a]))
+    b = a / 100.0
+    expected = [10.0 + 2.0, 8000.0 + 5.0, 30.0 + a, 10.0, 0.1 / np.hypot(0.1, b), 2.0 * np.pi / b]
+    np.testing.assert_allclose(np.asarray(pred), expected, rtol=1e-12)
+    assert np.asarray(resid).tolist() == [0.0]  # the mode's steady solve
+
+
+def test_a_series_run_starts_steady_and_meets_each_record_sample_at_its_time(monkeypatch):
+    """The series plumbing on stand-ins for the steady start, the run and its histories: the run reads
+    the record's wind departures (a frozen field) at its save times, so the model's sample k sees the
+    record's sample k; the mean wind is ramped in over one record step from t = 0; two series of one record
+    share its run (one steady residual)."""
+    import jax.numpy as jnp
+
+    from balloonjax.model import turbulence
+
+    def steady_state(q):
+        return None, 0.0 * q.wind.speed_m_s
+
+    def simulate(q, cfg, y0, *, t0, field):
+        times = [t0 + k * cfg.output_dt_s for k in range(cfg.n_saves + 1)]
+        u = jnp.stack([q.wind.speed_m_s + turbulence.at_time(field, t).value[0, 0] for t in times])
+        w = q.wind
+        return None, None, {"u": u, "ramp": w.ramp_s + 0.0 * u, "start": w.start_s + 0.0 * u}
+
+    def history(frames, names):
+        assert tuple(names) == cal.SERIES and set(names) <= set(cal.sm.HISTORIES)  # the run's own histories
+        return {"main_tension_n": frames["u"], "pitch_deg": frames["ramp"], "knot_y_m": frames["start"]} | {
+            k: 0.0 * frames["u"] for k in ("anchor_tension_n", "knot_x_downwind_m")
+        }
+
+    monkeypatch.setattr(cal.equilibrium, "steady_state", steady_state)
+    monkeypatch.setattr(cal.sm, "simulate", simulate)
+    monkeypatch.setattr(cal.sm, "history", history)
+    wind = np.stack([np.array([8.0, 9.0, 7.5, 10.0, 8.5, 9.5]), np.zeros(6)], axis=1)
+    series = tuple(cal.Series(q, q, 0.5, wind, np.zeros(6), 1.0) for q in ("main_tension_n", "pitch_deg", "knot_y_m"))
+    cfg = cal.CalibrationConfig(free=(cal.Free("balloon.ref_area_m2", 50.0, 600.0),), targets=(), series=series)
+    prob = cal.Problem(preset("full", 4), cfg, dt_s=0.01)
+    pred, resid = prob.predictions(np.array([200.0]))
+    np.testing.assert_allclose(np.asarray(pred[:6]), wind[:, 0], rtol=1e-12)  # sample k at (k + 1) x 0.5 s
+    np.testing.assert_allclose(np.asarray(pred[6:]), [0.5] * 6 + [0.0] * 6)  # ramped in over 0.5 s from 0
+    assert np.asarray(resid).tolist() == [0.0]
+
+
+def test_a_nominal_above_its_upper_bound_starts_at_the_bound_and_the_fit_leaves_it(monkeypatch):
+    """The area's nominal value (181 m^2) lies above its bounds [50, 150]: the one start is the bound
+    (a finite coordinate just inside it, from which the fit moves), and the fit ends at the truth
+    (120 m^2, 1.5), worked by hand: both targets met exactly."""
+    monkeypatch.setattr(cal, "_steady_quantities", _linear_steady)
+    a, c = 120.0, 1.5
+    free = (cal.Free("balloon.ref_area_m2", 50.0, 150.0), cal.Free("aero.cd_scale", 0.3, 3.0))
+    targets = (
+        cal.Target("main", "steady_main_tension_n", (5.0, 0.0), 5.0 * a, 10.0),
+        cal.Target("anchor", "steady_anchor_tension_n", (10.0, 2.0), a + 100.0 * c, 2.0),
+    )
+    result = cal.fit(preset("full", 4), cal.CalibrationConfig(free=free, targets=targets, starts=1))
+    np.testing.assert_allclose(result.start_values, [[150.0, 1.0]])
+    np.testing.assert_allclose(result.before, [5.0 * 150.0, 150.0 + 100.0], rtol=1e-6)
+    np.testing.assert_allclose(result.values, [a, c], rtol=1e-9)
+    assert result.cost_after < 1e-20 and result.start_steps[0] > 0
+
+
+def test_a_mode_target_follows_the_slowest_oscillatory_mode_of_its_label_or_names_those_there(monkeypatch):
+    """On stand-in modes (eigenvalues and their shares by label): a label's nominal eigenvalue is its
+    slowest oscillatory one (Im > 0, least Im); a label with no oscillatory mode is refused in one line
+    naming the oscillatory labels there (a non-oscillatory mode is not one)."""
+    from balloonjax.errors import SimulationError
+
+    lam = np.array([-0.1 + 2j, -0.1 - 2j, -0.3 + 0.5j, -0.3 - 0.5j, -0.05 + 1j, -0.05 - 1j, -5.0 + 0j])
+    label = [2, 2, 1, 1, 2, 2, 0]  # cable_transverse, balloon_pitch, cable_transverse, balloon_translation
+    share = np.eye(4)[label] * 0.7 + 0.075
+    monkeypatch.setattr(cal.stability, "linearise", lambda p: {"a": p.wind.speed_m_s})
+    monkeypatch.setattr(cal.stability, "state_layout", lambda p: None)
+    monkeypatch.setattr(cal.stability, "modes_of", lambda lin, layout: {"lam": lam, "share": share})
+    base = preset("full", 4)
+    assert cal._nominal_eigenvalue(base, (10.0, 0.0, "cable_transverse")) == -0.05 + 1j
+    assert cal._nominal_eigenvalue(base, (10.0, 0.0, "balloon_pitch")) == -0.3 + 0.5j
+    with pytest.raises(SimulationError) as e:
+        cal._nominal_eigenvalue(base, (10.0, 0.0, "cable_axial"))
+    assert str(e.value) == (
+        "mode target at wind (10, 0) m/s: no oscillatory cable_axial mode at the nominal parameters "
+        "(oscillatory modes there: balloon_pitch, cable_transverse)"
+    )
+
+
+def test_the_python_defaults_of_a_target_and_a_calibration_are_the_file_defaults():
+    from balloonjax.io import config
+
+    table = {
+        "system": {"preset": "full", "segments": 4},
+        "wind": {"speed_m_s": [10.0]},
+        "calibration": {
+            "free": [{"path": "balloon.ref_area_m2", "bounds": [50.0, 600.0]}],
+            "target": [
+                {"quantity": "peak_main_tension_n", "wind": [10.0, 0.0], "value": 1e4, "sd": 10.0, "duration_s": 30.0}
+            ],
+        },
+    }
+    parsed = config.parse(table, "c.toml").calibration
+    (t,) = parsed.targets
+    assert t == cal.Target(t.name, "peak_main_tension_n", (10.0, 0.0), 1e4, 10.0, duration_s=30.0)
+    assert (t.start_s, t.ramp_s) == (10.0, 10.0)  # the wind ramped in over 10 s from 10 s
+    assert parsed == cal.CalibrationConfig(free=parsed.free, targets=parsed.targets)
+    assert (parsed.starts, parsed.seed, parsed.max_steps) == (4, 0, 64)
