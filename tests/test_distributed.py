@@ -223,11 +223,235 @@ def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):
     assert cluster.chunk_size(spec, [{"nthreads": 1, "memory_limit": 0}]) == sweep.chunk_size(spec, 1)  # no limit
 
 
+def test_a_worker_with_more_threads_gets_the_chunk_of_as_many_devices():
+    # a long, fine-stepped grid: a chunk is sized by its run time, so per device (sweep.chunk_size)
+    toml = {
+        **TOML,
+        "integration": {"dt_s": 0.005, "duration_s": 3600.0, "output_dt_s": 0.5},
+        "wind": {"speed_m_s": np.linspace(4.0, 16.0, 400).tolist(), "start_s": 1.0, "ramp_s": 3.0},
+    }
+    spec = config.parse(toml, "long.toml").sweep
+    assert [sweep.chunk_size(spec, n) for n in (1, 2)] == [64, 128]
+    two = {"nthreads": 2, "memory_limit": 64 * 2**30}
+    assert cluster.chunk_size(spec, [two, two]) == 128  # two threads: two JAX devices a worker
+    assert cluster.chunk_size(spec, [two, {**two, "nthreads": 1}]) == 64  # the fewest threads decide
+
+
 def test_a_resume_keeps_the_stored_chunk_size_whatever_the_workers(tmp_path, cfg):
     ZarrStore(tmp_path, cfg.sweep, 3).close()
     never = object()  # a client that is not asked: the store's size wins (a resume on 4 workers after 2)
     assert api.chunk_size(cfg, None, client=never, out_dir=tmp_path) == 3
     assert api.chunk_size(cfg, 2, client=never, out_dir=tmp_path) == 2  # --chunk-size still decides
+
+
+class _FakeRunner:
+    """A stand-in for sweep.ChunkRunner (no compile): every chunk array of a block of grid rows is
+    ``_fake_rows`` of it; reports a compile of 0.125 s; raises when ``fail`` is set."""
+
+    made: list = []
+    fail = False
+
+    def __init__(self, spec, size, programs=None, on_compiled=None):
+        self.spec, self.on_compiled = spec, on_compiled
+        _FakeRunner.made.append({"size": size, "programs": programs})
+
+    def __call__(self, block):
+        if _FakeRunner.fail:
+            raise RuntimeError("out of memory\n(traceback)")
+        self.on_compiled(0.125)
+        return _fake_rows(self.spec, block)
+
+
+def _fake_rows(spec, rows):
+    """Chunk arrays of grid rows: key j's entries are j + speed + 10 vertical of each row."""
+    base = rows[:, 0] + 10.0 * rows[:, 1]
+    return {
+        k: np.broadcast_to((j + base).reshape(-1, *[1] * len(s)), (len(rows), *s)).copy()
+        for j, (k, s) in enumerate(sweep.flat_shapes(spec).items())
+    }
+
+
+def test_compute_on_an_in_process_cluster_stores_every_chunk_and_a_resume_equals_a_fresh_run(
+    tmp_path, cfg, monkeypatch
+):
+    """cluster.compute and run_chunk on two in-process Dask workers, the runner a stand-in (no compile):
+    every chunk lands in the store as the runner gave it; a resume runs only the missing chunks, reports
+    the stored ones as resumed, stops on request only while chunks remain, and ends with the numbers of an
+    uninterrupted run; a failed task is one line that says the finished chunks are kept."""
+    distributed = pytest.importorskip("distributed")
+    monkeypatch.setattr(sweep, "ChunkRunner", _FakeRunner)
+    monkeypatch.setattr(cluster, "_RUNNERS", {})
+    monkeypatch.setattr(_FakeRunner, "made", [])
+    spec = cfg.sweep
+    want = _fake_rows(spec, sweep.grid(spec))  # 8 scenarios, 4 chunks of 2
+
+    def part(i):
+        return {k: v[i * CHUNK : (i + 1) * CHUNK] for k, v in want.items()}
+
+    with distributed.Client(processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None) as client:
+        assert [w["nthreads"] for w in cluster.workers_of(client)] == [1, 1]
+        chunks, tasks = [], []
+        with ZarrStore(tmp_path / "fresh", spec, CHUNK) as store:
+            cluster.compute(spec, client, store, on_chunk=lambda n, r: chunks.append((n, r)), on_task=tasks.append)
+            assert chunks == [(2, False)] * 4 and sorted(t["chunk"] for t in tasks) == [0, 1, 2, 3]
+            assert all(not t["skipped"] and t["compile_s"] in (0.0, 0.125) for t in tasks)
+            assert sum(t["compile_s"] for t in tasks) == 0.125 * len(_FakeRunner.made)  # compiled once per worker
+            for i in range(4):
+                assert store.done(i)
+                for k, v in store.load(i).items():
+                    np.testing.assert_array_equal(v, part(i)[k], err_msg=k)
+            fresh = {k: np.asarray(v) for k, v in store.flat().items()}
+
+        out = tmp_path / "resumed"
+        with ZarrStore(out, spec, CHUNK) as store:  # a run that had stored chunks 1 and 3, asked to stop
+            store.save(1, part(1))
+            store.save(3, part(3))
+            chunks = []
+            with pytest.raises(sweep.SweepInterrupted) as e:
+                cluster.compute(
+                    spec, client, store, on_chunk=lambda n, r: chunks.append((n, r)), should_stop=lambda: True
+                )
+            assert (e.value.done, e.value.total) == (3, 4) and chunks == [(2, True), (2, True), (2, False)]
+        with ZarrStore(out, spec, CHUNK) as store:  # the interrupted run's other task may have stored its chunk
+            chunks = []
+            cluster.compute(spec, client, store, on_chunk=lambda n, r: chunks.append((n, r)))
+            assert len(chunks) == 4 and chunks.count((2, True)) >= 3 and set(chunks) <= {(2, True), (2, False)}
+            resumed = {k: np.asarray(v) for k, v in store.flat().items()}
+        for k, v in fresh.items():
+            np.testing.assert_array_equal(resumed[k], v, err_msg=k)
+
+        out = tmp_path / "last"
+        with ZarrStore(out, spec, CHUNK) as store:
+            for i in (0, 1, 3):
+                store.save(i, part(i))
+            monkeypatch.setattr(_FakeRunner, "fail", True)
+            with pytest.raises(cluster.ClusterError) as e:
+                cluster.compute(spec, client, store)
+            assert str(e.value) == (
+                "chunk 2 failed on the cluster (RuntimeError: out of memory); finished chunks are kept in "
+                f"{out / 'results.zarr'}: the same command resumes"
+            )
+            monkeypatch.setattr(_FakeRunner, "fail", False)
+            chunks = []  # one chunk left: a stop asked after it is no interruption
+            cluster.compute(spec, client, store, on_chunk=lambda n, r: chunks.append((n, r)), should_stop=lambda: True)
+            assert chunks == [(2, True)] * 3 + [(2, False)] and store.done(2)
+
+
+def test_run_chunk_skips_a_recorded_chunk_and_times_the_one_it_computes(tmp_path, cfg, monkeypatch):
+    monkeypatch.setattr(sweep, "ChunkRunner", _FakeRunner)
+    monkeypatch.setattr(cluster, "_RUNNERS", {})
+    monkeypatch.setattr(_FakeRunner, "made", [])
+    spec = cfg.sweep
+    with ZarrStore(tmp_path / "o", spec, CHUNK) as store:
+        t0 = time.perf_counter()
+        done = cluster.run_chunk(spec, 2, CHUNK, store.chunks, cache_dir=str(tmp_path / "cache"))
+        wall = time.perf_counter() - t0
+        assert (
+            done["chunk"] == 2
+            and done["skipped"] is False
+            and done["compile_s"] == 0.125
+            and done["pid"] == os.getpid()
+        )
+        assert 0.0 <= done["write_s"] <= wall and done["run_s"] <= wall
+        (made,) = _FakeRunner.made
+        assert made["size"] == CHUNK and made["programs"].dir == tmp_path / "cache" / "programs"
+        assert (
+            store.done(2)
+            and store.load(2)["m_status"].tolist() == _fake_rows(spec, sweep.grid(spec)[4:6])["m_status"].tolist()
+        )
+        again = cluster.run_chunk(spec, 2, CHUNK, store.chunks)  # a rerun of a finished task: nothing computed
+        assert again == {
+            "chunk": 2,
+            "skipped": True,
+            "compile_s": 0.0,
+            "run_s": 0.0,
+            "write_s": 0.0,
+            "pid": os.getpid(),
+        }
+        assert len(_FakeRunner.made) == 1
+
+
+def test_a_local_worker_pins_its_threads_to_its_own_cores(monkeypatch):
+    pinned = []
+    monkeypatch.setattr(cluster.os, "sched_setaffinity", lambda tid, cores: pinned.append((tid, cores)), raising=False)
+    monkeypatch.setattr(cluster, "_PINNED", [])
+    monkeypatch.delenv(cluster.PIN_ENV, raising=False)
+    cluster._pin(2, 1)  # not on a LocalCluster: left alone
+    assert pinned == [] and cluster._PINNED == []
+    monkeypatch.setenv(cluster.PIN_ENV, "4,5,6,7")
+    cluster._pin(2, "tcp://w")  # a worker not named by its index: left alone
+    assert pinned == []
+    cluster._pin(2, 1)  # worker 1 of two-thread workers: cores 6 and 7, for every thread of the process
+    assert pinned and all(cores == {6, 7} for _, cores in pinned)
+    n = len(pinned)
+    cluster._pin(2, 0)  # once per process
+    assert len(pinned) == n
+
+
+def test_a_scheduler_that_does_not_answer_in_10_s_is_one_line_and_the_dashboard_says_where(monkeypatch):
+    import importlib.util
+    import types
+
+    asked = []
+
+    def client(address, timeout):
+        asked.append((address, timeout))
+        raise OSError("Timed out trying to connect to tcp://x:1 after 10 s\n(details)")
+
+    monkeypatch.setattr(cluster, "_distributed", lambda: types.SimpleNamespace(Client=client))
+    with pytest.raises(cluster.ClusterError) as e:
+        with cluster.connect(config.Cluster(scheduler="tcp://x:1")):
+            pass
+    assert asked == [("tcp://x:1", 10.0)]
+    assert str(e.value) == (
+        "--scheduler tcp://x:1: no Dask scheduler answered within 10 s "
+        "(Timed out trying to connect to tcp://x:1 after 10 s)"
+    )
+    link = types.SimpleNamespace(dashboard_link="http://127.0.0.1:8787/status")
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
+    assert cluster.dashboard(link) == "none: pip install bokeh for it"
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: object())
+    assert cluster.dashboard(link) == "http://127.0.0.1:8787/status"
+
+
+def test_a_local_cluster_is_asked_for_its_workers_threads_and_pinning(monkeypatch):
+    import types
+
+    made = []
+
+    class LocalCluster:
+        def __init__(self, **kw):
+            made.append(kw)
+            self.closed = False
+
+        def close(self):
+            self.closed = True
+
+    class Client:
+        def __init__(self, c):
+            self.cluster = c
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return None
+
+    monkeypatch.setattr(
+        cluster, "_distributed", lambda: types.SimpleNamespace(LocalCluster=LocalCluster, Client=Client)
+    )
+    monkeypatch.setattr(cluster.devices, "cpu_cores", lambda: 8)
+    for affinity, workers, dashboard, threads, env in [
+        (set(range(8)), 2, True, 4, {cluster.PIN_ENV: "0,1,2,3,4,5,6,7"}),
+        ({5, 1, 3}, 3, False, 2, {}),  # fewer cores allowed than 3 x 2 threads: not pinned
+    ]:
+        monkeypatch.setattr(cluster.os, "sched_getaffinity", lambda pid, a=affinity: a, raising=False)
+        with cluster.connect(config.Cluster(workers=workers), dashboard=dashboard) as client:
+            assert not client.cluster.closed
+        assert client.cluster.closed
+        kw = made.pop()
+        assert kw["n_workers"] == workers and kw["threads_per_worker"] == threads and kw["processes"] is True
+        assert kw["dashboard_address"] == (":8787" if dashboard else None) and kw["env"] == env
 
 
 # -- bad requests ------------------------------------------------------------------------------------
