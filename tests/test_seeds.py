@@ -232,3 +232,39 @@ def test_the_statistics_are_labelled_by_condition_not_by_seed():
     st = seeds.statistics(_sweep(np.full((2, 4), 1e4)), LIMITS)
     assert seeds.SEED_DIM not in st.coords and st["speed_m_s"].values.tolist() == [5.0, 10.0]
     assert st["seeds_ok"].attrs["units"] == "1" and st["seeds_ok"].values.tolist() == [4, 4]
+
+
+def test_statistics_over_two_condition_axes_are_per_cell_and_a_peak_at_the_limit_exceeds_it():
+    """A vertical x speed x seed grid: every statistic is of its own cell (worked in numpy per cell), the
+    seed axis last or not; a seed whose peak is exactly the allowed tension (margin 0, utilisation 1)
+    counts as an exceedance; the exceedance variables are probabilities (units 1) with their interval
+    named by its confidence."""
+    rng = np.random.default_rng(5)
+    peaks = rng.uniform(5e3, 2.8e4, (3, 2, 10))  # vertical, speed, seed
+    peaks[1, 0, 4] = LIMITS.allowed_tension_n  # exactly at the limit
+    peaks[2, 1, :3] = 3.5e4  # three seeds over it
+    ds = xr.concat([_sweep(p) for p in peaks], dim="vertical_m_s").assign_coords(vertical_m_s=[-2.0, 0.0, 2.0])
+    ds = ds.transpose(seeds.SEED_DIM, ...)  # the seed axis first: the statistics find it by name
+    st = seeds.statistics(ds, LIMITS)
+    assert st["risk_class"].dims == ("vertical_m_s", "speed_m_s")
+    k = (peaks >= 3e4).sum(-1)
+    assert k.tolist() == [[0, 0], [1, 0], [0, 3]]
+    np.testing.assert_array_equal(st["exceed_tension"].transpose("vertical_m_s", "speed_m_s"), k / 10)
+    np.testing.assert_allclose(
+        st["exceed_tension_lo"].transpose("vertical_m_s", "speed_m_s"),
+        np.where(k > 0, stats.beta.ppf(0.025, k, 10 - k + 1), 0.0),
+    )
+    for s, end in (("", None), ("_lo", "low"), ("_hi", "high")):
+        attrs = st[f"exceed_tension{s}"].attrs
+        assert attrs["units"] == "1" and (end is None or attrs["description"] == f"95% interval, {end}")
+    beta = peaks.std(axis=-1, ddof=1) * math.sqrt(6.0) / math.pi
+    mode = st["peak_main_tension_n_gumbel_mode"].transpose("vertical_m_s", "speed_m_s")
+    np.testing.assert_allclose(mode, peaks.mean(-1) - 0.5772156649015329 * beta, rtol=1e-12)
+    p90 = st["peak_main_tension_n_gumbel_p90"].transpose("vertical_m_s", "speed_m_s")
+    np.testing.assert_allclose(p90, stats.gumbel_r.ppf(0.9, peaks.mean(-1) - 0.5772156649015329 * beta, beta))
+    u = np.maximum(np.maximum(peaks / 3e4, peaks / 300 / 100), 2 / 20)  # tension, offset, slack utilisations
+    q90 = u.max(-1)  # P90 of 10 seeds as an order statistic: rank ceil(9 x 0.9) + 1 = 10, the largest
+    np.testing.assert_allclose(st["utilisation_quantile"].transpose("vertical_m_s", "speed_m_s"), q90)
+    expected = np.where(q90 >= 1, risk.UNSAFE, np.where(q90 >= LIMITS.caution_fraction, risk.CAUTION, risk.SAFE))
+    np.testing.assert_array_equal(st["risk_class"].transpose("vertical_m_s", "speed_m_s"), expected)
+    assert st["risk_class"].attrs["units"] == "1" and st["utilisation_quantile"].attrs["units"] == "1"
