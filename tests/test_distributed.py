@@ -212,6 +212,26 @@ def test_a_zarr_store_whose_manifest_is_lost_starts_afresh(tmp_path, cfg):
     assert open_zarr(out / "results.zarr").attrs["config_hash"] == spec.config_hash()
 
 
+def test_a_site_sweep_store_names_its_fatigue_counts_as_results_nc_does(tmp_path, cfg):
+    # a site's sweep counts fatigue cycles chunk by chunk: the store holds them under results.nc's names
+    # and dimensions (xarray.open_zarr of a running sweep reads them), its scenarios numbered in C order
+    from balloonjax.studies import climate
+
+    count = climate.FatigueCount(climate.Fatigue(range_bins=3), 3e4, 2.0, 600.0)
+    spec = dataclasses.replace(cfg.sweep, fatigue=count)
+    arrays = {k: np.full((CHUNK, *s), 1.0) for k, s in sweep.flat_shapes(spec).items()}
+    with ZarrStore(tmp_path / "o", spec, CHUNK) as store:
+        store.save(0, arrays)
+        assert store.done(0)
+    stored = open_zarr(tmp_path / "o" / "results.zarr")
+    for k in sweep.FATIGUE_HISTORIES:
+        assert stored[f"fatigue_damage_{k}"].dims == ("scenario",)
+        assert stored[f"fatigue_cycles_{k}"].dims == ("scenario", "fatigue_range_bin", "fatigue_mean_bin")
+        assert stored[f"fatigue_cycles_{k}"].shape == (8, 3, 3)
+    assert stored["scenario"].values.tolist() == list(range(8))
+    assert stored["node"].attrs["description"] == "0 winch .. n knot"
+
+
 def test_chunks_are_sized_from_the_workers_memory_and_count(cfg):
     big = {"nthreads": 1, "memory_limit": 64 * 2**30}
     spec = cfg.sweep
