@@ -228,7 +228,8 @@ def test_a_site_sweep_store_names_its_fatigue_counts_as_results_nc_does(tmp_path
         assert stored[f"fatigue_damage_{k}"].dims == ("scenario",)
         assert stored[f"fatigue_cycles_{k}"].dims == ("scenario", "fatigue_range_bin", "fatigue_mean_bin")
         assert stored[f"fatigue_cycles_{k}"].shape == (8, 3, 3)
-    assert stored["scenario"].values.tolist() == list(range(8))
+    scenario = stored.coords["scenario"]  # the store's own coordinate, not xarray's default index
+    assert scenario.values.tolist() == list(range(8)) and scenario.attrs["description"].startswith("grid row")
     assert stored["node"].attrs["description"] == "0 winch .. n knot"
 
 
