@@ -3,6 +3,7 @@ against an independent simulator's release period, eigenvalues against RK4 time 
 perturbations, eigenvalue derivatives against finite differences of eigenvalues, tracking through
 a crossing, the RK4 step limit, unconverged steady states reported."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -427,3 +428,217 @@ def test_the_scaled_growing_mode_does_not_need_the_gyroscopic_terms(linearise):
 
     kirchhoff, consistent, none = least(), least(added_mass_gyroscopic=False), least(added_mass=False)
     assert kirchhoff < 0 and consistent < kirchhoff and none > 0
+
+
+def _zeta_by_hand(lam):
+    lam = np.asarray(lam, dtype=complex)
+    return -lam.real / np.abs(lam)
+
+
+def test_the_stability_table_of_hand_made_modes_is_read_back_by_hand(monkeypatch):
+    # stability_dataset's host side on eigen-decompositions made by hand (the linearisation replaced):
+    # a pair at ~0.5 rad/s, one at ~2 rad/s and a real eigenvalue along five speeds: windless and undamped
+    # at 0 m/s, the columns permuted at 10 m/s (a conjugate first), an under-resolved light pair at 20 m/s,
+    # a growing pair at 30 m/s, and an unconverged point at 40 m/s
+    from balloonjax.io import config
+    from balloonjax.solve.integrate import rk4_dt_limit_s
+
+    l1 = [0.5j, -0.05 + 0.6j, -0.001 + 0.7j, -0.1 + 0.5j, 0.0]
+    l2 = [-0.2 + 2j, -0.3 + 2.1j, -0.05 + 2.2j, 0.05 + 2.2j, 0.0]
+    r = [-3.0, -3.5, -4.0, -4.5, 0.0]
+    e = np.eye(3)
+
+    def point(i, order):
+        lam = np.array([l1[i], np.conj(l1[i]), l2[i], np.conj(l2[i]), r[i]], dtype=complex)
+        eta = np.stack([e[0] * 1j, -e[0] * 1j, e[1], e[1], e[2]], axis=1).astype(complex)  # (3, 5)
+        share = np.array([[0.1, 0.6, 0.2, 0.1]] * 2 + [[0.7, 0.1, 0.1, 0.1]] * 2 + [[0.0, 0.1, 0.1, 0.8]])
+        flags = np.array([i == 2] * 2 + [False] * 3)
+        dlam = np.array([[0.01 + 0.02j], [0.01 - 0.02j], [-0.1 + 0.3j], [-0.1 - 0.3j], [0.5]])
+        m = {"lam": lam, "eta": eta, "share": share, "under_resolved": flags, "dlam": dlam}
+        return {k: v[:, order] if k == "eta" else v[order] for k, v in m.items()}
+
+    orders = [np.arange(5), np.array([2, 1, 4, 0, 3]), np.arange(5), np.arange(5), np.arange(5)]
+    modes = [point(i, o) for i, o in enumerate(orders)]
+    scalars = [
+        {"residual": 1e-12 * (i + 1), "converged": float(i < 4), "pivot": float(i % 2), "min_tension_n": 1.0}
+        for i in range(5)
+    ]
+    seen = {}
+
+    def modes_grid(sub, names, layout, on_compiled, on_points):
+        seen["names"] = names
+        return modes, scalars
+
+    monkeypatch.setattr(stability, "_modes_grid", modes_grid)
+    monkeypatch.setattr(stability, "state_layout", lambda p: {})  # read by the linearisation only
+    src = {"system": {"preset": "full", "segments": 2}, "wind": {"speed_m_s": [0.0, 10.0, 20.0, 30.0, 40.0]}}
+    ds = stability.stability_dataset(config.parse(src, "<t>").sweep, stability.StabilityConfig(params=("cd_scale",)))
+    assert ds["eigenvalue_real"].dims == ("speed_m_s", "vertical_m_s", "mode") and ds.sizes["vertical_m_s"] == 1
+    ds = ds.isel(vertical_m_s=0)
+    assert seen["names"] == ["cd_scale"] and list(ds["mode"].values) == [0, 1, 2]
+    assert list(ds["parameter"].values) == ["cd_scale"]
+    # mode k follows its eigenvalue through the permutation; the unconverged point is NaN
+    lam = np.array([[l1[i], l2[i], r[i]] for i in range(4)])
+    got = ds["eigenvalue_real"].values + 1j * ds["eigenvalue_imag"].values
+    np.testing.assert_allclose(got[:4], lam)
+    assert np.all(np.isnan(got[4]))
+    imag = np.abs(lam.imag)
+    np.testing.assert_allclose(ds["frequency_hz"].values[:4], imag / (2 * np.pi))
+    period = ds["period_s"].values
+    np.testing.assert_allclose(period[:4, :2], 2 * np.pi / imag[:, :2])
+    assert np.all(np.isinf(period[:4, 2])) and np.all(np.isnan(period[4]))  # a real eigenvalue has no period
+    zeta = _zeta_by_hand(lam)
+    zeta[0, 0] = 0.0  # windless and undamped: neutral
+    np.testing.assert_allclose(ds["damping_ratio"].values[:4], zeta, atol=1e-15)
+    assert np.all(np.isnan(ds["damping_ratio"].values[4]))
+    only = np.zeros((5, 3), dtype=int)
+    np.testing.assert_array_equal(ds["neutral"].values, np.where(np.arange(15).reshape(5, 3) == 0, 1, only))
+    np.testing.assert_array_equal(ds["under_resolved"].values, np.where(np.arange(15).reshape(5, 3) == 6, 1, only))
+    np.testing.assert_array_equal(ds["growing"].values, np.where(np.arange(15).reshape(5, 3) == 10, 1, only))
+    np.testing.assert_array_equal(ds["label"].values, [[1, 0, 3]] * 4 + [[-1, -1, -1]])
+    np.testing.assert_array_equal(ds["any_growing"].values, [0, 0, 0, 1, 0])
+    # least damped: the 2 rad/s pair at 0 m/s (the neutral pair aside), the 0.6 rad/s pair at 10 m/s (found
+    # by its conjugate's column), the 2.2 rad/s pair at 20 m/s (the under-resolved one aside), the growing one
+    np.testing.assert_allclose(ds["least_damped_zeta"].values[:4], [zeta[0, 1], zeta[1, 0], zeta[2, 1], zeta[3, 1]])
+    np.testing.assert_array_equal(ds["least_damped_mode"].values, [1, 0, 1, 1, -1])
+    assert np.isnan(float(ds["least_damped_zeta"][4]))
+    np.testing.assert_allclose(ds["max_rate_rad_s"].values[:4], [3.0, 3.5, 4.0, 4.5])
+    limits = [rk4_dt_limit_s(m["lam"]) for m in modes[:4]]
+    np.testing.assert_allclose(ds["rk4_dt_limit_s"].values[:4], limits)
+    assert np.isnan(ds["max_rate_rad_s"].values[4]) and np.isnan(ds["rk4_dt_limit_s"].values[4])
+    np.testing.assert_allclose(ds["share_balloon_translation"].values[:4], [[0.1, 0.7, 0.0]] * 4)
+    np.testing.assert_allclose(ds["share_balloon_pitch"].values[:4], [[0.6, 0.1, 0.1]] * 4)
+    np.testing.assert_allclose(ds["share_cable_transverse"].values[:4], [[0.2, 0.1, 0.1]] * 4)
+    np.testing.assert_allclose(ds["share_cable_axial"].values[:4], [[0.1, 0.1, 0.8]] * 4)
+    np.testing.assert_array_equal(ds["converged"].values, [1, 1, 1, 1, 0])
+    np.testing.assert_array_equal(ds["pivot"].values, [0, 1, 0, 1, 0])
+    np.testing.assert_allclose(ds["residual"].values, 1e-12 * np.arange(1, 6))
+    # the eigenvalue derivative and zeta's, the latter against central differences of zeta by hand
+    dlam = np.array([0.01 + 0.02j, -0.1 + 0.3j, 0.5])
+    got = ds["eigenvalue_gradient_real"].values[..., 0] + 1j * ds["eigenvalue_gradient_imag"].values[..., 0]
+    np.testing.assert_allclose(got[:4], np.broadcast_to(dlam, (4, 3)))
+    h = 1e-6
+    dzeta = (_zeta_by_hand(lam + h * dlam) - _zeta_by_hand(lam - h * dlam)) / (2 * h)
+    np.testing.assert_allclose(ds["damping_ratio_gradient"].values[:4, :, 0], dzeta, rtol=1e-6, atol=1e-9)
+    for name, units in [("eigenvalue_real", "1/s"), ("eigenvalue_imag", "rad/s"), ("frequency_hz", "Hz")]:
+        assert ds[name].attrs["units"] == units and ds[name].dims == ("speed_m_s", "mode")
+    assert ds["damping_ratio"].attrs["units"] == "1" and ds["max_rate_rad_s"].attrs["units"] == "rad/s"
+    assert ds["share_cable_axial"].attrs["units"] == "1"
+    assert ds["eigenvalue_gradient_imag"].attrs["units"] == "rad/s per parameter unit"
+    assert "RK4" in ds["rk4_dt_limit_s"].attrs["description"]
+    assert ds["label"].attrs["description"].endswith(", ".join(f"{i} {s}" for i, s in enumerate(stability.SHARES)))
+
+
+def _diagonal_linearisation(speed, n, n_free, names=1):
+    """A hand-made linearisation whose Jacobian is diag(-(1 + speed), -2, ..., -n) and whose derivative
+    is diag(0.1 speed, 0, ...) per parameter: eigenvalues and their derivatives readable by eye."""
+    xp = jnp if isinstance(speed, jax.Array) else np
+    diag = xp.concatenate([xp.reshape(-(1.0 + speed), (1,)), -xp.arange(2.0, n + 1.0)])
+    corner = np.zeros((n, n, names))
+    corner[0, 0, :] = 1.0
+    grad = corner * (0.1 * speed)
+    return {
+        "jacobian": diag[:, None] * xp.eye(n),
+        "jacobian_gradient": grad,
+        "knot_jacobian": xp.zeros((2, n)) + xp.eye(2, n),
+        "tangent": xp.zeros((2, n_free)) + xp.array([[1.0], [0.0]]),
+        "inertia_knot_kg_m2": xp.asarray(4.0),
+        "translation_mass_kg": xp.asarray(9.0),
+        "node_mass_kg": xp.asarray(1.0),
+        "residual": xp.asarray(1e-12) * speed,
+        "converged": speed < 25.0,
+        "pivot": xp.asarray(1.0) + 0.0 * speed,
+        "min_tension_n": 100.0 - speed,
+    }
+
+
+def test_the_grid_is_linearised_in_batches_the_memory_budget_allows(monkeypatch):
+    # 30 points: PROGRESS_STEPS (10) batches of 3, unless a point's Jacobian and its derivative (N x N x
+    # (P + 1) float64) hold the batch to fewer; each point's modes and scalars in the grid's order
+    from balloonjax.io import config
+    from balloonjax.studies import sweep
+
+    layout = {"pos_m": np.array([0, 1]), "pitch_rad": np.array([[2]]), "node_pos_m": np.array([[3], [4]])}
+    n, per_point = 5, 5 * 5 * 2 * 8
+    sizes = []
+
+    def batches(rows, size, one, *, on_compiled=None, on_points=None):
+        sizes.append(size)
+        for lo in range(0, len(rows), size):
+            block = [_diagonal_linearisation(float(row[0]), n, 1) for row in rows[lo : lo + size]]
+            yield {k: np.stack([b[k] for b in block]) for k in block[0]}
+
+    monkeypatch.setattr(sweep, "grid_batches", batches)
+    speeds = [float(u) for u in range(30)]
+    src = {"system": {"preset": "full", "segments": 2}, "wind": {"speed_m_s": speeds}}
+    spec = stability.steady_axes(config.parse(src, "<t>").sweep)
+    for budget_b, size in [(2 * per_point + 1, 2), (10**9, 3)]:
+        sub = dataclasses.replace(spec, memory_budget_mb=budget_b / 2**20)
+        modes, scalars = stability._modes_grid(sub, ["cd_scale"], layout, None, None)
+        assert sizes[-1] == size and len(modes) == len(scalars) == 30
+        for u, m, sc in zip(speeds, modes, scalars, strict=True):
+            np.testing.assert_allclose(np.sort(m["lam"].real), np.sort([-(1.0 + u), -2.0, -3.0, -4.0, -5.0]))
+            k = int(np.argmin(np.abs(m["lam"] + 1.0 + u)))
+            assert m["dlam"][k, 0] == pytest.approx(0.1 * u)
+            assert sc == {
+                "residual": pytest.approx(1e-12 * u),
+                "converged": float(u < 25),
+                "pivot": 1.0,
+                "min_tension_n": 100.0 - u,
+            }
+
+
+def test_modes_at_pads_its_last_call_and_keeps_the_points_order(monkeypatch):
+    # one point (a call padded with seven copies of it) and nine (eight, then one padded): each point's own
+    p = bj.full_system(2)
+    layout = stability.state_layout(p)
+    n, n_free = sum(v.size for v in layout.values()), layout["node_pos_m"].shape[1]
+    monkeypatch.setattr(stability, "linearise", lambda q: _diagonal_linearisation(q.wind.speed_m_s, n, n_free))
+    for count in (1, 9):
+        params = [replace_paths(p, {"wind.speed_m_s": float(u)}) for u in range(count)]
+        out = stability.modes_at(params)
+        assert len(out) == count
+        for u, (lin, m) in enumerate(out):
+            assert float(lin["min_tension_n"]) == 100.0 - u
+            assert np.min(m["lam"].real) == pytest.approx(-max(1.0 + u, n))
+
+
+def test_a_zig_zag_cable_mode_is_flagged_under_resolved_and_a_smooth_one_not():
+    # four free nodes along x (tangent x): displacements across the cable (y) of +-1 change sign at all
+    # three node pairs, +1 +1 -1 -1... at 1 of 3; the flag needs >= 2/3 of the pairs and a transverse share >= 1/2
+    layout = {"pos_m": np.array([0, 1]), "pitch_rad": np.array([[2]]), "node_pos_m": np.arange(3, 11).reshape(2, 4)}
+    lin = {"tangent": np.tile([[1.0], [0.0]], (1, 4))}
+    ys = [[1, -1, 1, -1], [1, -1, -1, 1], [1, 1, -1, -1], [1, 2, 2, 1], [1, -1, 1, -1]]
+    eta = np.zeros((11, 5), dtype=complex)
+    for j, y in enumerate(ys):
+        eta[7:11, j] = np.exp(0.3j) * np.asarray(y, dtype=float)  # any common phase
+    eta[0, 4] = 3.0  # the last zig-zag with most of its energy in the hull's translation
+    eta[3:7, 3] = [0.5, 0.5, 0.5, 0.5]  # the smooth one with some motion along the cable
+    share, flags = stability._shares_of(eta, lin, layout)
+    np.testing.assert_array_equal(flags, [True, True, False, False, False])
+    np.testing.assert_allclose(share[0], [0, 0, 1, 0], atol=1e-15)
+    np.testing.assert_allclose(share[3], [0, 0, 10 / 11, 1 / 11])
+    np.testing.assert_allclose(share[4], [9 / 13, 0, 4 / 13, 0])
+
+
+def test_the_reduced_frequency_is_omega_half_hull_length_over_the_speed():
+    assert stability.reduced_frequency(0.5, 5.0, 10.0) == pytest.approx(np.pi)  # 2 pi 0.5 * 10 / (2 * 5)
+    assert stability.reduced_frequency(0.1, 4.0, 20.0) == pytest.approx(np.pi / 2)  # 2 pi 0.1 * 20 / 8
+    assert stability.reduced_frequency(0.5, 0.0, 10.0) == np.inf
+
+
+def test_tracking_compares_each_point_with_the_one_before_not_the_first():
+    # two modes of nearly equal eigenvalues whose shapes turn by 40 degrees per point: from each point to the
+    # next every shape stays nearest itself (cos 40 > sin 40), though after two steps (80 degrees) each is
+    # nearer the other's first shape; the last point's columns are swapped
+    lam = np.array([-0.1 + 1.0j, -0.1 + 1.05j])
+
+    def shapes(deg):
+        t = np.radians(deg)
+        return np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]], dtype=complex)  # columns A, B
+
+    etas = [shapes(0.0), shapes(40.0), shapes(80.0)[:, ::-1]]
+    orders = stability.track([lam, lam, lam[::-1]], etas)
+    np.testing.assert_array_equal(orders[0], [0, 1])
+    np.testing.assert_array_equal(orders[1], [0, 1])
+    np.testing.assert_array_equal(orders[2], [1, 0])  # A and B, in their swapped columns

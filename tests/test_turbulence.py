@@ -481,3 +481,54 @@ def test_zero_intensity_reproduces_the_ramp():
     for a, b in zip(jax.tree_util.tree_leaves((s0, f0)), jax.tree_util.tree_leaves((s1, f1)), strict=True):
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-9)  # measured: 1.3e-12 relative
     assert float(jnp.max(jnp.abs(f0.wind_m_s[:, 0]))) == pytest.approx(12.0)  # the ramp ran
+
+
+def test_the_catmull_rom_weights_reproduce_a_quadratic_and_its_slope():
+    # the cubic's slopes (p_{k+1} - p_{k-1}) / 2 are exact for a quadratic, so samples of p at -1, 0, 1, 2
+    # give p and p' anywhere in [0, 1]; at s = 1/2 the value weights are (-1, 9, 9, -1) / 16
+    p = np.array([3.0 + 2.0 * x - 1.5 * x**2 for x in (-1.0, 0.0, 1.0, 2.0)])
+    for s in (0.0, 0.2, 0.5, 0.9, 1.0):
+        value, slope = (np.array([float(w) for w in ws]) for ws in T.catmull_rom_weights(s))
+        assert value @ p == pytest.approx(3.0 + 2.0 * s - 1.5 * s**2, abs=1e-13)
+        assert slope @ p == pytest.approx(2.0 - 3.0 * s, abs=1e-13)
+        assert value.sum() == pytest.approx(1.0) and slope.sum() == pytest.approx(0.0, abs=1e-13)
+    np.testing.assert_allclose([float(w) for w in T.catmull_rom_weights(0.5)[0]], np.array([-1, 9, 9, -1]) / 16)
+
+
+def test_the_field_at_its_first_and_last_times_is_its_samples_there():
+    # sample k sits at (k - 1) dt: t = 0 reads sample 1 with the slope (p_2 - p_0) / (2 dt), and the last
+    # time a piece covers, (n_t - 3) dt, reads sample n_t - 2 with the slope (p_{n_t-1} - p_{n_t-3}) / (2 dt)
+    field = _field(_wind(coherence="iec"), 30.0, (0.0, 40.0))
+    v, dt, n_t = np.asarray(field.values), field.dt_s, field.values.shape[0]
+    at = jax.jit(T.at_time)
+    first, last = at(field, 0.0), at(field, (n_t - 3) * dt)
+    np.testing.assert_allclose(first.value, v[1], atol=1e-12)
+    np.testing.assert_allclose(first.rate, (v[2] - v[0]) / (2 * dt), atol=1e-9)
+    np.testing.assert_allclose(last.value, v[n_t - 2], atol=1e-12)
+    np.testing.assert_allclose(last.rate, (v[n_t - 1] - v[n_t - 3]) / (2 * dt), atol=1e-9)
+
+
+@pytest.mark.parametrize("coherence", ["frozen", "davenport"])
+def test_a_field_has_no_mean_and_no_nyquist_term(coherence):
+    # the synthesis leaves out f = 0 (the mean wind is the wind's, not the field's) and the Nyquist term:
+    # the DFT of every drawn series is zero there (davenport's coherence is 1 at f = 0)
+    field = _field(_wind(coherence=coherence), 30.0, (0.0, 20.0, 45.0))
+    n_t = field.values.shape[0]
+    x = np.asarray(field.values)[:, :, : field.n_heights]
+    spectrum = np.abs(np.fft.rfft(x, axis=0))
+    scale = spectrum.max()
+    assert scale > 0 and n_t % 2 == 0
+    assert np.all(spectrum[0] < 1e-12 * scale) and np.all(spectrum[n_t // 2] < 1e-12 * scale)
+    assert np.all(spectrum[1 : n_t // 2] > 0)  # every other frequency is drawn
+
+
+def test_a_tabulated_record_is_read_back_at_its_own_times_and_held_at_its_ends():
+    # samples k = 0..2 at (lead + k) dt: stored after lead + 1 copies of the first, then two of the last
+    record = np.array([[1.0, -2.0], [3.0, 0.5], [-1.0, 4.0]])
+    field = T.tabulated(record, 0.5, lead=2)
+    assert field.n_heights == 1 and field.dt_s == 0.5 and field.values.shape == (8, 2, 1)
+    expected = np.concatenate([np.repeat(record[:1], 3, axis=0), record, record[-1:], record[-1:]])
+    np.testing.assert_array_equal(field.values[:, :, 0], expected)
+    for k in range(3):
+        np.testing.assert_allclose(np.asarray(T.at_time(field, (2 + k) * 0.5).value)[:, 0], record[k], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(T.at_time(field, 0.0).rate), 0.0, atol=1e-12)  # held before the record
