@@ -506,7 +506,7 @@ def _sweep_here(args, cfg, report, client=None) -> int:
             site_report.write_site(cfg.source, out, long_term, cfg.site, out)
         page = _page(args, out)
     write_s = time.perf_counter() - t_write
-    counts = report().class_counts_text(cfg, ds)
+    counts = report().class_counts_text(ds, cfg.risk)
     sim_s = ds.attrs["simulate_time_s"]
     print(
         f"done in {run_s + write_s:.1f} s (compile {sum(compile_s):.1f} s, simulate {sim_s:.1f} s, mechanism "

@@ -67,8 +67,8 @@ M = [
     (
         "safe envelope counts caution as safe",
         "balloonjax/studies/risk.py",
-        "if k != SAFE:",
-        "if k not in (SAFE, CAUTION):",
+        ".values[..., order] != SAFE, axis=-1)",
+        ".values[..., order] > CAUTION, axis=-1)",
         ["tests/test_risk.py"],
     ),
     (
@@ -88,7 +88,7 @@ M = [
     (
         "ground contact never set",
         "balloonjax/studies/sweep.py",
-        '"ground_contact": (s.min_system_height_m <= 0.0).astype(jnp.float64),',
+        '"ground_contact": jnp.asarray(s.min_system_height_m <= 0.0, jnp.float64),',
         '"ground_contact": 0.0 * s.min_system_height_m,',
         ["tests/test_metrics.py"],
     ),

@@ -2,7 +2,8 @@
 loses only its chunk, an interrupted client resumes from the store, bad cluster requests get one line.
 
 The cluster tests (slow) start a two-process LocalCluster once; its workers inherit the test session's
-XLA cache (conftest), so they compile each program once between them."""
+XLA cache (conftest), so they compile each program once between them. The default ones drive
+cluster.compute on an in-process cluster with a stand-in chunk runner (no compile)."""
 
 import dataclasses
 import json
@@ -252,10 +253,11 @@ def test_a_worker_with_more_threads_gets_the_chunk_of_as_many_devices():
         "wind": {"speed_m_s": np.linspace(4.0, 16.0, 400).tolist(), "start_s": 1.0, "ramp_s": 3.0},
     }
     spec = config.parse(toml, "long.toml").sweep
-    assert [sweep.chunk_size(spec, n) for n in (1, 2)] == [64, 128]
+    one_device = sweep.chunk_size(spec, 1)
+    assert sweep.chunk_size(spec, 2) == 2 * one_device < 400  # sized by run time, not by the grid or memory
     two = {"nthreads": 2, "memory_limit": 64 * 2**30}
-    assert cluster.chunk_size(spec, [two, two]) == 128  # two threads: two JAX devices a worker
-    assert cluster.chunk_size(spec, [two, {**two, "nthreads": 1}]) == 64  # the fewest threads decide
+    assert cluster.chunk_size(spec, [two, two]) == 2 * one_device  # two threads: two JAX devices a worker
+    assert cluster.chunk_size(spec, [two, {**two, "nthreads": 1}]) == one_device  # the fewest threads decide
 
 
 def test_a_resume_keeps_the_stored_chunk_size_whatever_the_workers(tmp_path, cfg):
@@ -300,6 +302,7 @@ def test_compute_on_an_in_process_cluster_stores_every_chunk_and_a_resume_equals
     the stored ones as resumed, stops on request only while chunks remain, and ends with the numbers of an
     uninterrupted run; a failed task is one line that says the finished chunks are kept."""
     distributed = pytest.importorskip("distributed")
+    monkeypatch.delenv(cluster.PIN_ENV, raising=False)  # the in-process workers must not pin pytest's threads
     monkeypatch.setattr(sweep, "ChunkRunner", _FakeRunner)
     monkeypatch.setattr(cluster, "_RUNNERS", {})
     monkeypatch.setattr(_FakeRunner, "made", [])
@@ -373,7 +376,8 @@ def test_run_chunk_skips_a_recorded_chunk_and_times_the_one_it_computes(tmp_path
             and done["compile_s"] == 0.125
             and done["pid"] == os.getpid()
         )
-        assert 0.0 <= done["write_s"] <= wall and done["run_s"] <= wall
+        # run_s: the call's time less the compile it reports (0.125 s the stand-in never spends)
+        assert 0.0 <= done["write_s"] <= wall and -0.125 <= done["run_s"] <= wall - 0.125
         (made,) = _FakeRunner.made
         assert made["size"] == CHUNK and made["programs"].dir == tmp_path / "cache" / "programs"
         assert (
@@ -392,6 +396,7 @@ def test_run_chunk_skips_a_recorded_chunk_and_times_the_one_it_computes(tmp_path
         assert len(_FakeRunner.made) == 1
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/task")
 def test_a_local_worker_pins_its_threads_to_its_own_cores(monkeypatch):
     pinned = []
     monkeypatch.setattr(cluster.os, "sched_setaffinity", lambda tid, cores: pinned.append((tid, cores)), raising=False)

@@ -60,3 +60,17 @@ def test_the_readme_states_the_risk_defaults_the_code_uses():
         if k in {f.name for f in dataclasses.fields(RiskLimits)}
     }
     assert documented == {f.name: f.default for f in dataclasses.fields(RiskLimits)}
+
+
+def test_every_known_wrong_model_still_finds_its_line():
+    """tests/mutants.py (docs/testing.md's known-wrong models) edits one source line per model: each line is
+    still there, once, and each model's tests exist, so the script runs to its end as the doc says."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mutants", ROOT / "tests" / "mutants.py")
+    mutants = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mutants)
+    assert len(mutants.M) >= 11
+    for name, path, old, new, tests in mutants.M:
+        assert (ROOT / path).read_text().count(old) == 1, (name, old)
+        assert new != old and all((ROOT / t.split("::")[0]).is_file() for t in tests), name

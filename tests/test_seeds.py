@@ -268,3 +268,26 @@ def test_statistics_over_two_condition_axes_are_per_cell_and_a_peak_at_the_limit
     expected = np.where(q90 >= 1, risk.UNSAFE, np.where(q90 >= LIMITS.caution_fraction, risk.CAUTION, risk.SAFE))
     np.testing.assert_array_equal(st["risk_class"].transpose("vertical_m_s", "speed_m_s"), expected)
     assert st["risk_class"].attrs["units"] == "1" and st["utilisation_quantile"].attrs["units"] == "1"
+
+
+def test_the_class_counts_give_the_conditions_at_the_seed_quantile_then_the_seed_runs():
+    # 10 seeds at 5 and 10 m/s; at 10 m/s seeds 3 and 7 peak at 28 kN (utilisation 28/30, caution), the
+    # rest at 10 kN (safe): the P90 ('higher', the 10th of 10) of 10 m/s is a caution seed, of 5 m/s safe
+    from balloonjax.io import page_sweep
+    from balloonjax.io.report import class_counts_text
+
+    peaks = np.full((2, 10), 1e4)
+    peaks[1, [3, 7]] = 2.8e4
+    ds = _sweep(peaks)
+    st = seeds.statistics(ds, LIMITS, LIMITS.seed_quantile)
+    want = (
+        "risk classes per condition (P90 over 10 seeds): {'safe': 1, 'caution': 1, 'unsafe': 0, 'unknown': 0}; "
+        "per seed run: {'safe': 18, 'caution': 2, 'unsafe': 0, 'unknown': 0}"
+    )
+    assert class_counts_text(ds, LIMITS) == want == class_counts_text(ds, LIMITS, st)
+    one = ds.isel({seeds.SEED_DIM: 0})  # no seed axis: the scenarios only
+    assert class_counts_text(one, LIMITS) == "risk classes: {'safe': 2, 'caution': 0, 'unsafe': 0, 'unknown': 0}"
+    page = page_sweep.class_counts(ds, st)  # report.html's table: the same counts, each column labelled
+    assert "<th>conditions (P90 over 10 seeds)</th><th>seed runs</th>" in page
+    assert "<td>safe</td><td>1</td><td>18</td>" in page and "<td>caution</td><td>1</td><td>2</td>" in page
+    assert "<th>scenarios</th>" in page_sweep.class_counts(one, None)

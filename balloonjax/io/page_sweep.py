@@ -86,9 +86,15 @@ def header(ds: xr.Dataset, lim: risk.RiskLimits) -> str:
     return html.key_values(pairs)
 
 
-def class_counts(cols: dict) -> str:
-    n = np.bincount(cols["class_code"], minlength=len(risk.CLASSES))
-    return html.table(["risk_class", "scenarios"], [(c, int(k)) for c, k in zip(risk.CLASSES, n, strict=True)])
+def class_counts(ds: xr.Dataset, st: xr.Dataset | None) -> str:
+    """The classes counted, as summary.md gives them: per scenario; with seed statistics ``st`` per
+    condition (the class at the seed quantile, what the maps over conditions show) first."""
+    runs = risk.class_counts(ds["risk_class"])
+    if st is None:
+        return html.table(["risk_class", "scenarios"], list(runs.items()))
+    head = f"conditions (P{float(st.attrs['seed_quantile']) * 100:g} over {int(st.attrs['seeds'])} seeds)"
+    per = risk.class_counts(st["risk_class"])
+    return html.table(["risk_class", head, "seed runs"], [(c, per[c], runs[c]) for c in risk.CLASSES])
 
 
 def _hover_fields(ds: xr.Dataset, cols: dict) -> list[tuple[str, str, np.ndarray]]:
@@ -435,7 +441,7 @@ def seed_blocks(ds: xr.Dataset, st: xr.Dataset, lim: risk.RiskLimits) -> list[st
 def section(ds: xr.Dataset, lim: risk.RiskLimits, st: xr.Dataset | None, max_histories: int) -> html.Section:
     """The sweep's whole section."""
     cols = flat(ds)
-    blocks = [header(ds, lim), html.heading("risk classes"), class_counts(cols)]
+    blocks = [header(ds, lim), html.heading("risk classes"), class_counts(ds, st)]
     blocks.append(
         html.paragraph(
             "hover a cell for its class, driving limit, every utilisation and the key metrics (names and units "

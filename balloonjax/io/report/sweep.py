@@ -240,15 +240,15 @@ def _method_text(sim, ds: xr.Dataset) -> str:
     )
 
 
-def class_counts_text(cfg: SweepConfig, ds: xr.Dataset, st: xr.Dataset | None = None) -> str:
+def class_counts_text(ds: xr.Dataset, limits: risk.RiskLimits, st: xr.Dataset | None = None) -> str:
     """The risk classes counted, as summary.md and the final line give them: per scenario; with a seed
-    axis per condition (the class at [risk] seed_quantile over seeds, what the envelope and maps show)
-    first, then per seed run. ``st``: :func:`seeds.statistics` of (ds, cfg.risk) when the caller has it."""
+    axis per condition (the class at ``limits.seed_quantile`` over seeds, what the envelope and maps
+    show) first, then per seed run. ``st``: :func:`seeds.statistics` of (ds, limits) when the caller has it."""
     per_run = risk.class_counts(ds["risk_class"])
     if seeds.SEED_DIM not in ds.dims:
         return f"risk classes: {per_run}"
-    q = cfg.risk.seed_quantile
-    st = seeds.statistics(ds, cfg.risk, q) if st is None else st
+    q = limits.seed_quantile
+    st = seeds.statistics(ds, limits, q) if st is None else st
     return (
         f"risk classes per condition (P{q * 100:g} over {ds.sizes[seeds.SEED_DIM]} seeds): "
         f"{risk.class_counts(st['risk_class'])}; per seed run: {per_run}"
@@ -277,7 +277,7 @@ def summary_markdown(
         f"- grid: {' x '.join(f'{a.dim} ({len(a.values)})' for a in spec.axes)} = {spec.n_scenarios} scenarios",
         f"- config hash `{ds.attrs['config_hash']}`; {_wall_time(ds, write_s)}",
         f"- status: {status}",
-        f"- {class_counts_text(cfg, ds, st)}",
+        f"- {class_counts_text(ds, lim, st)}",
         "",
         "## Thresholds",
         "",
