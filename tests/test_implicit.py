@@ -237,6 +237,7 @@ def test_observed_order_of_the_coupled_model_is_two(smooth_ramp):
         assert np.all(np.abs(orders - 2.0) < 0.1), (k, e, orders)
 
 
+@pytest.mark.slow  # ~45 s of compile; the default suite's gradients are RK4's (test_sensitivity)
 def test_forward_tangent_through_the_implicit_step_equals_central_differences():
     """d(peak main tension)/d(drag scale), forward mode through 8 s of TR-BDF2 steps, against a central
     difference: the frozen Newton matrix only sets how fast the stages converge, not the tangent."""

@@ -141,6 +141,7 @@ def test_a_gust_at_the_bounce_period_is_a_bounce_resonance_and_a_slow_ramp_quasi
     assert text.startswith("tension: bounce-mode resonance, 4.") and "zeta 0.01" in text
 
 
+@pytest.mark.slow  # ~35 s: compiles the stability grid program beside the mechanism's
 def test_the_matched_mode_is_the_stability_modules(gusts):
     """modes_at (parameters as arguments) against stability_dataset (the grid program): the same bounce."""
     wind = {"kind": "ramp", "ramp_s": 60.0, "start_s": 10.0}
