@@ -87,6 +87,18 @@ def exceedance_interval(k, n, confidence: float = CONFIDENCE) -> tuple[np.ndarra
         return np.where(none, np.nan, k / n), np.where(none, np.nan, lo), np.where(none, np.nan, hi)
 
 
+def condition_classes(
+    ds: xr.Dataset, limits: risk.RiskLimits, quantile: float
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """(dims, utilisation, class) of each condition: the ``quantile`` over seeds of the largest utilisation
+    and its class (int8), ``unknown`` where any seed's run is not ok; dims are the other axes."""
+    worst = ds["status"].copy(data=risk.severity(ds)).transpose(..., SEED_DIM)
+    sev = np.quantile(worst.values, quantile, axis=-1, method="higher")  # severity: inf, never NaN, when not ok
+    cls = risk.class_of(sev, limits)
+    any_bad = (ds["status"] != Status.OK).any(SEED_DIM).transpose(*worst.dims[:-1]).values
+    return worst.dims[:-1], sev, np.where(any_bad, risk.UNKNOWN, cls).astype(np.int8)
+
+
 def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -> xr.Dataset:
     """Per condition: ``<metric>_mean``, ``_p50`` / ``_p90`` / ``_p99`` (PEAKS and SLACK), ``_gumbel_mode``
     and ``_gumbel_p90`` (PEAKS: of the per-seed maxima, or minima for a height, whose bad tail is low and
@@ -129,19 +141,15 @@ def statistics(ds: xr.Dataset, limits: risk.RiskLimits, quantile: float = 0.9) -
         out[f"exceed_{k}"] = (count.dims, p, {"units": "1", "description": desc})
         out[f"exceed_{k}_lo"] = (count.dims, lo, {"units": "1", "description": f"{CONFIDENCE:.0%} interval, low"})
         out[f"exceed_{k}_hi"] = (count.dims, hi, {"units": "1", "description": f"{CONFIDENCE:.0%} interval, high"})
-    worst = ds["status"].copy(data=risk.severity(ds)).transpose(..., SEED_DIM)
-    sev = np.quantile(worst.values, quantile, axis=-1, method="higher")  # severity: inf, never NaN, when not ok
-    cls = risk.class_of(sev, limits)
-    any_bad = (ds["status"] != Status.OK).any(SEED_DIM).transpose(*worst.dims[:-1]).values
-    cls = np.where(any_bad, risk.UNKNOWN, cls)
+    dims, sev, cls = condition_classes(ds, limits, quantile)
     out["utilisation_quantile"] = (
-        worst.dims[:-1],
+        dims,
         sev,
         {"units": "1", "description": f"P{quantile * 100:g} over seeds of the largest utilisation"},
     )
     out["risk_class"] = (
-        worst.dims[:-1],
-        cls.astype(np.int8),
+        dims,
+        cls,
         {"units": "1", "description": f"class of the P{quantile * 100:g} over seeds", **risk.flags(risk.CLASSES)},
     )
     out.attrs.update(seeds=n, seed_quantile=quantile, exceedance_confidence=CONFIDENCE)

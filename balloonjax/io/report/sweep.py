@@ -243,15 +243,16 @@ def _method_text(sim, ds: xr.Dataset) -> str:
 def class_counts_text(ds: xr.Dataset, limits: risk.RiskLimits, st: xr.Dataset | None = None) -> str:
     """The risk classes counted, as summary.md and the final line give them: per scenario; with a seed
     axis per condition (the class at ``limits.seed_quantile`` over seeds, what the envelope and maps
-    show) first, then per seed run. ``st``: :func:`seeds.statistics` of (ds, limits) when the caller has it."""
+    show) first, then per seed run. ``st``: :func:`seeds.statistics` of (ds, limits) when the caller has it
+    (else only the conditions' classes are computed)."""
     per_run = risk.class_counts(ds["risk_class"])
     if seeds.SEED_DIM not in ds.dims:
         return f"risk classes: {per_run}"
     q = limits.seed_quantile
-    st = seeds.statistics(ds, limits, q) if st is None else st
+    per_condition = seeds.condition_classes(ds, limits, q)[2] if st is None else st["risk_class"]
     return (
         f"risk classes per condition (P{q * 100:g} over {ds.sizes[seeds.SEED_DIM]} seeds): "
-        f"{risk.class_counts(st['risk_class'])}; per seed run: {per_run}"
+        f"{risk.class_counts(per_condition)}; per seed run: {per_run}"
     )
 
 
