@@ -294,8 +294,17 @@ def _fake_rows(spec, rows):
     }
 
 
+@pytest.fixture
+def fake_runner(monkeypatch):
+    """sweep.ChunkRunner replaced by _FakeRunner, with no runner kept from another test."""
+    monkeypatch.setattr(sweep, "ChunkRunner", _FakeRunner)
+    monkeypatch.setattr(cluster, "_RUNNERS", {})
+    monkeypatch.setattr(_FakeRunner, "made", [])
+    return _FakeRunner
+
+
 def test_compute_on_an_in_process_cluster_stores_every_chunk_and_a_resume_equals_a_fresh_run(
-    tmp_path, cfg, monkeypatch
+    tmp_path, cfg, monkeypatch, fake_runner
 ):
     """cluster.compute and run_chunk on two in-process Dask workers, the runner a stand-in (no compile):
     every chunk lands in the store as the runner gave it; a resume runs only the missing chunks, reports
@@ -303,9 +312,6 @@ def test_compute_on_an_in_process_cluster_stores_every_chunk_and_a_resume_equals
     uninterrupted run; a failed task is one line that says the finished chunks are kept."""
     distributed = pytest.importorskip("distributed")
     monkeypatch.delenv(cluster.PIN_ENV, raising=False)  # the in-process workers must not pin pytest's threads
-    monkeypatch.setattr(sweep, "ChunkRunner", _FakeRunner)
-    monkeypatch.setattr(cluster, "_RUNNERS", {})
-    monkeypatch.setattr(_FakeRunner, "made", [])
     spec = cfg.sweep
     want = _fake_rows(spec, sweep.grid(spec))  # 8 scenarios, 4 chunks of 2
 
@@ -361,10 +367,7 @@ def test_compute_on_an_in_process_cluster_stores_every_chunk_and_a_resume_equals
             assert chunks == [(2, True)] * 3 + [(2, False)] and store.done(2)
 
 
-def test_run_chunk_skips_a_recorded_chunk_and_times_the_one_it_computes(tmp_path, cfg, monkeypatch):
-    monkeypatch.setattr(sweep, "ChunkRunner", _FakeRunner)
-    monkeypatch.setattr(cluster, "_RUNNERS", {})
-    monkeypatch.setattr(_FakeRunner, "made", [])
+def test_run_chunk_skips_a_recorded_chunk_and_times_the_one_it_computes(tmp_path, cfg, fake_runner):
     spec = cfg.sweep
     with ZarrStore(tmp_path / "o", spec, CHUNK) as store:
         t0 = time.perf_counter()
